@@ -136,7 +136,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     A = vehicle.arrays
     N = vehicle.n_arms
     r = np.zeros(k.NV + k.NR * N)
-    r[k.V_MASS], r[k.V_G] = A.mass, A.gravity
+    r[k.V_MASS], r[k.V_G], r[k.V_INVM] = A.mass, A.gravity, 1.0 / A.mass
     r[k.V_J:k.V_J + 9] = A.J.ravel()
     r[k.V_JINV:k.V_JINV + 9] = A.J_inv.ravel()
     r[k.V_GYRO] = float(gyroscopic)
@@ -189,6 +189,9 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
                         (mp.kind, mp.R, mp.L, mp.K_t, mp.K_e, mp.tau_c, mp.c_v, mp.w_s, mp.J, mp.V_s, mp.V_min, mp.K_p,
                          mp.dynamic, mp.tau_up, mp.tau_down, mp.max_speed, mp.omega_min)):
         rot[row] = arr
+    for row, arr in zip(range(k.M_INVR, k.M_INVTDN + 1), (mp.R, mp.J, mp.L, mp.tau_up, mp.tau_down)):
+        a = np.asarray(arr, dtype=float)
+        rot[row] = np.divide(1.0, a, out=np.zeros(N), where=a != 0)
     if config is not None:
         if config.allocation.method not in (AllocationMethod.EXACT, AllocationMethod.PAPER):
             raise ValueError(f"the compiled controller allocates 'exact' or 'paper', not "
@@ -243,6 +246,7 @@ def pack_parameters(vehicles, configs, **kw) -> np.ndarray:
     mass, J, J_inv = body_arrays(vehicles)
     gravity = rows[:, k.V_G]
     rows[:, k.V_MASS] = mass
+    rows[:, k.V_INVM] = 1.0 / mass
     rows[:, k.V_J:k.V_J + 9] = J.reshape(-1, 9)
     rows[:, k.V_JINV:k.V_JINV + 9] = J_inv.reshape(-1, 9)
     rows[:, k.V_WEIGHT] = mass * gravity

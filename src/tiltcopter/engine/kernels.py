@@ -62,7 +62,8 @@ V_LEAD, V_DFF, V_EST, V_KQ, V_KPOS, V_KVEL, V_KBG, V_KBA = range(132, 140)
 # plant aerodynamics: the plant's linear drag (3, N/(m/s); V_DRAG is the controller's
 # feed-forward D, which a table vehicle keeps) and the offset of the vehicle's table in TAB (-1: none)
 V_PDRAG, V_TAB = 140, 143
-NV = 144
+V_INVM = 144       # 1 / mass
+NV = 145
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21
@@ -71,7 +72,10 @@ M_KIND, M_R, M_L, M_KT, M_KE, M_TC, M_CV, M_WS, M_J, M_VS, M_VMIN, M_KP, M_DYN, 
 R_AK, R_ATILT, R_BTILT, R_AFIX, R_BFIX, R_AMIN, R_AMAX, R_BMIN, R_BMAX, R_BIDIR = range(53, 63)
 R_E, R_PROJ, R_Y, R_RHO, R_C, R_WCOL = 63, 69, 78, 96, 99, 100
 R_IA, R_IB = 101, 102  # servos' moving inertia about the alpha and beta axes, kg m^2
-NR = 103
+# reciprocals of R, J, L, tau_up, tau_down (0 where the parameter is 0): the derivative
+# multiplies, as a division would cost more than the rest of the motor model
+M_INVR, M_INVJ, M_INVL, M_INVTUP, M_INVTDN = range(103, 108)
+NR = 108
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
@@ -217,18 +221,29 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
         WR[f * C + b] += out[f]
 
 
+@nb.njit(**_OPT)
+def tables_add(tag, Z, P, U, TAB, WR):
+    """``table_add`` for the chunk's vehicles that have a table (its own function: an
+    allocation in ``derivative`` would cost every call reference counting on its arrays)."""
+    C = len(tag[0])
+    S = np.empty(26)
+    for b in range(C):
+        if P[V_TAB * C + b] >= 0.0:
+            table_add(tag, b, Z, P, U, TAB, WR, S)
+
+
 # ---- plant ---------------------------------------------------------------------------
 @nb.njit(**_OPT)
-def derivative(tag, Z, P, U, K, WR, FR, gyro_on, react_on, TAB):
+def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
     """``K = dZ/dt`` and ``WR`` = total (rotors + aero + servo reaction) ``F_B`` (N), ``M_B``
     (N m): twin of the reference loop's ``f`` (servo_derivative, speed_derivative /
     motor_derivative / speed_lag_derivative, rotor_wrench with omega_dot, aero_wrench (linear
     or the vehicle's table in ``TAB``), with ``react_on`` servo_reaction_torque of
-    servo_acceleration, state_derivative).  ``FR`` (N C) is scratch for the motors' Coulomb friction."""
+    servo_acceleration, state_derivative).  ``FR`` (N C) and ``FW`` (6 N C) are scratch: the
+    motors' Coulomb friction and each rotor's wrench (separate arrays: views of one keep the
+    loops from vectorising)."""
     C = len(tag[0])
     N = len(tag[1])
-    for j in range(NWR * C):
-        WR[j] = 0.0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
     coulomb = False
@@ -282,12 +297,12 @@ def derivative(tag, Z, P, U, K, WR, FR, gyro_on, react_on, TAB):
             load = p(R_B) * w * abs(w)
             fric = FR[i * C + b] + p(M_CV) * w
             dyn = p(M_DYN) > 0.5
-            ic = cur if dyn else (volt - p(M_KE) * w) / p(M_R)
-            dw_dc = (p(M_KT) * ic - fric - load) / p(M_J)
-            di = (volt - p(M_R) * cur - p(M_KE) * w) / p(M_L)
+            ic = cur if dyn else (volt - p(M_KE) * w) * p(M_INVR)
+            dw_dc = (p(M_KT) * ic - fric - load) * p(M_INVJ)
+            di = (volt - p(M_R) * cur - p(M_KE) * w) * p(M_INVL)
             wc = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
-            tau = p(M_TUP) if abs(wc) > abs(w) else p(M_TDN)
-            dw = dw_dc if mk == 1.0 else ((wc - w) / tau if mk == 2.0 else 0.0)
+            itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
+            dw = dw_dc if mk == 1.0 else ((wc - w) * itau if mk == 2.0 else 0.0)
             K[(13 + 4 * N + i) * C + b] = dw
             K[(13 + 5 * N + i) * C + b] = di if (mk == 1.0 and dyn) else 0.0
             # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
@@ -330,22 +345,27 @@ def derivative(tag, Z, P, U, K, WR, FR, gyro_on, react_on, TAB):
                 Mx -= ta * r00 + tb * (r01 * sa - r02 * ca)
                 My -= ta * r10 + tb * (r11 * sa - r12 * ca)
                 Mz -= ta * r20 + tb * (r21 * sa - r22 * ca)
-            WR[b] += Fx
-            WR[C + b] += Fy
-            WR[2 * C + b] += Fz
-            WR[3 * C + b] += Mx
-            WR[4 * C + b] += My
-            WR[5 * C + b] += Mz
+            # stored per rotor and summed below: a sum across rotors here is a reduction that
+            # keeps the one-vehicle loop (across rotors) from vectorising
+            FW[i * C + b] = Fx
+            FW[(N + i) * C + b] = Fy
+            FW[(2 * N + i) * C + b] = Fz
+            FW[(3 * N + i) * C + b] = Mx
+            FW[(4 * N + i) * C + b] = My
+            FW[(5 * N + i) * C + b] = Mz
+    for f in range(NWR):
+        for b in range(C):
+            s = 0.0
+            for i in range(N):
+                s += FW[(f * N + i) * C + b]
+            WR[f * C + b] = s
     # aerodynamic tables, in a loop of their own (the loop below vectorises)
     tabled = False
     for b in range(C):
         if P[V_TAB * C + b] >= 0.0:
             tabled = True
     if tabled:
-        S = np.empty(26)
-        for b in range(C):
-            if P[V_TAB * C + b] >= 0.0:
-                table_add(tag, b, Z, P, U, TAB, WR, S)
+        tables_add(tag, Z, P, U, TAB, WR)
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
@@ -372,10 +392,10 @@ def derivative(tag, Z, P, U, K, WR, FR, gyro_on, react_on, TAB):
         K[5 * C + b] = 0.5 * (qw * wz + qx * wy - qy * wx)
         K[6 * C + b] = -0.5 * (qx * wx + qy * wy + qz * wz)
         g = P[V_G * C + b]
-        m = P[V_MASS * C + b]
-        K[7 * C + b] = -g * R20 + WR[b] / m - (wy * vz - wz * vy)
-        K[8 * C + b] = -g * R21 + WR[C + b] / m - (wz * vx - wx * vz)
-        K[9 * C + b] = -g * R22 + WR[2 * C + b] / m - (wx * vy - wy * vx)
+        im = P[V_INVM * C + b]
+        K[7 * C + b] = -g * R20 + WR[b] * im - (wy * vz - wz * vy)
+        K[8 * C + b] = -g * R21 + WR[C + b] * im - (wz * vx - wx * vz)
+        K[9 * C + b] = -g * R22 + WR[2 * C + b] * im - (wx * vy - wy * vx)
         J = V_J * C + b
         Jwx = P[J] * wx + P[J + C] * wy + P[J + 2 * C] * wz
         Jwy = P[J + 3 * C] * wx + P[J + 4 * C] * wy + P[J + 5 * C] * wz
@@ -431,7 +451,7 @@ def project(tag, Z, P, U):
 
 
 @nb.njit(**_OPT)
-def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, gyro_on, react_on, TAB):
+def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on, TAB):
     """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``), then ``project``."""
     C = len(tag[0])
     N = len(tag[1])
@@ -439,13 +459,13 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, gyro_on, react_on, TA
     h = dt / 2
     for j in range(n):
         ZS[j] = Z[j] + h * K1[j]
-    derivative(tag, ZS, P, U, K2, WR, FR, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K2, WR, FR, FW, gyro_on, react_on, TAB)
     for j in range(n):
         ZS[j] = Z[j] + h * K2[j]
-    derivative(tag, ZS, P, U, K3, WR, FR, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K3, WR, FR, FW, gyro_on, react_on, TAB)
     for j in range(n):
         ZS[j] = Z[j] + dt * K3[j]
-    derivative(tag, ZS, P, U, K4, WR, FR, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K4, WR, FR, FW, gyro_on, react_on, TAB)
     s = dt / 6
     for j in range(n):
         Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
@@ -547,7 +567,7 @@ def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
 @nb.njit(**_OPT)
 def allocate(P, N, C, b, w6, a_meas, b_meas, method, out_a, out_b, out_T):
     """Exact (twin of ``ExactAllocator.solve`` for a constant lever: ``f_i = Y_i w``) or paper
-    (twin of ``PaperAllocator._one``) allocation of vehicle ``b``; writes angles and thrusts."""
+    (``allocate_paper``) allocation of vehicle ``b``; writes angles and thrusts."""
     def p(i, f):
         return P[(NV + f * N + i) * C + b]
     if method == EXACT:
@@ -560,7 +580,16 @@ def allocate(P, N, C, b, w6, a_meas, b_meas, method, out_a, out_b, out_T):
                 f1 += p(i, R_Y + 6 + j) * w6[j]
                 f2 += p(i, R_Y + 12 + j) * w6[j]
             out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, f0, f1, f2, a_meas[i], b_meas[i])
-        return
+    else:
+        allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T)
+
+
+@nb.njit(**_OPT)
+def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
+    """Twin of ``PaperAllocator._one`` for vehicle ``b`` (its own function: its allocations
+    would cost the exact path reference counting on every call)."""
+    def p(i, f):
+        return P[(NV + f * N + i) * C + b]
     nF = math.sqrt(w6[0] ** 2 + w6[1] ** 2 + w6[2] ** 2)
     A = np.empty((6, N))
     dirs = np.empty((N, 3))
@@ -879,18 +908,15 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     if k % pose_every == 0:
         j = k // pose_every
         src = (k - D) % (D + 1) if k >= D else (k + 1) % (D + 1)
-        n = np.empty(6)
         for b in range(C):
             key = KEY[C + b]
             sp, sq = P[V_SIGP * C + b], P[V_SIGQ * C + b]
-            for s in range(6):
-                n[s] = normal(key, 6 * j + s)
             for f in range(3):
-                pm = RING[(src * 7 + f) * C + b] + sp * n[f]
+                pm = RING[(src * 7 + f) * C + b] + sp * normal(key, 6 * j + f)
                 Y[(13 + f) * C + b] = 0.0 if j == 0 else (pm - Y[(16 + f) * C + b]) / pose_dt
                 Y[(16 + f) * C + b] = pm
                 Y[f * C + b] = pm
-            r0, r1, r2 = sq * n[3], sq * n[4], sq * n[5]
+            r0, r1, r2 = sq * normal(key, 6 * j + 3), sq * normal(key, 6 * j + 4), sq * normal(key, 6 * j + 5)
             th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
             if th == 0.0:
                 s = 0.5
@@ -981,11 +1007,12 @@ def wind_set(tag, P, U, XW):
 
 
 @nb.njit(**_OPT)
-def wind_advance(tag, k, P, XW, KEY):
-    """``x <- Phi x + Gamma n`` with normals ``5 (k + 1) ..`` (twin of ``plant.wind.wind_step``)."""
+def wind_advance(tag, k, P, XW, KEY, WS):
+    """``x <- Phi x + Gamma n`` with normals ``5 (k + 1) ..`` (twin of ``plant.wind.wind_step``);
+    ``WS`` (10) is scratch."""
     C = len(tag[0])
-    n = np.empty(5)
-    x = np.empty(5)
+    n = WS[0:5]
+    x = WS[5:10]
     for b in range(C):
         for j in range(5):
             n[j] = normal(KEY[2 * C + b], 5 * (k + 1) + j)
@@ -1055,7 +1082,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     K4 = np.empty(n)
     WR = np.empty(NWR * C)
     FR = np.empty(N * C)
+    FW = np.empty(NWR * N * C)
     CW = np.empty(24 + 5 * N)
+    WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
@@ -1070,7 +1099,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             estimate(tag, k, P, Y, D, pose_every, dt)
         if ctl_on and k % ctl_every == 0:
             control_update(tag, k, Z, P, REF, S, Y, U, dt * ctl_every, sensors, method, status, CW)
-        derivative(tag, Z, P, U, K1, WR, FR, gyro_on, react_on, TAB)
+        derivative(tag, Z, P, U, K1, WR, FR, FW, gyro_on, react_on, TAB)
         if sensors:
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
         else:
@@ -1089,9 +1118,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                 LW[row, j] = WR[j]
         if k == n_steps:
             break
-        rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, gyro_on, react_on, TAB)
+        rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on, TAB)
         if wind_on:
-            wind_advance(tag, k, P, XW, KEY)
+            wind_advance(tag, k, P, XW, KEY, WS)
         alive = _check_exit(tag, Z, X0, status, t_exit, (k + 1) * dt, limits)
         if alive == 0:
             break
