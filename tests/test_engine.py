@@ -71,6 +71,21 @@ def test_sincos_matches_libm():
     np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
 
 
+def test_atan2_matches_libm_within_two_ulp():
+    rng = np.random.default_rng(1)
+    n = 200_000
+    edge = np.array([0.0, -0.0, 1.0, -1.0, 1e-300, 3.0])
+    y = np.concatenate([rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8, n), np.repeat(edge, 6),
+                        np.linspace(-1, 1, 2001), np.ones(2001)])
+    x = np.concatenate([rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8, n), np.tile(edge, 6),
+                        np.ones(2001), np.linspace(-1, 1, 2001)])
+    out = np.empty_like(x)
+    k.atan2_array(y, x, out)
+    ref = np.arctan2(y, x)
+    assert np.all(np.signbit(out) == np.signbit(ref))
+    assert np.max(np.abs(out - ref) / np.spacing(np.maximum(np.abs(ref), 1e-300))) <= 2.0
+
+
 def test_full_loop_equals_reference_step_by_step_with_sensors_and_noise():
     compare(V, 0.25, tilted_ref())
 
@@ -104,6 +119,13 @@ def test_tracking_terms_loop_equals_reference_in_the_translation_with_noise():
 
 def test_loop_without_sensors_equals_reference():
     compare(V, 0.15, tilted_ref(), sensors=False)
+
+
+@pytest.mark.parametrize("vehicle", [Vehicle.from_preset("single-tilt"), V.replace(arms__rotor__bidirectional=True)],
+                         ids=["single-tilt", "bidirectional"])
+def test_rotor_by_rotor_allocation_loop_equals_reference(vehicle):
+    """Rotors other than two tilting joints and a one-way motor take the vehicle-by-vehicle path."""
+    compare(vehicle, 0.15, tilted_ref(0.05))
 
 
 @pytest.mark.parametrize("method", ["exact", "paper"])

@@ -215,20 +215,25 @@ def _direction(a, b) -> np.ndarray:
 
 # ---- recovering angles and speed from a force vector ----------------------------------
 def _wrap_near(x: float, ref: float, lo: float, hi: float) -> tuple[float, float]:
-    """The ``x + 2 pi k`` inside ``[lo, hi]`` nearest ``ref`` (else nearest ``ref``); and its violation."""
-    best = None
-    k0 = round((ref - x) / TWO_PI)
-    ks = {k0 - 1, k0, k0 + 1}
-    if math.isfinite(lo):
-        ks.add(math.ceil((lo - ANGLE_TOL - x) / TWO_PI))
-    for k in sorted(ks):
-        y = x + TWO_PI * k
-        viol = max(lo - y, 0.0, y - hi)
-        viol = 0.0 if viol <= ANGLE_TOL else viol
-        key = (viol, abs(y - ref))
-        if best is None or key < best[0]:
-            best = (key, y)
-    return best[1], best[0][0]
+    """The ``x + 2 pi k`` inside ``[lo, hi]`` (to ``ANGLE_TOL``) nearest ``ref``; with none inside,
+    the one of least violation (ties: the nearer ``ref``, then the lower); and its violation.
+
+    The wraps inside are ``k_lo <= k <= k_hi``; the distance to ``ref`` is convex in ``k``, so
+    the nearest is ``k0 = round((ref - x) / 2 pi)`` clipped to them.  With none inside
+    (``k_hi = k_lo - 1``) the least violation is at ``k_lo`` (above ``hi``) or ``k_hi`` (below ``lo``).
+    """
+    k0 = float(round((ref - x) / TWO_PI))
+    k_lo = float(math.ceil((lo - ANGLE_TOL - x) / TWO_PI)) if math.isfinite(lo) else -math.inf
+    k_hi = float(math.floor((hi + ANGLE_TOL - x) / TWO_PI)) if math.isfinite(hi) else math.inf
+    if k_lo <= k_hi:
+        k = min(max(k0, k_lo), k_hi)
+    else:
+        y_up, y_dn = x + TWO_PI * k_lo, x + TWO_PI * k_hi
+        v_up, v_dn = y_up - hi, lo - y_dn
+        k = k_hi if (v_dn < v_up or (v_dn == v_up and abs(y_dn - ref) <= abs(y_up - ref))) else k_lo
+    y = x + TWO_PI * k
+    viol = max(lo - y, 0.0, y - hi)
+    return y, (0.0 if viol <= ANGLE_TOL else viol)
 
 
 def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) -> tuple[float, float, float]:
@@ -236,7 +241,8 @@ def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) ->
 
     ``f`` must lie in the rotor's subspace (``E_i``).  Candidates, for ``T = |f| > 0``:
     both joints: ``a = atan2(f_z, f_y)`` (kept at ``alpha0`` when ``f_y = f_z = 0``: thrust
-    along the arm axis), ``b = atan2(f_y cos a + f_z sin a, -f_x)``, and the equivalent
+    along the arm axis), ``b = atan2(f_y cos a + f_z sin a, -f_x)`` (``= atan2(hypot(f_y, f_z), -f_x)``
+    for the atan2 angle), and the equivalent
     ``(a + pi, -b, T)``; alpha only: ``a = atan2(f_z sin b0, f_y sin b0)``; beta only:
     ``b = atan2(f . u0, -f_x)``, ``u0 = (0, cos a0, sin a0)``.  Bidirectional motors add
     ``(a + pi, pi - b, -T)`` and ``(a, b - pi, -T)`` (their one-joint analogues).  Each angle
@@ -254,11 +260,13 @@ def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) ->
     if T == 0.0:
         return a0, b0, 0.0
     if kind == KIND_BOTH:
-        if math.hypot(fy, fz) <= AXIS_TOL * T:
+        h = math.hypot(fy, fz)
+        if h <= AXIS_TOL * T:
             a = a0
+            b = math.atan2(fy * math.cos(a) + fz * math.sin(a), -fx)
         else:
             a = math.atan2(fz, fy)
-        b = math.atan2(fy * math.cos(a) + fz * math.sin(a), -fx)
+            b = math.atan2(h, -fx)      # f_y cos a + f_z sin a = h
         cands = [(a, b, T), (a + math.pi, -b, T)]
         if bidir:
             cands += [(a + math.pi, math.pi - b, -T), (a, b - math.pi, -T)]

@@ -112,6 +112,41 @@ def sincos(x):
     return s_sign * sn, c_sign * cn
 
 
+# atan on [0, 1] (Cephes atan: x + x z P(z) / Q(z) on [0, 0.66], (x - 1) / (x + 1) above)
+_AP = (-8.750608600031904122785e-01, -1.615753718733365076637e+01, -7.500855792314704667340e+01,
+       -1.228866684490136173410e+02, -6.485021904942025371773e+01)
+_AQ = (2.485846490142306297962e+01, 1.650270098316988542046e+02, 4.328810604912902668951e+02,
+       4.853903996359136964868e+02, 1.945506571482613964425e+02)
+_MOREBITS = 6.123233995736765886130e-17
+
+
+@nb.njit(inline="always", **_OPT)
+def atan2v(y, x):
+    """``atan2(y, x)`` within 2 ulp of libm for finite ``x, y``; branch-free so it vectorises
+    (``atan2v(0, 0) = 0``, signed like ``y``)."""
+    ax = abs(x)
+    ay = abs(y)
+    hi = max(ax, ay)
+    t = min(ax, ay) / hi if hi > 0.0 else 0.0
+    big = t > 0.66
+    u = (t - 1.0) / (t + 1.0) if big else t
+    z = u * u
+    num = (((_AP[0] * z + _AP[1]) * z + _AP[2]) * z + _AP[3]) * z + _AP[4]
+    den = ((((z + _AQ[0]) * z + _AQ[1]) * z + _AQ[2]) * z + _AQ[3]) * z + _AQ[4]
+    r = u + u * (z * num / den)
+    r = (0.25 * math.pi + (r + 0.5 * _MOREBITS)) if big else r
+    r = (0.5 * math.pi - r) if ay > ax else r
+    r = (math.pi - r) if math.copysign(1.0, x) < 0.0 else r
+    return math.copysign(r, y)
+
+
+@nb.njit(**_OPT)
+def atan2_array(y, x, out):
+    """``out[:] = atan2v(y, x)`` (for tests)."""
+    for j in range(x.shape[0]):
+        out[j] = atan2v(y[j], x[j])
+
+
 @nb.njit(**_OPT)
 def sincos_array(x, s, c):
     """``s[:] = sin(x)``, ``c[:] = cos(x)`` with ``sincos`` (for tests)."""
@@ -473,34 +508,21 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on
 
 
 # ---- allocation: twins of control.allocation.recover_rotor and the allocators ----------
-@nb.njit(**_OPT)
+@nb.njit(inline="always", **_OPT)
 def _wrap_near(x, ref, lo, hi):
-    """Twin of ``allocation._wrap_near``: ``(y, violation)``."""
+    """Twin of ``allocation._wrap_near`` (closed form, branch-free): ``(y, violation)``."""
     k0 = np.rint((ref - x) / TWO_PI)
-    has_c = math.isfinite(lo)
-    kc = math.ceil((lo - ANGLE_TOL - x) / TWO_PI) if has_c else 0.0
-    best_y = 0.0
-    best_v = math.inf
-    best_d = math.inf
-    for slot in range(5):
-        if slot == 0:
-            if not (has_c and kc < k0 - 1):
-                continue
-            kk = kc
-        elif slot == 4:
-            if not (has_c and kc > k0 + 1):
-                continue
-            kk = kc
-        else:
-            kk = k0 + (slot - 2)
-        y = x + TWO_PI * kk
-        viol = max(lo - y, 0.0, y - hi)
-        if viol <= ANGLE_TOL:
-            viol = 0.0
-        d = abs(y - ref)
-        if viol < best_v or (viol == best_v and d < best_d):
-            best_y, best_v, best_d = y, viol, d
-    return best_y, best_v
+    k_lo = np.ceil((lo - ANGLE_TOL - x) / TWO_PI)      # -inf / +inf for infinite limits
+    k_hi = np.floor((hi + ANGLE_TOL - x) / TWO_PI)
+    y_up = x + TWO_PI * k_lo
+    y_dn = x + TWO_PI * k_hi
+    v_up = y_up - hi
+    v_dn = lo - y_dn
+    dn = (v_dn < v_up) | ((v_dn == v_up) & (abs(y_dn - ref) <= abs(y_up - ref)))
+    k = min(max(k0, k_lo), k_hi) if k_lo <= k_hi else (k_hi if dn else k_lo)
+    y = x + TWO_PI * k
+    viol = max(lo - y, 0.0, y - hi)
+    return y, (0.0 if viol <= ANGLE_TOL else viol)
 
 
 @nb.njit(**_OPT)
@@ -520,8 +542,13 @@ def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
         return a0, b0, 0.0
     # the candidates as scalars (j-th of the reference's list): no arrays on this per-rotor path
     if kind == KIND_BOTH:
-        a = a0 if math.hypot(fy, fz) <= AXIS_TOL * T else math.atan2(fz, fy)
-        bb = math.atan2(fy * math.cos(a) + fz * math.sin(a), -fx)
+        h = math.hypot(fy, fz)
+        if h <= AXIS_TOL * T:
+            a = a0
+            bb = math.atan2(fy * math.cos(a) + fz * math.sin(a), -fx)
+        else:
+            a = math.atan2(fz, fy)
+            bb = math.atan2(h, -fx)
         nc = 4 if bidir else 2
     elif kind == KIND_ALPHA:
         sb = math.sin(b0)
@@ -562,6 +589,31 @@ def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
             best_k, best_d = key, d
             ra, rb, rt = ja, jb, t
     return ra, rb, rt
+
+
+@nb.njit(inline="always", **_OPT)
+def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
+    """``recover`` for a rotor whose two joints tilt and whose motor turns one way (the candidates
+    ``(a, b, T)`` and ``(a + pi, -b, T)``), branch-free so that it vectorises: ``(alpha, beta, T)``."""
+    T = math.sqrt(fx * fx + fy * fy + fz * fz)
+    h = math.sqrt(fy * fy + fz * fz)
+    along = h <= AXIS_TOL * T
+    sa0, ca0 = sincos(a0)
+    a = a0 if along else atan2v(fz, fy)
+    bb = atan2v(fy * ca0 + fz * sa0 if along else h, -fx)
+    ja1, va1 = _wrap_near(a, a0, a_min, a_max)
+    jb1, vb1 = _wrap_near(bb, b0, b_min, b_max)
+    ja2, va2 = _wrap_near(a + math.pi, a0, a_min, a_max)
+    jb2, vb2 = _wrap_near(-bb, b0, b_min, b_max)
+    k1 = va1 + vb1
+    k2 = va2 + vb2
+    d1 = abs(ja1 - a0) + abs(jb1 - b0)
+    d2 = abs(ja2 - a0) + abs(jb2 - b0)
+    second = (k2 < k1) | ((k2 == k1) & (d2 < d1))
+    ra = ja2 if second else ja1
+    rb = jb2 if second else jb1
+    zero = T == 0.0
+    return (a0 if zero else ra), (b0 if zero else rb), T
 
 
 @nb.njit(**_OPT)
@@ -641,8 +693,9 @@ def _lead_rotate(f0, f1, f2, u0, u1, u2):
     th = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     if th == 0.0:
         return f0, f1, f2
-    sh = math.sin(0.5 * th)
-    s = math.sin(th) / th
+    sh, _ = sincos(0.5 * th)
+    st, _ = sincos(th)
+    s = st / th
     c = 2.0 * sh * sh / (th * th)
     a0, a1, a2 = u1 * f2 - u2 * f1, u2 * f0 - u0 * f2, u0 * f1 - u1 * f0
     b0, b1, b2 = u1 * a2 - u2 * a1, u2 * a0 - u0 * a2, u0 * a1 - u1 * a0
@@ -775,9 +828,13 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
 def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
-    ``CW`` (``24 + 5 N``) is scratch, allocated by the caller once per run."""
+    ``CW`` (``24 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
+    vehicle's wrench first, then the allocation: across rotors and vehicles at once (it
+    vectorises) when every rotor of the chunk has two tilting joints and a one-way motor
+    (``_recover_both``), else vehicle by vehicle (``allocate``)."""
     C = len(tag[0])
     N = len(tag[1])
+    W6 = CW[24 + 5 * N:24 + 5 * N + 6 * C]
     u = CW[0:6]
     e = CW[6:12]
     rate = CW[12:18]
@@ -862,17 +919,48 @@ def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
         w6[3] = (u[3] + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         w6[4] = (u[4] + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         w6[5] = (u[5] + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
+        for j in range(6):
+            W6[j * C + b] = w6[j]
+    fast = method == EXACT
+    for j in range(N * C):
+        fast = fast and (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
+                         and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5)
+    if fast:
         for i in range(N):
-            am[i] = Z[(13 + i) * C + b]
-            bm[i] = Z[(13 + 2 * N + i) * C + b]
-        allocate(P, N, C, b, w6, am, bm, method, oa, ob, oT)
-        for i in range(N):
-            kk = P[(NV + R_K * N + i) * C + b]
-            T = oT[i]
-            omega = (1.0 if T > 0 else (-1.0 if T < 0 else 0.0)) * math.sqrt(abs(T) / kk)
-            U[i * C + b] = oa[i]
-            U[(N + i) * C + b] = ob[i]
-            U[(2 * N + i) * C + b] = omega
+            for b in range(C):
+                def p(f):
+                    return P[(NV + f * N + i) * C + b]
+                f0 = 0.0
+                f1 = 0.0
+                f2 = 0.0
+                for j in range(6):
+                    f0 += p(R_Y + j) * W6[j * C + b]
+                    f1 += p(R_Y + 6 + j) * W6[j * C + b]
+                    f2 += p(R_Y + 12 + j) * W6[j * C + b]
+                a, bb, T = _recover_both(Z[(13 + i) * C + b], Z[(13 + 2 * N + i) * C + b], f0, f1, f2,
+                                         p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
+                omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
+                run = status[b] == RUNNING
+                U[i * C + b] = a if run else U[i * C + b]
+                U[(N + i) * C + b] = bb if run else U[(N + i) * C + b]
+                U[(2 * N + i) * C + b] = omega if run else U[(2 * N + i) * C + b]
+    else:
+        for b in range(C):
+            if status[b] != RUNNING:
+                continue
+            for j in range(6):
+                w6[j] = W6[j * C + b]
+            for i in range(N):
+                am[i] = Z[(13 + i) * C + b]
+                bm[i] = Z[(13 + 2 * N + i) * C + b]
+            allocate(P, N, C, b, w6, am, bm, method, oa, ob, oT)
+            for i in range(N):
+                kk = P[(NV + R_K * N + i) * C + b]
+                T = oT[i]
+                omega = (1.0 if T > 0 else (-1.0 if T < 0 else 0.0)) * math.sqrt(abs(T) / kk)
+                U[i * C + b] = oa[i]
+                U[(N + i) * C + b] = ob[i]
+                U[(2 * N + i) * C + b] = omega
     esc(tag, Z, P, U)
 
 
@@ -1083,7 +1171,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     WR = np.empty(NWR * C)
     FR = np.empty(N * C)
     FW = np.empty(NWR * N * C)
-    CW = np.empty(24 + 5 * N)
+    CW = np.empty(24 + 5 * N + 6 * C)
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
