@@ -27,6 +27,10 @@ import numpy as np
 from .random import normal
 
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False)
+# kernels that allocate nothing are compiled without reference counting: Numba otherwise
+# increments and decrements (atomically) the count of every array a kernel passes on to
+# another, which cost a one-vehicle derivative a third of its time
+_LEAF = dict(_OPT, _nrt=False)
 
 NX = 13
 NPID = 18
@@ -166,7 +170,7 @@ def _clip(x, lo, hi):
 TAB_HEAD = 8
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def table_lookup(TAB, o, x, out, S):
     """``out`` (6,) = the table at offset ``o`` at coordinates ``x`` (d,): twin of
     ``plant.aero.interpolate_table`` (clamped multilinear).  ``S`` (15,) is scratch: each
@@ -214,7 +218,7 @@ def table_lookup_rows(TAB, o, X, out):
         table_lookup(TAB, o, X[r], out[r], S)
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def table_add(tag, b, Z, P, U, TAB, WR, S):
     """Add vehicle ``b``'s table wrench at its airspeed ``v_B - R^T wind_W`` and configuration
     (``plant.aero.aero_configuration``: body x, y of the rotors' mean thrust direction) to ``WR``.
@@ -256,27 +260,25 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
         WR[f * C + b] += out[f]
 
 
-@nb.njit(**_OPT)
-def tables_add(tag, Z, P, U, TAB, WR):
-    """``table_add`` for the chunk's vehicles that have a table (its own function: an
-    allocation in ``derivative`` would cost every call reference counting on its arrays)."""
+@nb.njit(**_LEAF)
+def tables_add(tag, Z, P, U, TAB, WR, S):
+    """``table_add`` for the chunk's vehicles that have a table; ``S`` (26) is scratch."""
     C = len(tag[0])
-    S = np.empty(26)
     for b in range(C):
         if P[V_TAB * C + b] >= 0.0:
             table_add(tag, b, Z, P, U, TAB, WR, S)
 
 
 # ---- plant ---------------------------------------------------------------------------
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
     """``K = dZ/dt`` and ``WR`` = total (rotors + aero + servo reaction) ``F_B`` (N), ``M_B``
     (N m): twin of the reference loop's ``f`` (servo_derivative, speed_derivative /
     motor_derivative / speed_lag_derivative, rotor_wrench with omega_dot, aero_wrench (linear
     or the vehicle's table in ``TAB``), with ``react_on`` servo_reaction_torque of
-    servo_acceleration, state_derivative).  ``FR`` (N C) and ``FW`` (6 N C) are scratch: the
-    motors' Coulomb friction and each rotor's wrench (separate arrays: views of one keep the
-    loops from vectorising)."""
+    servo_acceleration, state_derivative).  ``FR`` (N C + 26) and ``FW`` (6 N C) are scratch:
+    the motors' Coulomb friction, then the tables' scratch; each rotor's wrench (separate
+    arrays: views of one keep the loops from vectorising)."""
     C = len(tag[0])
     N = len(tag[1])
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
@@ -400,7 +402,7 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
         if P[V_TAB * C + b] >= 0.0:
             tabled = True
     if tabled:
-        tables_add(tag, Z, P, U, TAB, WR)
+        tables_add(tag, Z, P, U, TAB, WR, FR[N * C:])
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
@@ -444,7 +446,7 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
         K[12 * C + b] = P[Ji + 6 * C] * ex + P[Ji + 7 * C] * ey + P[Ji + 8 * C] * ez
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def project(tag, Z, P, U):
     """After a step: normalise ``q_WB``; ``servo_project``; ``motor_project``."""
     C = len(tag[0])
@@ -485,7 +487,7 @@ def project(tag, Z, P, U):
             Z[(13 + 5 * N + i) * C + b] = (cur if p(M_DYN) > 0.5 else iq) if mk == 1.0 else 0.0
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on, TAB):
     """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``), then ``project``."""
     C = len(tag[0])
@@ -525,7 +527,7 @@ def _wrap_near(x, ref, lo, hi):
     return y, (0.0 if viol <= ANGLE_TOL else viol)
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
     """Twin of ``allocation.recover_rotor`` for rotor ``i`` of vehicle ``b``: ``(alpha, beta, T)``."""
     def p(f):
@@ -618,28 +620,34 @@ def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
 
 @nb.njit(**_OPT)
 def allocate(P, N, C, b, w6, a_meas, b_meas, method, out_a, out_b, out_T):
-    """Exact (twin of ``ExactAllocator.solve`` for a constant lever: ``f_i = Y_i w``) or paper
-    (``allocate_paper``) allocation of vehicle ``b``; writes angles and thrusts."""
-    def p(i, f):
-        return P[(NV + f * N + i) * C + b]
+    """Exact (``allocate_exact``) or paper (``allocate_paper``) allocation of vehicle ``b``;
+    writes angles and thrusts."""
     if method == EXACT:
-        for i in range(N):
-            f0 = 0.0
-            f1 = 0.0
-            f2 = 0.0
-            for j in range(6):
-                f0 += p(i, R_Y + j) * w6[j]
-                f1 += p(i, R_Y + 6 + j) * w6[j]
-                f2 += p(i, R_Y + 12 + j) * w6[j]
-            out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, f0, f1, f2, a_meas[i], b_meas[i])
+        allocate_exact(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T)
     else:
         allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T)
 
 
+@nb.njit(**_LEAF)
+def allocate_exact(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
+    """Twin of ``ExactAllocator.solve`` for a constant lever (``f_i = Y_i w``) for vehicle ``b``."""
+    def p(i, f):
+        return P[(NV + f * N + i) * C + b]
+    for i in range(N):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for j in range(6):
+            f0 += p(i, R_Y + j) * w6[j]
+            f1 += p(i, R_Y + 6 + j) * w6[j]
+            f2 += p(i, R_Y + 12 + j) * w6[j]
+        out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, f0, f1, f2, a_meas[i], b_meas[i])
+
+
 @nb.njit(**_OPT)
 def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
-    """Twin of ``PaperAllocator._one`` for vehicle ``b`` (its own function: its allocations
-    would cost the exact path reference counting on every call)."""
+    """Twin of ``PaperAllocator._one`` for vehicle ``b`` (it allocates, so it is kept apart
+    from the kernels compiled without reference counting)."""
     def p(i, f):
         return P[(NV + f * N + i) * C + b]
     nF = math.sqrt(w6[0] ** 2 + w6[1] ** 2 + w6[2] ** 2)
@@ -715,7 +723,7 @@ def _rotvec_exp(r0, r1, r2):
     return s * r0, s * r1, s * r2, math.cos(0.5 * th)
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def estimate(tag, k, P, Y, D, pose_every, dt):
     """The delay-compensating filter at step ``k`` (twin of ``control.estimator.DelayEstimator.update``)
     for vehicles with ``V_EST``, after ``sense``: from the raw pose (``Y`` p, q at a pose step), the
@@ -824,7 +832,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
             Y[(Y_EBA + 2) * C + b] -= ka * (R02 * ep0 + R12 * ep1 + R22 * ep2)
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
@@ -921,7 +929,9 @@ def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
         w6[5] = (u[5] + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
         for j in range(6):
             W6[j * C + b] = w6[j]
-    fast = method == EXACT
+    if method == PAPER:
+        return      # paper_update allocates (it cannot run without reference counting)
+    fast = True
     for j in range(N * C):
         fast = fast and (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
                          and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5)
@@ -953,18 +963,50 @@ def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
             for i in range(N):
                 am[i] = Z[(13 + i) * C + b]
                 bm[i] = Z[(13 + 2 * N + i) * C + b]
-            allocate(P, N, C, b, w6, am, bm, method, oa, ob, oT)
-            for i in range(N):
-                kk = P[(NV + R_K * N + i) * C + b]
-                T = oT[i]
-                omega = (1.0 if T > 0 else (-1.0 if T < 0 else 0.0)) * math.sqrt(abs(T) / kk)
-                U[i * C + b] = oa[i]
-                U[(N + i) * C + b] = ob[i]
-                U[(2 * N + i) * C + b] = omega
+            allocate_exact(P, N, C, b, w6, am, bm, oa, ob, oT)
+            _hold(N, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
 
+@nb.njit(inline="always", **_LEAF)
+def _hold(N, C, b, P, U, oa, ob, oT):
+    """Vehicle ``b``'s allocation into the held commands (speeds from the thrusts)."""
+    for i in range(N):
+        kk = P[(NV + R_K * N + i) * C + b]
+        T = oT[i]
+        omega = (1.0 if T > 0 else (-1.0 if T < 0 else 0.0)) * math.sqrt(abs(T) / kk)
+        U[i * C + b] = oa[i]
+        U[(N + i) * C + b] = ob[i]
+        U[(2 * N + i) * C + b] = omega
+
+
 @nb.njit(**_OPT)
+def paper_update(tag, Z, P, U, status, CW):
+    """The paper allocation of every running vehicle from the wrench ``control_update`` left in
+    ``CW``, then the E block."""
+    C = len(tag[0])
+    N = len(tag[1])
+    W6 = CW[24 + 5 * N:24 + 5 * N + 6 * C]
+    w6 = CW[18:24]
+    am = CW[24:24 + N]
+    bm = CW[24 + N:24 + 2 * N]
+    oa = CW[24 + 2 * N:24 + 3 * N]
+    ob = CW[24 + 3 * N:24 + 4 * N]
+    oT = CW[24 + 4 * N:24 + 5 * N]
+    for b in range(C):
+        if status[b] != RUNNING:
+            continue
+        for j in range(6):
+            w6[j] = W6[j * C + b]
+        for i in range(N):
+            am[i] = Z[(13 + i) * C + b]
+            bm[i] = Z[(13 + 2 * N + i) * C + b]
+        allocate_paper(P, N, C, b, w6, am, bm, oa, ob, oT)
+        _hold(N, C, b, P, U, oa, ob, oT)
+    esc(tag, Z, P, U)
+
+
+@nb.njit(**_LEAF)
 def esc(tag, Z, P, U):
     """The E block (twin of ``plant.esc.speed_to_voltage``): ``U`` voltage from ``U`` omega_ref and the motor speed."""
     C = len(tag[0])
@@ -984,7 +1026,7 @@ def esc(tag, Z, P, U):
 
 
 # ---- sensors and wind ------------------------------------------------------------------
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     """Pose ring, pose sample and gyro at step ``k`` (twins of ``pose_measure`` and the gyro of
     ``imu_measure``; the accelerometer and the bias step follow the first RK4 stage)."""
@@ -1037,7 +1079,7 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
                 Y[(7 + f) * C + b] = Z[(10 + f) * C + b] + BIAS[f * C + b] + P[V_NG * C + b] * BIAS[(6 + f) * C + b]
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every):
     """Accelerometer (specific force from the first stage ``K1``) and the bias step (``imu_measure``)."""
     C = len(tag[0])
@@ -1061,7 +1103,7 @@ def sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every):
             BIAS[(3 + f) * C + b] = P[V_PHIA * C + b] * BIAS[(3 + f) * C + b] + P[V_SA * C + b] * BIAS[(15 + f) * C + b]
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def true_measurement(tag, Z, K1, P, Y):
     """With sensors off the measurement is the true state (p, q, omega, specific force, v_W)."""
     C = len(tag[0])
@@ -1081,7 +1123,7 @@ def true_measurement(tag, Z, K1, P, Y):
         Y[15 * C + b] = 2 * (qx * qz - qy * qw) * vx + 2 * (qy * qz + qx * qw) * vy + (1 - 2 * (qx * qx + qy * qy)) * vz
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def wind_set(tag, P, U, XW):
     """``U`` wind = ``mean_W + R_WA C x`` (twin of ``plant.wind.wind_velocity_W``)."""
     C = len(tag[0])
@@ -1094,7 +1136,7 @@ def wind_set(tag, P, U, XW):
             U[(4 * N + r) * C + b] = P[(V_WMEAN + r) * C + b] + s
 
 
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def wind_advance(tag, k, P, XW, KEY, WS):
     """``x <- Phi x + Gamma n`` with normals ``5 (k + 1) ..`` (twin of ``plant.wind.wind_step``);
     ``WS`` (10) is scratch."""
@@ -1115,7 +1157,7 @@ def wind_advance(tag, k, P, XW, KEY, WS):
 
 
 # ---- the loop ------------------------------------------------------------------------
-@nb.njit(**_OPT)
+@nb.njit(**_LEAF)
 def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     """Mark vehicles that left the envelope; ``limits`` = (ground_z, bound, max_speed, max_rate)."""
     C = len(tag[0])
@@ -1169,7 +1211,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     K3 = np.empty(n)
     K4 = np.empty(n)
     WR = np.empty(NWR * C)
-    FR = np.empty(N * C)
+    FR = np.empty(N * C + 26)
     FW = np.empty(NWR * N * C)
     CW = np.empty(24 + 5 * N + 6 * C)
     WS = np.empty(10)
@@ -1187,6 +1229,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             estimate(tag, k, P, Y, D, pose_every, dt)
         if ctl_on and k % ctl_every == 0:
             control_update(tag, k, Z, P, REF, S, Y, U, dt * ctl_every, sensors, method, status, CW)
+            if method == PAPER:
+                paper_update(tag, Z, P, U, status, CW)
         derivative(tag, Z, P, U, K1, WR, FR, FW, gyro_on, react_on, TAB)
         if sensors:
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
