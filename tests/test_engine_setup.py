@@ -8,7 +8,8 @@ import numpy as np
 from tiltcopter import Vehicle
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
 from tiltcopter.engine.batch import group_vehicles, initial_states, pack_parameters, vehicle_row
-from tiltcopter.engine.random import cos_turn, log_unit, normals, normals_nb, normals_of, stream_key, stream_keys
+from tiltcopter.engine.random import (cos_turn, log_unit, normals, normals_nb, normals_of, sin_turn, stream_key,
+                                      stream_keys)
 from tiltcopter.engine.reference import initial_plant_state
 from tiltcopter.plant.wind import Wind, wind_filter
 
@@ -24,8 +25,10 @@ def test_log_and_cos_within_one_ulp_of_libm():
     u = np.concatenate([rng.integers(0, 2 ** 53, 50000) * 2.0 ** -53, [0.0, 0.125, 0.25, 0.5, 0.75]])
     # libm's cos(2 pi u) rounds 2 pi u first, so allow its error in the argument too
     assert np.max(np.abs(cos_turn(u) - np.cos(2 * np.pi * u))) < 1e-15
+    assert np.max(np.abs(sin_turn(u) - np.sin(2 * np.pi * u))) < 1e-15
     # the reduction in turns is exact: quarter turns give exact values
     assert cos_turn(np.array([0.0, 0.25, 0.5, 0.75])).tolist() == [1.0, 0.0, -1.0, 0.0]
+    assert sin_turn(np.array([0.0, 0.25, 0.5, 0.75])).tolist() == [0.0, 1.0, 0.0, -1.0]
 
 
 def test_compiled_draws_equal_numpy_bit_for_bit_and_are_standard_normal():
@@ -40,6 +43,12 @@ def test_compiled_draws_equal_numpy_bit_for_bit_and_are_standard_normal():
     p = np.mean(np.abs(a) > 2.0)
     assert abs(p - 0.0455003) < 4 * np.sqrt(0.0455 * (1 - 0.0455) / n)
     assert abs(np.mean(a ** 4) - 3) < 4 * np.sqrt(96 / n)
+    # the two numbers of a Box-Muller pair (draws 2m, 2m + 1) are uncorrelated, also in their squares
+    even, odd = a[0::2], a[1::2]
+    assert abs(np.mean(even * odd)) < 4 / np.sqrt(n / 2)
+    assert abs(np.corrcoef(even ** 2, odd ** 2)[0, 1]) < 4 / np.sqrt(n / 2)
+    # an odd start gives the same numbers
+    np.testing.assert_array_equal(normals(key, 1001, 7), a[1:8])
 
 
 def test_vectorised_keys_and_draws_equal_the_scalar_ones():

@@ -24,7 +24,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .random import normal
+from .random import normal, normal_pair
 
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False)
 # kernels that allocate nothing are compiled without reference counting: Numba otherwise
@@ -1041,12 +1041,15 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
         for b in range(C):
             key = KEY[C + b]
             sp, sq = P[V_SIGP * C + b], P[V_SIGQ * C + b]
+            n0, n1 = normal_pair(key, 3 * j)
+            n2, n3 = normal_pair(key, 3 * j + 1)
+            n4, n5 = normal_pair(key, 3 * j + 2)
             for f in range(3):
-                pm = RING[(src * 7 + f) * C + b] + sp * normal(key, 6 * j + f)
+                pm = RING[(src * 7 + f) * C + b] + sp * (n0 if f == 0 else (n1 if f == 1 else n2))
                 Y[(13 + f) * C + b] = 0.0 if j == 0 else (pm - Y[(16 + f) * C + b]) / pose_dt
                 Y[(16 + f) * C + b] = pm
                 Y[f * C + b] = pm
-            r0, r1, r2 = sq * normal(key, 6 * j + 3), sq * normal(key, 6 * j + 4), sq * normal(key, 6 * j + 5)
+            r0, r1, r2 = sq * n3, sq * n4, sq * n5
             th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
             if th == 0.0:
                 s = 0.5
@@ -1066,14 +1069,14 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
         # for one vehicle and across vehicles for a chunk
         if C == 1:
             # the key in a local: loaded from KEY in the loop (which may alias BIAS for all
-            # LLVM knows) it keeps the 12 draws scalar
+            # LLVM knows) it keeps the draws scalar
             key = KEY[0]
-            for s in range(12):
-                BIAS[6 + s] = normal(key, 6 + 12 * j + s)
+            for s in range(6):
+                BIAS[6 + 2 * s], BIAS[7 + 2 * s] = normal_pair(key, 3 + 6 * j + s)
         else:
-            for s in range(12):
+            for s in range(6):
                 for b in range(C):
-                    BIAS[(6 + s) * C + b] = normal(KEY[b], 6 + 12 * j + s)
+                    BIAS[(6 + 2 * s) * C + b], BIAS[(7 + 2 * s) * C + b] = normal_pair(KEY[b], 3 + 6 * j + s)
         for f in range(3):
             for b in range(C):
                 Y[(7 + f) * C + b] = Z[(10 + f) * C + b] + BIAS[f * C + b] + P[V_NG * C + b] * BIAS[(6 + f) * C + b]

@@ -1,13 +1,14 @@
 """Counter-based normals: vehicle ``seed``, stream ``s`` and draw index ``n`` give one number.
 
-``key(seed, s) = mix(mix(seed + G) + (s + 1) G)`` and draw ``n`` is the Box-Muller normal
-``sqrt(-2 log u1) cos(2 pi u2)`` of ``u1 = (h(2n) >> 11 + 0.5) 2^-53`` (in (0, 1)) and
-``u2 = (h(2n + 1) >> 11) 2^-53``, ``h(c) = mix(key + (c + 1) G)`` (SplitMix64: ``G`` the
-golden-ratio increment, ``mix`` its finaliser; all arithmetic mod 2^64).  A draw depends on
+``key(seed, s) = mix(mix(seed + G) + (s + 1) G)``; draws ``2m`` and ``2m + 1`` are the
+Box-Muller pair ``sqrt(-2 log u1) (cos, sin)(2 pi u2)`` of ``u1 = (h(2m) >> 11 + 0.5) 2^-53``
+(in (0, 1)) and ``u2 = (h(2m + 1) >> 11) 2^-53``, ``h(c) = mix(key + (c + 1) G)`` (SplitMix64:
+``G`` the golden-ratio increment, ``mix`` its finaliser; all arithmetic mod 2^64).  A pair
+costs one hash pair, one log and one square root for two numbers.  A draw depends on
 nothing but (seed, stream, index), so a vehicle's noise does not depend on the batch it is
 in, its position there, or how many numbers other components drew.
 
-``log`` and ``cos`` are this module's own branch-free forms (``log_unit``, ``cos_turn``:
+``log``, ``cos`` and ``sin`` are this module's own branch-free forms (``log_unit``, ``cos_turn``, ``sin_turn``:
 within 1 ulp of libm), written once as NumPy and once compiled with the same operations in
 the same order, so the two give the same bits and the compiled draw vectorises across
 vehicles.  The NumPy functions define the draws; ``normal`` is the compiled twin the kernels call.
@@ -24,7 +25,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normal", "log_unit", "cos_turn"]
+__all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normal", "normal_pair", "log_unit", "cos_turn",
+           "sin_turn"]
 
 _G = 0x9E3779B97F4A7C15
 _M1 = 0xBF58476D1CE4E5B9
@@ -100,6 +102,15 @@ def log_unit(x: np.ndarray) -> np.ndarray:
 def cos_turn(u: np.ndarray) -> np.ndarray:
     """``cos(2 pi u)`` for ``u`` in ``[0, 1]`` with ``u`` a multiple of 2^-53, elementwise, within 1 ulp;
     reduced exactly in turns (quarter ``n``, ``u - n/4`` exact)."""
+    return _sincos_turn(u)[1]
+
+
+def sin_turn(u: np.ndarray) -> np.ndarray:
+    """``sin(2 pi u)`` as ``cos_turn``."""
+    return _sincos_turn(u)[0]
+
+
+def _sincos_turn(u):
     u = np.asarray(u, dtype=float)
     n = np.floor(4.0 * u + 0.5)
     r = (u - 0.25 * n) * _TWO_PI
@@ -109,7 +120,8 @@ def cos_turn(u: np.ndarray) -> np.ndarray:
     c = 1.0 + z * (_C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (
         _C[6] + z * _C[7])))))))
     q = n - 4.0 * np.floor(n * 0.25)
-    return np.where(q == 0.0, c, np.where(q == 1.0, -s, np.where(q == 2.0, -c, s)))
+    return (np.where(q == 0.0, s, np.where(q == 1.0, c, np.where(q == 2.0, -s, -c))),
+            np.where(q == 0.0, c, np.where(q == 1.0, -s, np.where(q == 2.0, -c, s))))
 
 
 def normals(key: int, start: int, count: int) -> np.ndarray:
@@ -119,14 +131,16 @@ def normals(key: int, start: int, count: int) -> np.ndarray:
 
 def normals_of(keys, start: int, count: int) -> np.ndarray:
     """Draws ``start .. start + count - 1`` of each stream in ``keys`` ((B,) uint64), (B, count)."""
-    n = np.arange(start, start + count, dtype=np.uint64)[None, :]
+    idx = np.arange(start, start + count, dtype=np.uint64)[None, :]
+    m = idx >> np.uint64(1)
     k = np.asarray(keys, dtype=np.uint64)[:, None]
     with np.errstate(over="ignore"):
-        h1 = _mix(k + (np.uint64(2) * n + np.uint64(1)) * np.uint64(_G))
-        h2 = _mix(k + (np.uint64(2) * n + np.uint64(2)) * np.uint64(_G))
+        h1 = _mix(k + (np.uint64(2) * m + np.uint64(1)) * np.uint64(_G))
+        h2 = _mix(k + (np.uint64(2) * m + np.uint64(2)) * np.uint64(_G))
     u1 = ((h1 >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53
     u2 = (h2 >> np.uint64(11)).astype(float) * 2.0 ** -53
-    return np.sqrt(-2.0 * log_unit(u1)) * cos_turn(u2)
+    s, c = _sincos_turn(u2)
+    return np.sqrt(-2.0 * log_unit(u1)) * np.where((idx & np.uint64(1)) == 0, c, s)
 
 
 @nb.njit(inline="always", cache=True)
@@ -162,8 +176,8 @@ def log_unit_nb(x):
 
 
 @nb.njit(inline="always", cache=True, error_model="numpy")
-def cos_turn_nb(u):
-    """Compiled twin of ``cos_turn`` (scalar, branch-free)."""
+def sincos_turn_nb(u):
+    """Compiled twin of ``(sin_turn, cos_turn)`` (scalar, branch-free)."""
     n = np.floor(4.0 * u + 0.5)
     r = (u - 0.25 * n) * _TWO_PI
     z = r * r
@@ -172,18 +186,29 @@ def cos_turn_nb(u):
     c = 1.0 + z * (_C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (
         _C[6] + z * _C[7])))))))
     q = n - 4.0 * np.floor(n * 0.25)
-    return c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return ((s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))),
+            (c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))))
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def normal_pair(key, m):
+    """Draws ``2m`` and ``2m + 1`` (``m`` int) of the stream ``key`` (uint64): the twin of ``normals``."""
+    mm = np.uint64(m)
+    h1 = _mix_nb(key + (np.uint64(2) * mm + np.uint64(1)) * np.uint64(_G))
+    h2 = _mix_nb(key + (np.uint64(2) * mm + np.uint64(2)) * np.uint64(_G))
+    u1 = (float(h1 >> np.uint64(11)) + 0.5) * 2.0 ** -53
+    u2 = float(h2 >> np.uint64(11)) * 2.0 ** -53
+    r = math.sqrt(-2.0 * log_unit_nb(u1))
+    s, c = sincos_turn_nb(u2)
+    return r * c, r * s
 
 
 @nb.njit(inline="always", cache=True, error_model="numpy")
 def normal(key, n):
-    """Draw ``n`` (int) of the stream ``key`` (uint64): the twin of ``normals``."""
-    nn = np.uint64(n)
-    h1 = _mix_nb(key + (np.uint64(2) * nn + np.uint64(1)) * np.uint64(_G))
-    h2 = _mix_nb(key + (np.uint64(2) * nn + np.uint64(2)) * np.uint64(_G))
-    u1 = (float(h1 >> np.uint64(11)) + 0.5) * 2.0 ** -53
-    u2 = float(h2 >> np.uint64(11)) * 2.0 ** -53
-    return math.sqrt(-2.0 * log_unit_nb(u1)) * cos_turn_nb(u2)
+    """Draw ``n`` (int) of the stream ``key`` (uint64): the twin of ``normals`` (half of a
+    ``normal_pair``; draw whole pairs where the indices allow)."""
+    even, odd = normal_pair(key, n >> 1)
+    return even if n & 1 == 0 else odd
 
 
 @nb.njit(cache=True, error_model="numpy")
