@@ -13,7 +13,7 @@ Per chunk: ``Z`` plant state (13 + 6N fields: rigid body, then per rotor alpha, 
 beta, beta_dot, omega, current), ``U`` held inputs (4N + 3: alpha_cmd, beta_cmd, omega_ref,
 voltage, wind_W), ``P`` parameters (NV vehicle fields, then NR rotor fields per rotor), ``S``
 PID state (18), ``Y`` measurement (16: p, q, gyro, accel, v_hat_W; then p of the previous
-pose sample, 3; then the estimator's state, ``y_fields(D)`` in all), ``BIAS`` IMU biases (6), then the IMU sample's 12 normals,
+pose sample, 3; then the estimator's state, ``y_fields(D)`` in all), ``BIAS`` IMU biases (6), then the IMU sample's 12 normals and 16 scratch (34),
 ``XW`` turbulence state (5), ``RING`` the last ``D + 1`` poses (7 each), ``KEY`` the vehicles' random streams (uint64, 3).
 """
 
@@ -833,7 +833,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
 
 
 @nb.njit(**_LEAF)
-def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
+def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``24 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
@@ -842,6 +842,8 @@ def control_update(tag, k, Z, P, REF, S, Y, U, dt, sensors, method, status, CW):
     (``_recover_both``), else vehicle by vehicle (``allocate``)."""
     C = len(tag[0])
     N = len(tag[1])
+    REF = REFT[ref_row]
+    REF = REFT[ref_row]
     W6 = CW[24 + 5 * N:24 + 5 * N + 6 * C]
     u = CW[0:6]
     e = CW[6:12]
@@ -1069,10 +1071,14 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
         # for one vehicle and across vehicles for a chunk
         if C == 1:
             # the key in a local: loaded from KEY in the loop (which may alias BIAS for all
-            # LLVM knows) it keeps the draws scalar
+            # LLVM knows) it keeps the draws scalar; 8 pairs (one vector) into BIAS 18..33,
+            # then the 6 of the sample: half the time of 6 pairs drawn in place
             key = KEY[0]
+            for s in range(8):
+                BIAS[18 + s], BIAS[26 + s] = normal_pair(key, 3 + 6 * j + s)
             for s in range(6):
-                BIAS[6 + 2 * s], BIAS[7 + 2 * s] = normal_pair(key, 3 + 6 * j + s)
+                BIAS[6 + 2 * s] = BIAS[18 + s]
+                BIAS[7 + 2 * s] = BIAS[26 + s]
         else:
             for s in range(6):
                 for b in range(C):
@@ -1204,7 +1210,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction; ``TAB``
     the aerodynamic tables (``table_lookup``).  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
-    log (rows ``k // log_every`` of ``LZ, LU, LY, LR, LW``), RK4 rest, wind step, envelope."""
+    log (rows ``k // log_every`` of ``LZ, LU, LY, LR, LW``), RK4 rest, wind step, envelope.
+    The kernels it calls are compiled without reference counting; the reference row is read
+    in place (a view taken per step would count references every step)."""
     C = len(tag[0])
     N = len(tag[1])
     n = (13 + 6 * N) * C
@@ -1224,14 +1232,14 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     for k in range(k0, kend):
-        REF = REFT[ref_idx[k]]
+        ref_row = ref_idx[k]
         if wind_on:
             wind_set(tag, P, U, XW)
         if sensors and not (presensed and k == k0):
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt)
         if ctl_on and k % ctl_every == 0:
-            control_update(tag, k, Z, P, REF, S, Y, U, dt * ctl_every, sensors, method, status, CW)
+            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
                 paper_update(tag, Z, P, U, status, CW)
         derivative(tag, Z, P, U, K1, WR, FR, FW, gyro_on, react_on, TAB)
@@ -1248,7 +1256,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             for j in range(NMEAS * C):
                 LY[row, j] = Y[j]
             for j in range(NREF * C):
-                LR[row, j] = REF[j]
+                LR[row, j] = REFT[ref_row, j]
             for j in range(NWR * C):
                 LW[row, j] = WR[j]
         if k == n_steps:

@@ -358,7 +358,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     Y = np.zeros((nc, k.y_fields(D) * C))
     keys = np.stack([stream_keys(np.asarray(seed_list), j) for j in range(3)], axis=1)
     KEY = to_chunks(keys, C, dtype=np.uint64)
-    bias0 = np.zeros((B, 18))    # biases, then scratch for the IMU sample's normals
+    bias0 = np.zeros((B, 34))    # biases, the IMU sample's normals, scratch for drawing them
     XW0 = np.zeros((B, 5))
     if use_sensors and noise:
         n6 = normals_of(keys[:, 0], 0, 6)
