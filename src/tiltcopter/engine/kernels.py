@@ -732,6 +732,9 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
     n = D + 1
     T = pose_every * dt
     pose = k % pose_every == 0
+    slot = k % n
+    # ring slot of the step the pose sample was taken at, c = max(k - D, 0)
+    cs = 0 if k < D else (slot + 1 if slot + 1 < n else 0)
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
             continue
@@ -748,8 +751,8 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
         def y(f):
             return Y[f * C + b]
 
-        def ring(s, f):
-            return (Y_ERING + 10 * (s % n) + f) * C + b
+        def ring(r, f):
+            return (Y_ERING + 10 * r + f) * C + b
         gx, gy, gz = y(7), y(8), y(9)
         if k == 0:
             for f in range(7):
@@ -777,7 +780,6 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
         nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         qn = (qx / nq, qy / nq, qz / nq, qw / nq)
         aW = (aW0, aW1, aW2)
-        slot = k
         for f in range(3):
             v = y(Y_EV + f)
             vn = v + aW[f] * dt
@@ -789,8 +791,8 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
         Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
         if pose:
             c = max(k - D, 0)
-            ep0, ep1, ep2 = y(0) - Y[ring(c, 0)], y(1) - Y[ring(c, 1)], y(2) - Y[ring(c, 2)]
-            cx, cy, cz, cw = -Y[ring(c, 3)], -Y[ring(c, 4)], -Y[ring(c, 5)], Y[ring(c, 6)]
+            ep0, ep1, ep2 = y(0) - Y[ring(cs, 0)], y(1) - Y[ring(cs, 1)], y(2) - Y[ring(cs, 2)]
+            cx, cy, cz, cw = -Y[ring(cs, 3)], -Y[ring(cs, 4)], -Y[ring(cs, 5)], Y[ring(cs, 6)]
             ex, ey, ez, ew = _qmul(y(3), y(4), y(5), y(6), cx, cy, cz, cw)
             nv = math.sqrt(ex * ex + ey * ey + ez * ez)
             if nv == 0.0:
@@ -804,12 +806,14 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
             kp = P[V_KPOS * C + b]
             kv = P[V_KVEL * C + b] / T
             ep = (ep0, ep1, ep2)
+            rs = cs
             for s in range(c, k + 1):
                 for f in range(3):
-                    Y[ring(s, f)] = Y[ring(s, f)] + kp * ep[f] + kv * ep[f] * ((s - c) * dt)
-                    Y[ring(s, 7 + f)] = Y[ring(s, 7 + f)] + kv * ep[f]
-                rx, ry, rz, rw = _qmul(dx, dy, dz, dw, Y[ring(s, 3)], Y[ring(s, 4)], Y[ring(s, 5)], Y[ring(s, 6)])
-                Y[ring(s, 3)], Y[ring(s, 4)], Y[ring(s, 5)], Y[ring(s, 6)] = rx, ry, rz, rw
+                    Y[ring(rs, f)] = Y[ring(rs, f)] + kp * ep[f] + kv * ep[f] * ((s - c) * dt)
+                    Y[ring(rs, 7 + f)] = Y[ring(rs, 7 + f)] + kv * ep[f]
+                rx, ry, rz, rw = _qmul(dx, dy, dz, dw, Y[ring(rs, 3)], Y[ring(rs, 4)], Y[ring(rs, 5)], Y[ring(rs, 6)])
+                Y[ring(rs, 3)], Y[ring(rs, 4)], Y[ring(rs, 5)], Y[ring(rs, 6)] = rx, ry, rz, rw
+                rs = rs + 1 if rs + 1 < n else 0
         for f in range(10):
             Y[(Y_EP + f) * C + b] = Y[ring(slot, f)]
         for f in range(7):
@@ -1028,6 +1032,14 @@ def esc(tag, Z, P, U):
 
 
 # ---- sensors and wind ------------------------------------------------------------------
+@nb.njit(inline="always", **_LEAF)
+def _every(k, m):
+    """``(k // m, k % m)``, without the division (tens of cycles) when ``m`` is 1."""
+    if m == 1:
+        return k, 0
+    return k // m, k % m
+
+
 @nb.njit(**_LEAF)
 def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     """Pose ring, pose sample and gyro at step ``k`` (twins of ``pose_measure`` and the gyro of
@@ -1065,8 +1077,8 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
             Y[4 * C + b] = pw * qy2 - px * qz2 + py * qw2 + pz * qx2
             Y[5 * C + b] = pw * qz2 + px * qy2 - py * qx2 + pz * qw2
             Y[6 * C + b] = pw * qw2 - px * qx2 - py * qy2 - pz * qz2
-    if k % imu_every == 0:
-        j = k // imu_every
+    j, r = _every(k, imu_every)
+    if r == 0:
         # the sample's 12 normals into BIAS 6..17 in one loop: it vectorises across the draws
         # for one vehicle and across vehicles for a chunk
         if C == 1:
@@ -1092,9 +1104,9 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
 def sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every):
     """Accelerometer (specific force from the first stage ``K1``) and the bias step (``imu_measure``)."""
     C = len(tag[0])
-    if k % imu_every != 0:
+    j, r = _every(k, imu_every)
+    if r != 0:
         return
-    j = k // imu_every
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
@@ -1172,6 +1184,22 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     C = len(tag[0])
     N = len(tag[1])
     ground, bound, vmax, wmax = limits[0], limits[1], limits[2], limits[3]
+    # first a branch-free pass (it vectorises): is any vehicle outside?
+    bad = 0
+    alive = 0
+    for b in range(C):
+        nf = 0
+        for r in range(13 + 6 * N):
+            nf += 0 if abs(Z[r * C + b]) < math.inf else 1
+        dist = max(abs(Z[b] - X0[b]), abs(Z[C + b] - X0[C + b]), abs(Z[2 * C + b] - X0[2 * C + b]))
+        v2 = Z[7 * C + b] ** 2 + Z[8 * C + b] ** 2 + Z[9 * C + b] ** 2
+        w2 = Z[10 * C + b] ** 2 + Z[11 * C + b] ** 2 + Z[12 * C + b] ** 2
+        out = (nf > 0) | (v2 > vmax * vmax) | (w2 > wmax * wmax) | (Z[2 * C + b] < ground) | (dist > bound)
+        running = status[b] == RUNNING
+        bad += 1 if (out and running) else 0
+        alive += 1 if running else 0
+    if bad == 0:
+        return alive
     alive = 0
     for b in range(C):
         if status[b] != RUNNING:
@@ -1238,7 +1266,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
         if sensors and not (presensed and k == k0):
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt)
-        if ctl_on and k % ctl_every == 0:
+        if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
                 paper_update(tag, Z, P, U, status, CW)
@@ -1247,8 +1275,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
         else:
             true_measurement(tag, Z, K1, P, Y)
-        if k % log_every == 0:
-            row = k // log_every
+        row, phase = _every(k, log_every)
+        if phase == 0:
             for j in range(n):
                 LZ[row, j] = Z[j]
             for j in range(4 * N * C):
