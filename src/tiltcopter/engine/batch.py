@@ -52,12 +52,19 @@ def _geometry_key(vehicle, weights) -> bytes:
     return b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in parts)
 
 
+_ALLOCATION_FIELDS: dict = {}     # geometry key -> rows: repeated runs of one vehicle solve once
+
+
 def _allocation_fields(vehicle, config, cache: dict) -> np.ndarray:
-    """Rotor rows of the allocator (``R_AK .. R_WCOL``), ``(NR, N)``; one solve per distinct geometry."""
+    """Rotor rows of the allocator (``R_AK .. R_WCOL``), ``(NR, N)``; one solve per distinct
+    geometry (kept across calls, the 256 latest)."""
     w = config.allocation.rotor_weights
     key = _geometry_key(vehicle, w if w is not None else np.ones(vehicle.n_arms))
-    if key in cache:
-        return cache[key]
+    if key in _ALLOCATION_FIELDS:
+        return _ALLOCATION_FIELDS[key]
+    if len(_ALLOCATION_FIELDS) >= 256:
+        _ALLOCATION_FIELDS.pop(next(iter(_ALLOCATION_FIELDS)))
+    cache = _ALLOCATION_FIELDS
     g = RotorGeometry(vehicle)
     if not g.lever_constant:
         raise ValueError(f"vehicle {vehicle.name!r}: the compiled allocators need a constant lever (L along the arm "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from enum import IntEnum
 from typing import Callable
 
@@ -121,6 +122,14 @@ class SimulationResult:
     def columns(self) -> dict[str, str]:
         """``{column name: unit}`` of ``to_table()``."""
         return _columns(self.motor.shape[-1] // 2)
+
+
+@lru_cache(maxsize=256)
+def _default_gains(vehicle):
+    """``ControllerConfig.for_vehicle(vehicle, exact allocation)``, kept for repeated runs (a
+    ``Vehicle`` is frozen, so equal vehicles share it)."""
+    from ..control.config import AllocationConfig, AllocationMethod, ControllerConfig
+    return ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=AllocationMethod.EXACT))
 
 
 def _n_threads() -> int:
@@ -282,8 +291,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
         exact = AllocationConfig(method=AllocationMethod.EXACT)
         if gains is None:   # one config per distinct vehicle object
             made: dict = {}
-            cfgs = [made[id(v)] if id(v) in made else made.setdefault(id(v), ControllerConfig.for_vehicle(
-                v, allocation=exact)) for v in vs]
+            cfgs = [made[id(v)] if id(v) in made else made.setdefault(id(v), _default_gains(v)) for v in vs]
         else:
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
