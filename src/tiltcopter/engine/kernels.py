@@ -270,6 +270,119 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 
 # ---- plant ---------------------------------------------------------------------------
+@nb.njit(inline="always", **_LEAF)
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean):
+    """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
+    servo first order and every motor a DC motor with quasi-static current, the terms of the
+    other models left out."""
+    def p(f):
+        return P[(NV + f * N + i) * C + b]
+    # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
+    dd_a = 0.0
+    dd_b = 0.0
+    for s in range(2):
+        base = R_SA if s == 0 else R_SB
+        th = Z[(13 + 2 * s * N + i) * C + b]
+        td = Z[(13 + (2 * s + 1) * N + i) * C + b]
+        kind = p(base)
+        r = p(base + 4)
+        c = _clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6))
+        d1 = _clip(p(base + 1) * (c - th), -r, r)
+        wn = p(base + 2)
+        acc = 0.0
+        d2 = 0.0
+        if not lean:
+            acc = wn ** 2 * (c - th) - 2.0 * p(base + 3) * wn * td
+            if (td >= r and acc > 0) or (td <= -r and acc < 0):
+                acc = 0.0
+            d2 = _clip(td, -r, r)
+        if lean:
+            dth = d1
+            acc = 0.0
+        else:
+            dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
+        K[(13 + 2 * s * N + i) * C + b] = dth
+        K[(13 + (2 * s + 1) * N + i) * C + b] = acc if kind == 2.0 else 0.0
+        if react_on:
+            # servo_acceleration: first order -w_c v while the rate is not saturated
+            v1 = p(base + 1) * (c - th)
+            a1 = -p(base + 1) * v1 if abs(v1) < r else 0.0
+            dd = a1 if kind == 1.0 else (acc if kind == 2.0 else 0.0)
+            if s == 0:
+                dd_a = dd
+            else:
+                dd_b = dd
+    # motor
+    w = Z[(13 + 4 * N + i) * C + b]
+    cur = Z[(13 + 5 * N + i) * C + b]
+    volt = U[(3 * N + i) * C + b]
+    mk = p(M_KIND)
+    load = p(R_B) * w * abs(w)
+    fric = FR[i * C + b] + p(M_CV) * w
+    dyn = p(M_DYN) > 0.5
+    if lean:
+        dw = (p(M_KT) * ((volt - p(M_KE) * w) * p(M_INVR)) - fric - load) * p(M_INVJ)
+        di = 0.0
+    else:
+        ic = cur if dyn else (volt - p(M_KE) * w) * p(M_INVR)
+        dw_dc = (p(M_KT) * ic - fric - load) * p(M_INVJ)
+        di = (volt - p(M_R) * cur - p(M_KE) * w) * p(M_INVL)
+        wc = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
+        itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
+        dw = dw_dc if mk == 1.0 else ((wc - w) * itau if mk == 2.0 else 0.0)
+        di = di if (mk == 1.0 and dyn) else 0.0
+    K[(13 + 4 * N + i) * C + b] = dw
+    K[(13 + 5 * N + i) * C + b] = di
+    # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
+    a = Z[(13 + i) * C + b]
+    be = Z[(13 + 2 * N + i) * C + b]
+    sa, ca = sincos(a)
+    sb, cb = sincos(be)
+    dx, dy, dz = -cb, ca * sb, sa * sb
+    L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
+    l0, l1, l2 = p(R_LP), p(R_LP + 1), p(R_LP + 2)
+    ax = L0 + (-cb * l0 - sb * l2)
+    ay = (sa * L1 + ca * L2) + (ca * sb * l0 + sa * l1 - ca * cb * l2)
+    az = (-ca * L1 + sa * L2) + (sa * sb * l0 - ca * l1 - sa * cb * l2)
+    r00, r01, r02 = p(R_RBA), p(R_RBA + 1), p(R_RBA + 2)
+    r10, r11, r12 = p(R_RBA + 3), p(R_RBA + 4), p(R_RBA + 5)
+    r20, r21, r22 = p(R_RBA + 6), p(R_RBA + 7), p(R_RBA + 8)
+    Dx = r00 * dx + r01 * dy + r02 * dz
+    Dy = r10 * dx + r11 * dy + r12 * dz
+    Dz = r20 * dx + r21 * dy + r22 * dz
+    rx = p(R_OFF) + (r00 * ax + r01 * ay + r02 * az)
+    ry = p(R_OFF + 1) + (r10 * ax + r11 * ay + r12 * az)
+    rz = p(R_OFF + 2) + (r20 * ax + r21 * ay + r22 * az)
+    ww = w * abs(w)
+    T = p(R_K) * ww
+    Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
+    Q = p(R_SPIN) * (p(R_B) * ww + p(R_IP) * dw)
+    Mx = (ry * Fz - rz * Fy) + Dx * Q
+    My = (rz * Fx - rx * Fz) + Dy * Q
+    Mz = (rx * Fy - ry * Fx) + Dz * Q
+    if gyro_on:
+        h = p(R_SPIN) * p(R_IP) * w
+        wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        Mx += h * (wy * Dz - wz * Dy)
+        My += h * (wz * Dx - wx * Dz)
+        Mz += h * (wx * Dy - wy * Dx)
+    if react_on:
+        # -I_a dd_a R_BA e_x - I_b dd_b R_BA (0, sin alpha, -cos alpha)
+        ta = p(R_IA) * dd_a
+        tb = p(R_IB) * dd_b
+        Mx -= ta * r00 + tb * (r01 * sa - r02 * ca)
+        My -= ta * r10 + tb * (r11 * sa - r12 * ca)
+        Mz -= ta * r20 + tb * (r21 * sa - r22 * ca)
+    # stored per rotor and summed below: a sum across rotors here is a reduction that
+    # keeps the one-vehicle loop (across rotors) from vectorising
+    FW[i * C + b] = Fx
+    FW[(N + i) * C + b] = Fy
+    FW[(2 * N + i) * C + b] = Fz
+    FW[(3 * N + i) * C + b] = Mx
+    FW[(4 * N + i) * C + b] = My
+    FW[(5 * N + i) * C + b] = Mz
+
+
 @nb.njit(**_LEAF)
 def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
     """``K = dZ/dt`` and ``WR`` = total (rotors + aero + servo reaction) ``F_B`` (N), ``M_B``
@@ -294,102 +407,18 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
                 tc = P[(NV + M_TC * N + i) * C + b]
                 if tc != 0.0:
                     FR[i * C + b] = tc * math.tanh(Z[(13 + 4 * N + i) * C + b] / P[(NV + M_WS * N + i) * C + b])
-    for i in range(N):
-        for b in range(C):
-            def p(f):
-                return P[(NV + f * N + i) * C + b]
-            # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
-            dd_a = 0.0
-            dd_b = 0.0
-            for s in range(2):
-                base = R_SA if s == 0 else R_SB
-                th = Z[(13 + 2 * s * N + i) * C + b]
-                td = Z[(13 + (2 * s + 1) * N + i) * C + b]
-                kind = p(base)
-                r = p(base + 4)
-                c = _clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6))
-                d1 = _clip(p(base + 1) * (c - th), -r, r)
-                wn = p(base + 2)
-                acc = wn ** 2 * (c - th) - 2.0 * p(base + 3) * wn * td
-                if (td >= r and acc > 0) or (td <= -r and acc < 0):
-                    acc = 0.0
-                d2 = _clip(td, -r, r)
-                dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
-                K[(13 + 2 * s * N + i) * C + b] = dth
-                K[(13 + (2 * s + 1) * N + i) * C + b] = acc if kind == 2.0 else 0.0
-                if react_on:
-                    # servo_acceleration: first order -w_c v while the rate is not saturated
-                    v1 = p(base + 1) * (c - th)
-                    a1 = -p(base + 1) * v1 if abs(v1) < r else 0.0
-                    dd = a1 if kind == 1.0 else (acc if kind == 2.0 else 0.0)
-                    if s == 0:
-                        dd_a = dd
-                    else:
-                        dd_b = dd
-            # motor
-            w = Z[(13 + 4 * N + i) * C + b]
-            cur = Z[(13 + 5 * N + i) * C + b]
-            volt = U[(3 * N + i) * C + b]
-            mk = p(M_KIND)
-            load = p(R_B) * w * abs(w)
-            fric = FR[i * C + b] + p(M_CV) * w
-            dyn = p(M_DYN) > 0.5
-            ic = cur if dyn else (volt - p(M_KE) * w) * p(M_INVR)
-            dw_dc = (p(M_KT) * ic - fric - load) * p(M_INVJ)
-            di = (volt - p(M_R) * cur - p(M_KE) * w) * p(M_INVL)
-            wc = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
-            itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
-            dw = dw_dc if mk == 1.0 else ((wc - w) * itau if mk == 2.0 else 0.0)
-            K[(13 + 4 * N + i) * C + b] = dw
-            K[(13 + 5 * N + i) * C + b] = di if (mk == 1.0 and dyn) else 0.0
-            # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
-            a = Z[(13 + i) * C + b]
-            be = Z[(13 + 2 * N + i) * C + b]
-            sa, ca = sincos(a)
-            sb, cb = sincos(be)
-            dx, dy, dz = -cb, ca * sb, sa * sb
-            L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
-            l0, l1, l2 = p(R_LP), p(R_LP + 1), p(R_LP + 2)
-            ax = L0 + (-cb * l0 - sb * l2)
-            ay = (sa * L1 + ca * L2) + (ca * sb * l0 + sa * l1 - ca * cb * l2)
-            az = (-ca * L1 + sa * L2) + (sa * sb * l0 - ca * l1 - sa * cb * l2)
-            r00, r01, r02 = p(R_RBA), p(R_RBA + 1), p(R_RBA + 2)
-            r10, r11, r12 = p(R_RBA + 3), p(R_RBA + 4), p(R_RBA + 5)
-            r20, r21, r22 = p(R_RBA + 6), p(R_RBA + 7), p(R_RBA + 8)
-            Dx = r00 * dx + r01 * dy + r02 * dz
-            Dy = r10 * dx + r11 * dy + r12 * dz
-            Dz = r20 * dx + r21 * dy + r22 * dz
-            rx = p(R_OFF) + (r00 * ax + r01 * ay + r02 * az)
-            ry = p(R_OFF + 1) + (r10 * ax + r11 * ay + r12 * az)
-            rz = p(R_OFF + 2) + (r20 * ax + r21 * ay + r22 * az)
-            ww = w * abs(w)
-            T = p(R_K) * ww
-            Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
-            Q = p(R_SPIN) * (p(R_B) * ww + p(R_IP) * dw)
-            Mx = (ry * Fz - rz * Fy) + Dx * Q
-            My = (rz * Fx - rx * Fz) + Dy * Q
-            Mz = (rx * Fy - ry * Fx) + Dz * Q
-            if gyro_on:
-                h = p(R_SPIN) * p(R_IP) * w
-                wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-                Mx += h * (wy * Dz - wz * Dy)
-                My += h * (wz * Dx - wx * Dz)
-                Mz += h * (wx * Dy - wy * Dx)
-            if react_on:
-                # -I_a dd_a R_BA e_x - I_b dd_b R_BA (0, sin alpha, -cos alpha)
-                ta = p(R_IA) * dd_a
-                tb = p(R_IB) * dd_b
-                Mx -= ta * r00 + tb * (r01 * sa - r02 * ca)
-                My -= ta * r10 + tb * (r11 * sa - r12 * ca)
-                Mz -= ta * r20 + tb * (r21 * sa - r22 * ca)
-            # stored per rotor and summed below: a sum across rotors here is a reduction that
-            # keeps the one-vehicle loop (across rotors) from vectorising
-            FW[i * C + b] = Fx
-            FW[(N + i) * C + b] = Fy
-            FW[(2 * N + i) * C + b] = Fz
-            FW[(3 * N + i) * C + b] = Mx
-            FW[(4 * N + i) * C + b] = My
-            FW[(5 * N + i) * C + b] = Mz
+    lean = True
+    for j in range(N * C):
+        lean &= ((P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
+                 & (P[(NV + M_KIND * N) * C + j] == 1.0) & (P[(NV + M_DYN * N) * C + j] < 0.5))
+    if lean:
+        for i in range(N):
+            for b in range(C):
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True)
+    else:
+        for i in range(N):
+            for b in range(C):
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False)
     for f in range(NWR):
         for b in range(C):
             s = 0.0
