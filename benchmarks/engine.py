@@ -28,6 +28,16 @@ def fresh(code, env=None):
     return time.perf_counter() - t, out.stdout.strip()
 
 
+def best_of(n, run):
+    """The shortest of ``n`` timed calls of ``run``, s."""
+    best = float("inf")
+    for _ in range(n):
+        t = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def main():
     # compile time: a fresh process with an empty cache, then the cold start on the warm cache
     with tempfile.TemporaryDirectory() as cache:
@@ -47,11 +57,15 @@ def main():
     tc.simulate(v, 0.01, reference=ref)
     tc.simulate([v] * 64, 0.01, reference=ref)
 
-    T1 = 5.0
-    t = time.perf_counter()
-    tc.simulate(v, T1, reference=ref, log_rate=10)
-    single = T1 * 1000 / (time.perf_counter() - t)
-    print(f"one vehicle, one core: {single / 1e6:.2f} M steps/s ({single / 1000:.0f}x real time)   [target >= 1.5 M]")
+    # one flight of 20 s, set-up included (best of 3: the machines are shared and noisy);
+    # a 5 s flight shows what the ~2 ms set-up costs a short one
+    T1 = 20.0
+    single = T1 * 1000 / best_of(3, lambda: tc.simulate(v, T1, reference=ref, log_rate=10))
+    short = 5000 / best_of(3, lambda: tc.simulate(v, 5.0, reference=ref, log_rate=10))
+    setup1 = best_of(5, lambda: tc.simulate(v, 0.001, reference=ref, log_rate=10))
+    print(f"one vehicle, one core: {single / 1e6:.2f} M steps/s ({single / 1000:.0f}x real time; a {T1:g} s flight)"
+          f"   [target >= 1.5 M]")
+    print(f"  a 5 s flight: {short / 1e6:.2f} M steps/s; set-up and one step: {setup1 * 1e3:.2f} ms")
 
     # 10,000 masses, one controller tuned for the nominal vehicle (a robustness sweep); the
     # vehicles share their arms, aero and sensors objects (model_copy), so set-up groups them
@@ -63,9 +77,7 @@ def main():
     t = time.perf_counter()
     tc.simulate(vs, 0.001, reference=ref, gains=cfg)
     setup = time.perf_counter() - t
-    t = time.perf_counter()
-    tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10)
-    batch = B * TB * 1000 / (time.perf_counter() - t)
+    batch = B * TB * 1000 / best_of(2, lambda: tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10))
     print(f"batch of {B} (heterogeneous masses), all cores: {batch / 1e6:.2f} M vehicle-steps/s   [target >= 8 M]"
           f"  (set-up and one step: {setup:.2f} s)")
     vr = [v.replace(body__mass=m) for m in np.linspace(0.9, 1.1, 1000)]
@@ -82,9 +94,7 @@ def main():
     w0 = np.sqrt(v.weight / (N * v.arrays.k[0]))
     u_hover = np.r_[np.full(2 * N, np.pi / 2), np.full(N, w0)]
     tc.simulate(v, 0.01, controller=lambda t, y: u_hover)
-    t = time.perf_counter()
-    tc.simulate(v, 5.0, controller=lambda t, y: u_hover, log_rate=10)
-    py = 5000 / (time.perf_counter() - t)
+    py = 5000 / best_of(3, lambda: tc.simulate(v, 5.0, controller=lambda t, y: u_hover, log_rate=10))
     print(f"Python controller at 1 kHz, one vehicle: {py / 1e3:.1f} k control updates/s   [target >= 50 k]")
 
     # the NumPy reference closed loop on the same work (tiltcopter.engine.reference)

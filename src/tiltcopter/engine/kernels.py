@@ -270,6 +270,29 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 
 # ---- plant ---------------------------------------------------------------------------
+MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES = 1, 2, 4, 8, 16
+
+
+@nb.njit(**_LEAF)
+def chunk_mode(tag, P, gyro_on, react_on):
+    """The ``mode`` bits of ``derivative`` for a chunk, found once per run: the gyroscopic and
+    servo-reaction terms on; the lean rotor loop (every servo first order, every motor a DC
+    motor with quasi-static current); a motor with Coulomb friction; a vehicle with a table."""
+    C = len(tag[0])
+    N = len(tag[1])
+    lean = True
+    coulomb = False
+    for j in range(N * C):
+        lean &= ((P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
+                 & (P[(NV + M_KIND * N) * C + j] == 1.0) & (P[(NV + M_DYN * N) * C + j] < 0.5))
+        coulomb |= P[(NV + M_TC * N) * C + j] != 0.0
+    tabled = False
+    for b in range(C):
+        tabled |= P[V_TAB * C + b] >= 0.0
+    return ((MODE_GYRO if gyro_on else 0) | (MODE_REACT if react_on else 0) | (MODE_LEAN if lean else 0)
+            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0))
+
+
 @nb.njit(inline="always", **_LEAF)
 def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
@@ -384,34 +407,29 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean):
 
 
 @nb.njit(**_LEAF)
-def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
+def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     """``K = dZ/dt`` and ``WR`` = total (rotors + aero + servo reaction) ``F_B`` (N), ``M_B``
     (N m): twin of the reference loop's ``f`` (servo_derivative, speed_derivative /
     motor_derivative / speed_lag_derivative, rotor_wrench with omega_dot, aero_wrench (linear
     or the vehicle's table in ``TAB``), with ``react_on`` servo_reaction_torque of
-    servo_acceleration, state_derivative).  ``FR`` (N C + 26) and ``FW`` (6 N C) are scratch:
+    servo_acceleration, state_derivative); ``mode`` from ``chunk_mode``.  ``FR`` (N C + 26) and ``FW`` (6 N C) are scratch:
     the motors' Coulomb friction, then the tables' scratch; each rotor's wrench (separate
     arrays: views of one keep the loops from vectorising)."""
     C = len(tag[0])
     N = len(tag[1])
+    gyro_on = (mode & MODE_GYRO) != 0
+    react_on = (mode & MODE_REACT) != 0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
-    coulomb = False
     for j in range(N * C):
         FR[j] = 0.0
-        if P[(NV + M_TC * N) * C + j] != 0.0:
-            coulomb = True
-    if coulomb:
+    if mode & MODE_COULOMB:
         for i in range(N):
             for b in range(C):
                 tc = P[(NV + M_TC * N + i) * C + b]
                 if tc != 0.0:
                     FR[i * C + b] = tc * math.tanh(Z[(13 + 4 * N + i) * C + b] / P[(NV + M_WS * N + i) * C + b])
-    lean = True
-    for j in range(N * C):
-        lean &= ((P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
-                 & (P[(NV + M_KIND * N) * C + j] == 1.0) & (P[(NV + M_DYN * N) * C + j] < 0.5))
-    if lean:
+    if mode & MODE_LEAN:
         for i in range(N):
             for b in range(C):
                 _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True)
@@ -426,11 +444,7 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, gyro_on, react_on, TAB):
                 s += FW[(f * N + i) * C + b]
             WR[f * C + b] = s
     # aerodynamic tables, in a loop of their own (the loop below vectorises)
-    tabled = False
-    for b in range(C):
-        if P[V_TAB * C + b] >= 0.0:
-            tabled = True
-    if tabled:
+    if mode & MODE_TABLES:
         tables_add(tag, Z, P, U, TAB, WR, FR[N * C:])
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
@@ -517,7 +531,7 @@ def project(tag, Z, P, U):
 
 
 @nb.njit(**_LEAF)
-def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on, TAB):
+def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
     """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``), then ``project``."""
     C = len(tag[0])
     N = len(tag[1])
@@ -525,13 +539,13 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on
     h = dt / 2
     for j in range(n):
         ZS[j] = Z[j] + h * K1[j]
-    derivative(tag, ZS, P, U, K2, WR, FR, FW, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K2, WR, FR, FW, mode, TAB)
     for j in range(n):
         ZS[j] = Z[j] + h * K2[j]
-    derivative(tag, ZS, P, U, K3, WR, FR, FW, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K3, WR, FR, FW, mode, TAB)
     for j in range(n):
         ZS[j] = Z[j] + dt * K3[j]
-    derivative(tag, ZS, P, U, K4, WR, FR, FW, gyro_on, react_on, TAB)
+    derivative(tag, ZS, P, U, K4, WR, FR, FW, mode, TAB)
     s = dt / 6
     for j in range(n):
         Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
@@ -1286,6 +1300,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
+    mode = chunk_mode(tag, P, gyro_on, react_on)
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     for k in range(k0, kend):
@@ -1299,7 +1314,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
                 paper_update(tag, Z, P, U, status, CW)
-        derivative(tag, Z, P, U, K1, WR, FR, FW, gyro_on, react_on, TAB)
+        derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
         if sensors:
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
         else:
@@ -1318,7 +1333,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                 LW[row, j] = WR[j]
         if k == n_steps:
             break
-        rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, gyro_on, react_on, TAB)
+        rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
         if wind_on:
             wind_advance(tag, k, P, XW, KEY, WS)
         alive = _check_exit(tag, Z, X0, status, t_exit, (k + 1) * dt, limits)
