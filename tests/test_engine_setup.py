@@ -79,3 +79,19 @@ def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
         assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], cache={}, **kw))
         z, h = initial_plant_state(v, X0[b])
         assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
+
+
+def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():
+    import os
+    import subprocess
+    import sys
+    code = ("import os, tiltcopter, llvmlite.binding as ll; host = ll.get_host_cpu_features().flatten(); "
+            "e = os.environ.get('NUMBA_CPU_FEATURES'); "
+            "print(('+avx512f' in host.split(',')) == (e == host + ',-prefer-256-bit'), e == os.environ.get('MINE'))")
+    env = {k_: v_ for k_, v_ in os.environ.items() if not k_.startswith("NUMBA_CPU")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split()[0] == "True"
+    mine = "+sse2"
+    out = subprocess.run([sys.executable, "-c", code], env=dict(env, NUMBA_CPU_FEATURES=mine, MINE=mine),
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.split()[1] == "True"

@@ -3,7 +3,7 @@
 The one-vehicle kernels loop across 4 rotors; LLVM does not vectorise loops of fewer than 16
 known iterations when they need run-time alias checks (every kernel array may alias every
 other as far as it knows), so the threshold is lowered to 2 (a process-wide LLVM option: it
-changes which loops are vectorised, never a result beyond rounding).
+changes which loops are vectorised, never a result).
 
 On AVX-512 CPUs LLVM's tuning prefers 256-bit vectors; the kernels' loops across vehicles
 run about 30 % faster with the full 512-bit width, so the host features are handed to Numba
