@@ -762,15 +762,51 @@ def _qmul(px, py, pz, pw, qx, qy, qz, qw):
 @nb.njit(inline="always", **_OPT)
 def _rotvec_exp(r0, r1, r2):
     th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    s = 0.5 if th == 0.0 else math.sin(0.5 * th) / th
-    return s * r0, s * r1, s * r2, math.cos(0.5 * th)
+    sh, ch = sincos(0.5 * th)
+    s = 0.5 if th == 0.0 else sh / th
+    return s * r0, s * r1, s * r2, ch
+
+
+@nb.njit(inline="always", **_LEAF)
+def _propagate(Y, P, b, C, dt, ES):
+    """``estimate``'s step between samples for vehicle ``b`` into ``ES`` fields 18..27 (p, q,
+    v_W), the gyro kept for the next step: the same operations as the general path."""
+    def y(f):
+        return Y[f * C + b]
+    gx, gy, gz = y(7), y(8), y(9)
+    w0 = (y(Y_EW) + gx) / 2 - y(Y_EBG)
+    w1 = (y(Y_EW + 1) + gy) / 2 - y(Y_EBG + 1)
+    w2 = (y(Y_EW + 2) + gz) / 2 - y(Y_EBG + 2)
+    qx, qy, qz, qw = y(Y_EQ), y(Y_EQ + 1), y(Y_EQ + 2), y(Y_EQ + 3)
+    f0, f1, f2 = y(10) - y(Y_EBA), y(11) - y(Y_EBA + 1), y(12) - y(Y_EBA + 2)
+    aW0 = (1 - 2 * (qy * qy + qz * qz)) * f0 + 2 * (qx * qy - qz * qw) * f1 + 2 * (qx * qz + qy * qw) * f2
+    aW1 = 2 * (qx * qy + qz * qw) * f0 + (1 - 2 * (qx * qx + qz * qz)) * f1 + 2 * (qy * qz - qx * qw) * f2
+    aW2 = (2 * (qx * qz - qy * qw) * f0 + 2 * (qy * qz + qx * qw) * f1 + (1 - 2 * (qx * qx + qy * qy)) * f2
+           - P[V_G * C + b])
+    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt)
+    qx, qy, qz, qw = _qmul(qx, qy, qz, qw, ex, ey, ez, ew)
+    nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    v0, v1, v2 = y(Y_EV), y(Y_EV + 1), y(Y_EV + 2)
+    n0, n1, n2 = v0 + aW0 * dt, v1 + aW1 * dt, v2 + aW2 * dt
+    ES[18 * C + b] = y(Y_EP) + (v0 + n0) * dt / 2
+    ES[19 * C + b] = y(Y_EP + 1) + (v1 + n1) * dt / 2
+    ES[20 * C + b] = y(Y_EP + 2) + (v2 + n2) * dt / 2
+    ES[21 * C + b] = qx / nq
+    ES[22 * C + b] = qy / nq
+    ES[23 * C + b] = qz / nq
+    ES[24 * C + b] = qw / nq
+    ES[25 * C + b] = n0
+    ES[26 * C + b] = n1
+    ES[27 * C + b] = n2
+    Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
 
 
 @nb.njit(**_LEAF)
-def estimate(tag, k, P, Y, D, pose_every, dt):
+def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     """The delay-compensating filter at step ``k`` (twin of ``control.estimator.DelayEstimator.update``)
     for vehicles with ``V_EST``, after ``sense``: from the raw pose (``Y`` p, q at a pose step), the
-    gyro and the previous accelerometer sample; writes the estimate over ``Y``'s p, q and v_hat_W."""
+    gyro and the previous accelerometer sample; writes the estimate over ``Y``'s p, q and v_hat_W.
+    ``ES`` (``BIAS``) fields 18..27 are scratch for the chunk's propagation between samples."""
     C = len(tag[0])
     n = D + 1
     T = pose_every * dt
@@ -778,6 +814,28 @@ def estimate(tag, k, P, Y, D, pose_every, dt):
     slot = k % n
     # ring slot of the step the pose sample was taken at, c = max(k - D, 0)
     cs = 0 if k < D else (slot + 1 if slot + 1 < n else 0)
+    if C > 1 and k > 0 and not pose:
+        # between pose samples every vehicle only propagates: across the chunk in loops that
+        # vectorise (into ES, then into the ring: a write at the ring's run-time slot in the
+        # loop that reads Y would keep it scalar), when none is off or estimated already
+        plain = True
+        for b in range(C):
+            plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1)
+        if plain:
+            for b in range(C):
+                Y[Y_EK * C + b] = k + 1
+                _propagate(Y, P, b, C, dt, ES)
+            for f in range(10):
+                for b in range(C):
+                    Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
+                    Y[(Y_EP + f) * C + b] = ES[(18 + f) * C + b]
+            for f in range(7):
+                for b in range(C):
+                    Y[f * C + b] = ES[(18 + f) * C + b]
+            for f in range(3):
+                for b in range(C):
+                    Y[(13 + f) * C + b] = ES[(25 + f) * C + b]
+            return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
             continue
@@ -1309,7 +1367,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             wind_set(tag, P, U, XW)
         if sensors and not (presensed and k == k0):
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
-            estimate(tag, k, P, Y, D, pose_every, dt)
+            estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
@@ -1370,7 +1428,7 @@ def sense_serial(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pos
     """``sense`` and ``estimate`` for every chunk at step ``k`` (the Python-controller path)."""
     for c in range(Z.shape[0]):
         sense(tag, k, Z[c], P[c], Y[c], BIAS[c], RING[c], KEY[c], D, pose_every, imu_every, pose_dt)
-        estimate(tag, k, P[c], Y[c], D, pose_every, pose_dt / pose_every)
+        estimate(tag, k, P[c], Y[c], D, pose_every, pose_dt / pose_every, BIAS[c])
 
 
 @nb.njit(nogil=True, **_OPT)
