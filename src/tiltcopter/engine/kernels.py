@@ -770,7 +770,8 @@ def _rotvec_exp(r0, r1, r2):
 @nb.njit(inline="always", **_LEAF)
 def _propagate(Y, P, b, C, dt, ES):
     """``estimate``'s step between samples for vehicle ``b`` into ``ES`` fields 18..27 (p, q,
-    v_W), the gyro kept for the next step: the same operations as the general path."""
+    v_W): attitude by the mean gyro, velocity and position by the accelerometer; the gyro kept
+    for the next step."""
     def y(f):
         return Y[f * C + b]
     gx, gy, gz = y(7), y(8), y(9)
@@ -806,7 +807,8 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     """The delay-compensating filter at step ``k`` (twin of ``control.estimator.DelayEstimator.update``)
     for vehicles with ``V_EST``, after ``sense``: from the raw pose (``Y`` p, q at a pose step), the
     gyro and the previous accelerometer sample; writes the estimate over ``Y``'s p, q and v_hat_W.
-    ``ES`` (``BIAS``) fields 18..27 are scratch for the chunk's propagation between samples."""
+    ``ES`` (``BIAS``) fields 18..27 are scratch for the propagation (free once ``sense`` has
+    drawn the sample)."""
     C = len(tag[0])
     n = D + 1
     T = pose_every * dt
@@ -867,29 +869,9 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 Y[(13 + f) * C + b] = 0.0
             Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
             continue
-        w0 = (y(Y_EW) + gx) / 2 - y(Y_EBG)
-        w1 = (y(Y_EW + 1) + gy) / 2 - y(Y_EBG + 1)
-        w2 = (y(Y_EW + 2) + gz) / 2 - y(Y_EBG + 2)
-        qx, qy, qz, qw = y(Y_EQ), y(Y_EQ + 1), y(Y_EQ + 2), y(Y_EQ + 3)
-        f0, f1, f2 = y(10) - y(Y_EBA), y(11) - y(Y_EBA + 1), y(12) - y(Y_EBA + 2)
-        aW0 = (1 - 2 * (qy * qy + qz * qz)) * f0 + 2 * (qx * qy - qz * qw) * f1 + 2 * (qx * qz + qy * qw) * f2
-        aW1 = 2 * (qx * qy + qz * qw) * f0 + (1 - 2 * (qx * qx + qz * qz)) * f1 + 2 * (qy * qz - qx * qw) * f2
-        aW2 = (2 * (qx * qz - qy * qw) * f0 + 2 * (qy * qz + qx * qw) * f1 + (1 - 2 * (qx * qx + qy * qy)) * f2
-               - P[V_G * C + b])
-        ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt)
-        qx, qy, qz, qw = _qmul(qx, qy, qz, qw, ex, ey, ez, ew)
-        nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        qn = (qx / nq, qy / nq, qz / nq, qw / nq)
-        aW = (aW0, aW1, aW2)
-        for f in range(3):
-            v = y(Y_EV + f)
-            vn = v + aW[f] * dt
-            pn = y(Y_EP + f) + (v + vn) * dt / 2
-            Y[ring(slot, f)] = pn
-            Y[ring(slot, 7 + f)] = vn
-        for f in range(4):
-            Y[ring(slot, 3 + f)] = qn[f]
-        Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
+        _propagate(Y, P, b, C, dt, ES)
+        for f in range(10):
+            Y[ring(slot, f)] = ES[(18 + f) * C + b]
         if pose:
             c = max(k - D, 0)
             ep0, ep1, ep2 = y(0) - Y[ring(cs, 0)], y(1) - Y[ring(cs, 1)], y(2) - Y[ring(cs, 2)]
