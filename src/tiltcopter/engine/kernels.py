@@ -930,17 +930,10 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     C = len(tag[0])
     N = len(tag[1])
     REF = REFT[ref_row]
-    REF = REFT[ref_row]
-    W6 = CW[24 + 5 * N:24 + 5 * N + 6 * C]
     u = CW[0:6]
     e = CW[6:12]
     rate = CW[12:18]
-    w6 = CW[18:24]
-    am = CW[24:24 + N]
-    bm = CW[24 + N:24 + 2 * N]
-    oa = CW[24 + 2 * N:24 + 3 * N]
-    ob = CW[24 + 3 * N:24 + 4 * N]
-    oT = CW[24 + 4 * N:24 + 5 * N]
+    W6, w6, am, bm, oa, ob, oT = _allocation_scratch(CW, N, C)
     for b in range(C):
         if status[b] != RUNNING:
             continue
@@ -1047,14 +1040,28 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for b in range(C):
             if status[b] != RUNNING:
                 continue
-            for j in range(6):
-                w6[j] = W6[j * C + b]
-            for i in range(N):
-                am[i] = Z[(13 + i) * C + b]
-                bm[i] = Z[(13 + 2 * N + i) * C + b]
+            _gather(N, C, b, Z, W6, w6, am, bm)
             allocate_exact(P, N, C, b, w6, am, bm, oa, ob, oT)
             _hold(N, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
+
+
+@nb.njit(inline="always", **_LEAF)
+def _allocation_scratch(CW, N, C):
+    """The parts of ``CW``: the chunk's wrenches (6 C), then one vehicle's wrench, servo angles,
+    and allocated angles and thrusts."""
+    return (CW[24 + 5 * N:24 + 5 * N + 6 * C], CW[18:24], CW[24:24 + N], CW[24 + N:24 + 2 * N],
+            CW[24 + 2 * N:24 + 3 * N], CW[24 + 3 * N:24 + 4 * N], CW[24 + 4 * N:24 + 5 * N])
+
+
+@nb.njit(inline="always", **_LEAF)
+def _gather(N, C, b, Z, W6, w6, am, bm):
+    """Vehicle ``b``'s desired wrench and servo angles out of the chunk, for a per-vehicle allocator."""
+    for j in range(6):
+        w6[j] = W6[j * C + b]
+    for i in range(N):
+        am[i] = Z[(13 + i) * C + b]
+        bm[i] = Z[(13 + 2 * N + i) * C + b]
 
 
 @nb.njit(inline="always", **_LEAF)
@@ -1075,21 +1082,11 @@ def paper_update(tag, Z, P, U, status, CW):
     ``CW``, then the E block."""
     C = len(tag[0])
     N = len(tag[1])
-    W6 = CW[24 + 5 * N:24 + 5 * N + 6 * C]
-    w6 = CW[18:24]
-    am = CW[24:24 + N]
-    bm = CW[24 + N:24 + 2 * N]
-    oa = CW[24 + 2 * N:24 + 3 * N]
-    ob = CW[24 + 3 * N:24 + 4 * N]
-    oT = CW[24 + 4 * N:24 + 5 * N]
+    W6, w6, am, bm, oa, ob, oT = _allocation_scratch(CW, N, C)
     for b in range(C):
         if status[b] != RUNNING:
             continue
-        for j in range(6):
-            w6[j] = W6[j * C + b]
-        for i in range(N):
-            am[i] = Z[(13 + i) * C + b]
-            bm[i] = Z[(13 + 2 * N + i) * C + b]
+        _gather(N, C, b, Z, W6, w6, am, bm)
         allocate_paper(P, N, C, b, w6, am, bm, oa, ob, oT)
         _hold(N, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
