@@ -141,7 +141,7 @@ def test_compiled_allocation_equals_the_allocators(method):
         w6 = np.r_[rng.normal(0, 3, 3) + [0, 0, 9.81], rng.normal(0, 0.2, 3)]
         a0, b0 = rng.uniform(0.1, 3.0, N), rng.uniform(0.1, 3.0, N)
         oa, ob, oT = np.empty(N), np.empty(N), np.empty(N)
-        k.allocate(P, N, 1, 0, w6, a0, b0, k.EXACT if method == "exact" else k.PAPER, oa, ob, oT)
+        (k.allocate_exact if method == "exact" else k.allocate_paper)(P, N, 1, 0, w6, a0, b0, oa, ob, oT)
         ref = alloc.allocate(w6[:3], w6[3:], a0, b0, np.zeros(N))
         np.testing.assert_allclose(oa, ref.alpha, rtol=RTOL, atol=RTOL)
         np.testing.assert_allclose(ob, ref.beta, rtol=RTOL, atol=RTOL)

@@ -159,6 +159,14 @@ def sincos_array(x, s, c):
 
 
 @nb.njit(inline="always", **_OPT)
+def _rot(qx, qy, qz, qw):
+    """``R_WB`` of the unit quaternion ``q_WB`` (scalar last), row by row (9 scalars)."""
+    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
+            2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+            2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy))
+
+
+@nb.njit(inline="always", **_OPT)
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
@@ -227,15 +235,7 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
     N = len(tag[1])
     o = int(P[V_TAB * C + b])
     qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
-    R00 = 1 - 2 * (qy * qy + qz * qz)
-    R01 = 2 * (qx * qy - qz * qw)
-    R02 = 2 * (qx * qz + qy * qw)
-    R10 = 2 * (qx * qy + qz * qw)
-    R11 = 1 - 2 * (qx * qx + qz * qz)
-    R12 = 2 * (qy * qz - qx * qw)
-    R20 = 2 * (qx * qz - qy * qw)
-    R21 = 2 * (qy * qz + qx * qw)
-    R22 = 1 - 2 * (qx * qx + qy * qy)
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
     ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
     x = S[15:20]
     x[0] = Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)
@@ -450,15 +450,7 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-        R00 = 1 - 2 * (qy * qy + qz * qz)
-        R01 = 2 * (qx * qy - qz * qw)
-        R02 = 2 * (qx * qz + qy * qw)
-        R10 = 2 * (qx * qy + qz * qw)
-        R11 = 1 - 2 * (qx * qx + qz * qz)
-        R12 = 2 * (qy * qz - qx * qw)
-        R20 = 2 * (qx * qz - qy * qw)
-        R21 = 2 * (qy * qz + qx * qw)
-        R22 = 1 - 2 * (qx * qx + qy * qy)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
         # the plant's linear drag of the airspeed v_B - R^T wind_W
         ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
         WR[b] += -P[V_PDRAG * C + b] * (vx - (R00 * ux + R10 * uy + R20 * uz))
@@ -659,16 +651,6 @@ def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
     rb = jb2 if second else jb1
     zero = T == 0.0
     return (a0 if zero else ra), (b0 if zero else rb), T
-
-
-@nb.njit(**_OPT)
-def allocate(P, N, C, b, w6, a_meas, b_meas, method, out_a, out_b, out_T):
-    """Exact (``allocate_exact``) or paper (``allocate_paper``) allocation of vehicle ``b``;
-    writes angles and thrusts."""
-    if method == EXACT:
-        allocate_exact(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T)
-    else:
-        allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T)
 
 
 @nb.njit(**_LEAF)
@@ -908,9 +890,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             # R^T e: columns of R
             kg = P[V_KBG * C + b] / T
             ka = P[V_KBA * C + b] / (T * T)
-            R00, R01, R02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
-            R10, R11, R12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
-            R20, R21, R22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
             Y[Y_EBG * C + b] -= kg * (R00 * t0 + R10 * t1 + R20 * t2)
             Y[(Y_EBG + 1) * C + b] -= kg * (R01 * t0 + R11 * t1 + R21 * t2)
             Y[(Y_EBG + 2) * C + b] -= kg * (R02 * t0 + R12 * t1 + R22 * t2)
@@ -946,15 +926,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
             px, py, pz = Z[b], Z[C + b], Z[2 * C + b]
             qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
             wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-        R00 = 1 - 2 * (qy * qy + qz * qz)
-        R01 = 2 * (qx * qy - qz * qw)
-        R02 = 2 * (qx * qz + qy * qw)
-        R10 = 2 * (qx * qy + qz * qw)
-        R11 = 1 - 2 * (qx * qx + qz * qz)
-        R12 = 2 * (qy * qz - qx * qw)
-        R20 = 2 * (qx * qz - qy * qw)
-        R21 = 2 * (qy * qz + qx * qw)
-        R22 = 1 - 2 * (qx * qx + qy * qy)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
         if not sensors:
             vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
             vWx = R00 * vx + R01 * vy + R02 * vz

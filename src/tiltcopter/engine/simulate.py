@@ -263,7 +263,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s); ``ground_z=None``: no ground.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
-    from ..control.config import AllocationConfig, AllocationMethod, ControllerConfig
+    from ..control.config import AllocationMethod
     from ..plant.wind import Wind, wind_filter, wind_initial_state
     from ..vehicle import Vehicle
 
@@ -288,7 +288,6 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
 
     builtin = controller is None
     if builtin:
-        exact = AllocationConfig(method=AllocationMethod.EXACT)
         if gains is None:   # one config per distinct vehicle object
             made: dict = {}
             cfgs = [made[id(v)] if id(v) in made else made.setdefault(id(v), _default_gains(v)) for v in vs]
