@@ -4,6 +4,7 @@ to the compiled draws bit for bit, grouped packing equal to packing each vehicle
 import math
 
 import numpy as np
+import pytest
 
 from tiltcopter import Vehicle
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
@@ -95,3 +96,28 @@ def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():
     out = subprocess.run([sys.executable, "-c", code], env=dict(env, NUMBA_CPU_FEATURES=mine, MINE=mine),
                          capture_output=True, text=True, check=True)
     assert out.stdout.split()[1] == "True"
+
+
+@pytest.mark.parametrize("C", [1, 64])
+def test_imu_draws_in_the_loop_equal_numpy_bit_for_bit(C):
+    """The 12 normals of an IMU sample that ``sense`` draws (one vehicle: the pairs of 8 samples
+    at once, whatever order the samples come in; a chunk: across vehicles) are the NumPy draws
+    bit for bit: the kernels that draw are compiled without fused multiply-adds."""
+    from tiltcopter.engine import kernels as k
+    from tiltcopter.engine.batch import tag_of
+
+    N, D = 4, 15
+    seeds = np.arange(C) + 5
+    keys = [stream_keys(seeds, j) for j in range(3)]
+    KEY = np.concatenate(keys)
+    Z = np.zeros((13 + 6 * N) * C)
+    P = np.zeros((k.NV + k.NR * N) * C)
+    Y = np.zeros(k.y_fields(D) * C)
+    RING = np.zeros(7 * (D + 1) * C)
+    BIAS = np.zeros(k.bias_fields(C) * C)
+    if C == 1:
+        BIAS[k.BIAS_BLOCK] = -1.0
+    for kk in (13, 14, 0, 8, 7, 21, 22):          # out of order and across blocks of 8
+        k.sense(tag_of(C, N), kk, Z, P, Y, BIAS, RING, KEY, D, 1000, 1, 0.01)
+        for b in range(C):
+            assert np.array_equal(BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12))

@@ -7,14 +7,16 @@ vehicles.  Every per-chunk array is flat and field-major: field ``f`` of vehicle
 of its block.  ``C`` and ``N`` reach the kernels as the lengths of the tuples in
 ``tag = ((0,) * C, (0,) * N)``, so they are compile-time constants: for ``C > 1`` the innermost
 loops run across vehicles and vectorise (SIMD); for ``C = 1`` the same code is a scalar loop.
-No ``fastmath``: results agree with the reference to rounding.
+Of ``fastmath`` only the contraction into fused multiply-adds: results agree with the reference to rounding.
 
 Per chunk: ``Z`` plant state (13 + 6N fields: rigid body, then per rotor alpha, alpha_dot,
 beta, beta_dot, omega, current), ``U`` held inputs (4N + 3: alpha_cmd, beta_cmd, omega_ref,
 voltage, wind_W), ``P`` parameters (NV vehicle fields, then NR rotor fields per rotor), ``S``
 PID state (18), ``Y`` measurement (16: p, q, gyro, accel, v_hat_W; then p of the previous
-pose sample, 3; then the estimator's state, ``y_fields(D)`` in all), ``BIAS`` IMU biases (6), then the IMU sample's 12 normals and 16 scratch (34),
-``XW`` turbulence state (5), ``RING`` the last ``D + 1`` poses (7 each), ``KEY`` the vehicles' random streams (uint64, 3).
+pose sample, 3; then the estimator's state, ``y_fields(D)`` in all), ``BIAS`` IMU biases (6),
+then the IMU sample's 12 normals, 16 scratch and for one vehicle a block of draws
+(``bias_fields(C)``), ``XW`` turbulence state (5), ``RING`` the last ``D + 1`` poses (7 each),
+``KEY`` the vehicles' random streams (uint64, 3).
 """
 
 from __future__ import annotations
@@ -26,11 +28,15 @@ import numpy as np
 
 from .random import normal, normal_pair
 
-_OPT = dict(cache=True, error_model="numpy", boundscheck=False)
+# fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
+# but no other fast-math licence; the kernels that draw random numbers do without, so that
+# their draws keep the bits of the NumPy definition (engine.random)
+_OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"})
 # kernels that allocate nothing are compiled without reference counting: Numba otherwise
 # increments and decrements (atomically) the count of every array a kernel passes on to
 # another, which cost a one-vehicle derivative a third of its time
 _LEAF = dict(_OPT, _nrt=False)
+_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False)
 
 NX = 13
 NPID = 18
@@ -41,6 +47,17 @@ NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
 # accel bias 3, 1 + the last step estimated, then a ring of D + 1 estimates (p, q, v_W: 10 each);
 # Y's width is y_fields(D)
 Y_EP, Y_EQ, Y_EV, Y_EW, Y_EBG, Y_EBA, Y_EK, Y_ERING = 19, 22, 26, 29, 32, 35, 38, 39
+
+
+# a single vehicle's BIAS holds the pairs of 8 IMU samples (``sense``) and the index of
+# those samples' block (-1: none yet)
+BIAS_BLOCK = 130
+
+
+def bias_fields(C: int) -> int:
+    """Fields of ``BIAS`` for a chunk of ``C``: biases, the sample's normals, scratch, and for one
+    vehicle the block of draws."""
+    return BIAS_BLOCK + 1 if C == 1 else 34
 
 
 def y_fields(D: int) -> int:
@@ -721,21 +738,6 @@ def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
 
 
 @nb.njit(inline="always", **_OPT)
-def _lead_rotate(f0, f1, f2, u0, u1, u2):
-    """``expm([u]x)^T f`` by Rodrigues (twin of ``control.controller.lead_rotate``)."""
-    th = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-    if th == 0.0:
-        return f0, f1, f2
-    sh, _ = sincos(0.5 * th)
-    st, _ = sincos(th)
-    s = st / th
-    c = 2.0 * sh * sh / (th * th)
-    a0, a1, a2 = u1 * f2 - u2 * f1, u2 * f0 - u0 * f2, u0 * f1 - u1 * f0
-    b0, b1, b2 = u1 * a2 - u2 * a1, u2 * a0 - u0 * a2, u0 * a1 - u1 * a0
-    return f0 - s * a0 + c * b0, f1 - s * a1 + c * b1, f2 - s * a2 + c * b2
-
-
-@nb.njit(inline="always", **_OPT)
 def _qmul(px, py, pz, pw, qx, qy, qz, qw):
     return (pw * qx + px * qw + py * qz - pz * qy, pw * qy - px * qz + py * qw + pz * qx,
             pw * qz + px * qy - py * qx + pz * qw, pw * qw - px * qx - py * qy - pz * qz)
@@ -784,13 +786,75 @@ def _propagate(Y, P, b, C, dt, ES):
     Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
 
 
+@nb.njit(inline="always", **_LEAF)
+def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES):
+    """``estimate``'s correction at a pose step for every vehicle of the chunk (``Y`` p, q the
+    raw sample, the ring updated to step ``k``): the errors against the ring's entry of the
+    sample's step ``cs``, then the entries of the steps since, in loops across vehicles.
+    ``ES`` fields 18..33 keep ``kp e_p``, ``kv e_p``, ``dq``, ``e_th`` and ``e_p`` for the biases."""
+    n = D + 1
+    c = max(k - D, 0)
+    rc = Y_ERING + 10 * cs
+    for b in range(C):
+        ep0 = Y[b] - Y[rc * C + b]
+        ep1 = Y[C + b] - Y[(rc + 1) * C + b]
+        ep2 = Y[2 * C + b] - Y[(rc + 2) * C + b]
+        ex, ey, ez, ew = _qmul(Y[3 * C + b], Y[4 * C + b], Y[5 * C + b], Y[6 * C + b], -Y[(rc + 3) * C + b],
+                               -Y[(rc + 4) * C + b], -Y[(rc + 5) * C + b], Y[(rc + 6) * C + b])
+        nv = math.sqrt(ex * ex + ey * ey + ez * ez)
+        sg = -1.0 if ew < 0 else 1.0
+        fac = 2.0 * atan2v(nv, abs(ew)) / (1.0 if nv == 0.0 else nv) * sg     # 0 where nv = 0
+        t0, t1, t2 = fac * ex, fac * ey, fac * ez
+        kq = P[V_KQ * C + b]
+        dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2)
+        kp = P[V_KPOS * C + b]
+        kv = P[V_KVEL * C + b] / T
+        ES[18 * C + b], ES[19 * C + b], ES[20 * C + b] = kp * ep0, kp * ep1, kp * ep2
+        ES[21 * C + b], ES[22 * C + b], ES[23 * C + b] = kv * ep0, kv * ep1, kv * ep2
+        ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b] = dx, dy, dz, dw
+        ES[28 * C + b], ES[29 * C + b], ES[30 * C + b] = t0, t1, t2
+        ES[31 * C + b], ES[32 * C + b], ES[33 * C + b] = ep0, ep1, ep2
+    rs = cs
+    for s in range(c, k + 1):
+        ts = (s - c) * dt
+        r = Y_ERING + 10 * rs
+        for f in range(3):
+            for b in range(C):
+                Y[(r + f) * C + b] = Y[(r + f) * C + b] + ES[(18 + f) * C + b] + ES[(21 + f) * C + b] * ts
+                Y[(r + 7 + f) * C + b] = Y[(r + 7 + f) * C + b] + ES[(21 + f) * C + b]
+        for b in range(C):
+            rx, ry, rz, rw = _qmul(ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b], Y[(r + 3) * C + b],
+                                   Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b])
+            Y[(r + 3) * C + b], Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b] = rx, ry, rz, rw
+        rs = rs + 1 if rs + 1 < n else 0
+
+
+@nb.njit(inline="always", **_LEAF)
+def _correct_biases(C, P, Y, T, ES):
+    """The bias step of ``estimate``'s correction for every vehicle, from ``_correct_chunk``'s
+    ``e_th`` and ``e_p`` and the corrected attitude."""
+    for b in range(C):
+        t0, t1, t2 = ES[28 * C + b], ES[29 * C + b], ES[30 * C + b]
+        ep0, ep1, ep2 = ES[31 * C + b], ES[32 * C + b], ES[33 * C + b]
+        kg = P[V_KBG * C + b] / T
+        ka = P[V_KBA * C + b] / (T * T)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Y[Y_EQ * C + b], Y[(Y_EQ + 1) * C + b],
+                                                           Y[(Y_EQ + 2) * C + b], Y[(Y_EQ + 3) * C + b])
+        Y[Y_EBG * C + b] -= kg * (R00 * t0 + R10 * t1 + R20 * t2)
+        Y[(Y_EBG + 1) * C + b] -= kg * (R01 * t0 + R11 * t1 + R21 * t2)
+        Y[(Y_EBG + 2) * C + b] -= kg * (R02 * t0 + R12 * t1 + R22 * t2)
+        Y[Y_EBA * C + b] -= ka * (R00 * ep0 + R10 * ep1 + R20 * ep2)
+        Y[(Y_EBA + 1) * C + b] -= ka * (R01 * ep0 + R11 * ep1 + R21 * ep2)
+        Y[(Y_EBA + 2) * C + b] -= ka * (R02 * ep0 + R12 * ep1 + R22 * ep2)
+
+
 @nb.njit(**_LEAF)
 def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     """The delay-compensating filter at step ``k`` (twin of ``control.estimator.DelayEstimator.update``)
     for vehicles with ``V_EST``, after ``sense``: from the raw pose (``Y`` p, q at a pose step), the
     gyro and the previous accelerometer sample; writes the estimate over ``Y``'s p, q and v_hat_W.
-    ``ES`` (``BIAS``) fields 18..27 are scratch for the propagation (free once ``sense`` has
-    drawn the sample)."""
+    ``ES`` (``BIAS``) fields 18..33 are scratch for the propagation (18..27) and a chunk's pose
+    correction (free once ``sense`` has drawn the sample)."""
     C = len(tag[0])
     n = D + 1
     T = pose_every * dt
@@ -798,10 +862,10 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     slot = k % n
     # ring slot of the step the pose sample was taken at, c = max(k - D, 0)
     cs = 0 if k < D else (slot + 1 if slot + 1 < n else 0)
-    if C > 1 and k > 0 and not pose:
-        # between pose samples every vehicle only propagates: across the chunk in loops that
+    if C > 1 and k > 0:
+        # every vehicle on and not estimated yet: the chunk steps in loops across vehicles that
         # vectorise (into ES, then into the ring: a write at the ring's run-time slot in the
-        # loop that reads Y would keep it scalar), when none is off or estimated already
+        # loop that reads Y would keep it scalar); at a pose step the correction too
         plain = True
         for b in range(C):
             plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1)
@@ -812,13 +876,19 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             for f in range(10):
                 for b in range(C):
                     Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
-                    Y[(Y_EP + f) * C + b] = ES[(18 + f) * C + b]
+            if pose:
+                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES)
+            for f in range(10):
+                for b in range(C):
+                    Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
             for f in range(7):
                 for b in range(C):
-                    Y[f * C + b] = ES[(18 + f) * C + b]
+                    Y[f * C + b] = Y[(Y_EP + f) * C + b]
             for f in range(3):
                 for b in range(C):
-                    Y[(13 + f) * C + b] = ES[(25 + f) * C + b]
+                    Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
+            if pose:
+                _correct_biases(C, P, Y, T, ES)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
@@ -899,90 +969,115 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             Y[(Y_EBA + 2) * C + b] -= ka * (R02 * ep0 + R12 * ep1 + R22 * ep2)
 
 
+@nb.njit(inline="always", **_OPT)
+def _lead_coeffs(u0, u1, u2):
+    """``(s, c)`` of ``_lead_apply`` for the rotation vector ``u``: ``sin th / th`` and
+    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is)."""
+    th = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    ths = 1.0 if th == 0.0 else th
+    sh, _ = sincos(0.5 * ths)
+    st, _ = sincos(ths)
+    return st / ths, 2.0 * sh * sh / (ths * ths)
+
+
+@nb.njit(inline="always", **_OPT)
+def _lead_apply(s, c, f0, f1, f2, u0, u1, u2):
+    """``expm([u]x)^T f`` by Rodrigues from ``_lead_coeffs`` (twin of ``control.controller.lead_rotate``)."""
+    a0, a1, a2 = u1 * f2 - u2 * f1, u2 * f0 - u0 * f2, u0 * f1 - u1 * f0
+    b0, b1, b2 = u1 * a2 - u2 * a1, u2 * a0 - u0 * a2, u0 * a1 - u1 * a0
+    return f0 - s * a0 + c * b0, f1 - s * a1 + c * b1, f2 - s * a2 + c * b2
+
+
+@nb.njit(inline="always", **_LEAF)
+def _pid(j, b, C, P, S, e, rate, dt, run):
+    """PID axis ``j`` of vehicle ``b`` (``control.pid``): the output; the state is kept where ``run`` is false."""
+    imax = P[(V_IMAX + j) * C + b]
+    integral = min(max(S[j * C + b] + e * dt, -imax), imax)
+    tau = P[(V_TAU + j) * C + b]
+    a = tau / (tau + dt)
+    deriv = a * S[(12 + j) * C + b] + (1.0 - a) * rate
+    out = P[(V_KP + j) * C + b] * e + P[(V_KI + j) * C + b] * integral + P[(V_KD + j) * C + b] * deriv
+    S[j * C + b] = integral if run else S[j * C + b]
+    S[(6 + j) * C + b] = e if run else S[(6 + j) * C + b]
+    S[(12 + j) * C + b] = deriv if run else S[(12 + j) * C + b]
+    return out
+
+
 @nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``24 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
-    vehicle's wrench first, then the allocation: across rotors and vehicles at once (it
-    vectorises) when every rotor of the chunk has two tilting joints and a one-way motor
-    (``_recover_both``), else vehicle by vehicle (``allocate``)."""
+    vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
+    that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
+    when every rotor of the chunk has two tilting joints and a one-way motor
+    (``_recover_both``), else vehicle by vehicle (``allocate_exact``)."""
     C = len(tag[0])
     N = len(tag[1])
-    REF = REFT[ref_row]
-    u = CW[0:6]
-    e = CW[6:12]
-    rate = CW[12:18]
     W6, w6, am, bm, oa, ob, oT = _allocation_scratch(CW, N, C)
+    if k == 0:
+        for j in range(6):
+            for b in range(C):
+                run = status[b] == RUNNING
+                S[j * C + b] = 0.0 if run else S[j * C + b]
+                S[(12 + j) * C + b] = 0.0 if run else S[(12 + j) * C + b]
     for b in range(C):
-        if status[b] != RUNNING:
-            continue
-        if sensors:
-            px, py, pz = Y[b], Y[C + b], Y[2 * C + b]
-            qx, qy, qz, qw = Y[3 * C + b], Y[4 * C + b], Y[5 * C + b], Y[6 * C + b]
-            wx, wy, wz = Y[7 * C + b], Y[8 * C + b], Y[9 * C + b]
-            vWx, vWy, vWz = Y[13 * C + b], Y[14 * C + b], Y[15 * C + b]
-        else:
-            px, py, pz = Z[b], Z[C + b], Z[2 * C + b]
-            qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
-            wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        run = status[b] == RUNNING
+        def ref(f):
+            return REFT[ref_row, f * C + b]
+        px = Y[b] if sensors else Z[b]
+        py = Y[C + b] if sensors else Z[C + b]
+        pz = Y[2 * C + b] if sensors else Z[2 * C + b]
+        qx = Y[3 * C + b] if sensors else Z[3 * C + b]
+        qy = Y[4 * C + b] if sensors else Z[4 * C + b]
+        qz = Y[5 * C + b] if sensors else Z[5 * C + b]
+        qw = Y[6 * C + b] if sensors else Z[6 * C + b]
+        wx = Y[7 * C + b] if sensors else Z[10 * C + b]
+        wy = Y[8 * C + b] if sensors else Z[11 * C + b]
+        wz = Y[9 * C + b] if sensors else Z[12 * C + b]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
-        if not sensors:
-            vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
-            vWx = R00 * vx + R01 * vy + R02 * vz
-            vWy = R10 * vx + R11 * vy + R12 * vz
-            vWz = R20 * vx + R21 * vy + R22 * vz
-        rx, ry, rz, rw = REF[9 * C + b], REF[10 * C + b], REF[11 * C + b], REF[12 * C + b]
+        vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
+        vWx = Y[13 * C + b] if sensors else R00 * vx + R01 * vy + R02 * vz
+        vWy = Y[14 * C + b] if sensors else R10 * vx + R11 * vy + R12 * vz
+        vWz = Y[15 * C + b] if sensors else R20 * vx + R21 * vy + R22 * vz
+        rx, ry, rz, rw = ref(9), ref(10), ref(11), ref(12)
         cx, cy, cz, cw = -qx, -qy, -qz, qw
         ex = cw * rx + cx * rw + cy * rz - cz * ry
         ey = cw * ry - cx * rz + cy * rw + cz * rx
         ez = cw * rz + cx * ry - cy * rx + cz * rw
         ew = cw * rw - cx * rx - cy * ry - cz * rz
         sgn = -1.0 if ew < 0 else 1.0
-        e[0], e[1], e[2] = REF[b] - px, REF[C + b] - py, REF[2 * C + b] - pz
-        e[3], e[4], e[5] = 2.0 * sgn * ex, 2.0 * sgn * ey, 2.0 * sgn * ez
-        rate[0], rate[1], rate[2] = REF[3 * C + b] - vWx, REF[4 * C + b] - vWy, REF[5 * C + b] - vWz
-        rate[3], rate[4], rate[5] = REF[13 * C + b] - wx, REF[14 * C + b] - wy, REF[15 * C + b] - wz
-        if k == 0:
-            for j in range(6):
-                S[j * C + b] = 0.0
-                S[(6 + j) * C + b] = e[j]
-                S[(12 + j) * C + b] = 0.0
-        for j in range(6):
-            imax = P[(V_IMAX + j) * C + b]
-            integral = min(max(S[j * C + b] + e[j] * dt, -imax), imax)
-            tau = P[(V_TAU + j) * C + b]
-            a = tau / (tau + dt)
-            deriv = a * S[(12 + j) * C + b] + (1.0 - a) * rate[j]
-            u[j] = P[(V_KP + j) * C + b] * e[j] + P[(V_KI + j) * C + b] * integral + P[(V_KD + j) * C + b] * deriv
-            S[j * C + b] = integral
-            S[(6 + j) * C + b] = e[j]
-            S[(12 + j) * C + b] = deriv
+        u0 = _pid(0, b, C, P, S, ref(0) - px, ref(3) - vWx, dt, run)
+        u1 = _pid(1, b, C, P, S, ref(1) - py, ref(4) - vWy, dt, run)
+        u2 = _pid(2, b, C, P, S, ref(2) - pz, ref(5) - vWz, dt, run)
+        u3 = _pid(3, b, C, P, S, 2.0 * sgn * ex, ref(13) - wx, dt, run)
+        u4 = _pid(4, b, C, P, S, 2.0 * sgn * ey, ref(14) - wy, dt, run)
+        u5 = _pid(5, b, C, P, S, 2.0 * sgn * ez, ref(15) - wz, dt, run)
         m = P[V_MASS * C + b]
-        FWx = (u[0] + 0.0) + m * REF[6 * C + b]
-        FWy = (u[1] + 0.0) + m * REF[7 * C + b]
-        FWz = (u[2] + P[V_WEIGHT * C + b]) + m * REF[8 * C + b]
+        FWx = (u0 + 0.0) + m * ref(6)
+        FWy = (u1 + 0.0) + m * ref(7)
+        FWz = (u2 + P[V_WEIGHT * C + b]) + m * ref(8)
         J = V_J * C + b
-        d0, d1, d2 = REF[16 * C + b], REF[17 * C + b], REF[18 * C + b]
+        d0, d1, d2 = ref(16), ref(17), ref(18)
         Jwx = P[J] * wx + P[J + C] * wy + P[J + 2 * C] * wz
         Jwy = P[J + 3 * C] * wx + P[J + 4 * C] * wy + P[J + 5 * C] * wz
         Jwz = P[J + 6 * C] * wx + P[J + 7 * C] * wy + P[J + 8 * C] * wz
         lead = P[V_LEAD * C + b]
-        u0, u1, u2 = lead * wx, lead * wy, lead * wz
-        w6[0], w6[1], w6[2] = _lead_rotate(R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
-                                           R02 * FWx + R12 * FWy + R22 * FWz, u0, u1, u2)
-        if P[V_DFF * C + b] > 0.5:
-            vr0, vr1, vr2 = REF[3 * C + b], REF[4 * C + b], REF[5 * C + b]
-            g0, g1, g2 = _lead_rotate(R00 * vr0 + R10 * vr1 + R20 * vr2, R01 * vr0 + R11 * vr1 + R21 * vr2,
-                                      R02 * vr0 + R12 * vr1 + R22 * vr2, u0, u1, u2)
-            w6[0] += P[V_DRAG * C + b] * g0
-            w6[1] += P[(V_DRAG + 1) * C + b] * g1
-            w6[2] += P[(V_DRAG + 2) * C + b] * g2
-        w6[3] = (u[3] + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
-        w6[4] = (u[4] + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
-        w6[5] = (u[5] + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
-        for j in range(6):
-            W6[j * C + b] = w6[j]
+        l0, l1, l2 = lead * wx, lead * wy, lead * wz
+        ls, lc = _lead_coeffs(l0, l1, l2)
+        f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
+                                 R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
+        vr0, vr1, vr2 = ref(3), ref(4), ref(5)
+        g0, g1, g2 = _lead_apply(ls, lc, R00 * vr0 + R10 * vr1 + R20 * vr2, R01 * vr0 + R11 * vr1 + R21 * vr2,
+                                 R02 * vr0 + R12 * vr1 + R22 * vr2, l0, l1, l2)
+        dff = P[V_DFF * C + b] > 0.5
+        W6[b] = f0 + P[V_DRAG * C + b] * g0 if dff else f0
+        W6[C + b] = f1 + P[(V_DRAG + 1) * C + b] * g1 if dff else f1
+        W6[2 * C + b] = f2 + P[(V_DRAG + 2) * C + b] * g2 if dff else f2
+        W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
+        W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
+        W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
+
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
     fast = True
@@ -1092,7 +1187,7 @@ def _every(k, m):
     return k // m, k % m
 
 
-@nb.njit(**_LEAF)
+@nb.njit(**_DRAW)
 def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     """Pose ring, pose sample and gyro at step ``k`` (twins of ``pose_measure`` and the gyro of
     ``imu_measure``; the accelerometer and the bias step follow the first RK4 stage)."""
@@ -1134,15 +1229,19 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
         # the sample's 12 normals into BIAS 6..17 in one loop: it vectorises across the draws
         # for one vehicle and across vehicles for a chunk
         if C == 1:
-            # the key in a local: loaded from KEY in the loop (which may alias BIAS for all
-            # LLVM knows) it keeps the draws scalar; 8 pairs (one vector) into BIAS 18..33,
-            # then the 6 of the sample: half the time of 6 pairs drawn in place
-            key = KEY[0]
-            for s in range(8):
-                BIAS[18 + s], BIAS[26 + s] = normal_pair(key, 3 + 6 * j + s)
+            # one vehicle draws the pairs of 8 samples at once into BIAS 34..129 (BIAS_BLOCK: the
+            # block drawn): a loop of 48 pairs vectorises and overlaps, where the 6 pairs of one
+            # sample are one vector's latency; the key in a local, as KEY may alias BIAS for LLVM
+            jb = j >> 3
+            if BIAS[BIAS_BLOCK] != jb:
+                key = KEY[0]
+                for t in range(48):
+                    BIAS[34 + t], BIAS[82 + t] = normal_pair(key, 3 + 48 * jb + t)
+                BIAS[BIAS_BLOCK] = jb
+            o = 6 * (j - 8 * jb)
             for s in range(6):
-                BIAS[6 + 2 * s] = BIAS[18 + s]
-                BIAS[7 + 2 * s] = BIAS[26 + s]
+                BIAS[6 + 2 * s] = BIAS[34 + o + s]
+                BIAS[7 + 2 * s] = BIAS[82 + o + s]
         else:
             for s in range(6):
                 for b in range(C):
@@ -1209,7 +1308,7 @@ def wind_set(tag, P, U, XW):
             U[(4 * N + r) * C + b] = P[(V_WMEAN + r) * C + b] + s
 
 
-@nb.njit(**_LEAF)
+@nb.njit(**_DRAW)
 def wind_advance(tag, k, P, XW, KEY, WS):
     """``x <- Phi x + Gamma n`` with normals ``5 (k + 1) ..`` (twin of ``plant.wind.wind_step``);
     ``WS`` (10) is scratch."""

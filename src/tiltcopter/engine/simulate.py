@@ -365,7 +365,9 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     Y = np.zeros((nc, k.y_fields(D) * C))
     keys = np.stack([stream_keys(np.asarray(seed_list), j) for j in range(3)], axis=1)
     KEY = to_chunks(keys, C, dtype=np.uint64)
-    bias0 = np.zeros((B, 34))    # biases, the IMU sample's normals, scratch for drawing them
+    bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
+    if C == 1:
+        bias0[:, k.BIAS_BLOCK] = -1.0            # no block of draws yet
     XW0 = np.zeros((B, 5))
     if use_sensors and noise:
         n6 = normals_of(keys[:, 0], 0, 6)
