@@ -123,7 +123,7 @@ def test_loop_with_both_effects_without_sensors_equals_reference():
 
 
 def test_batch_of_different_tables_equals_single_runs():
-    """Vehicles with two tables and linear drag in one batch (chunks of 64): each equals its own run."""
+    """Vehicles with two tables and linear drag in one batch (chunks of 8, each mixing them): each equals its own run."""
     vs = [with_table(TABLE5), V, with_table(TABLE3)] * 12
     wind = Wind(mean_W=(4.0, 2.0, 0.0))
     ref = tilted_ref()
