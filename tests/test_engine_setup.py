@@ -98,11 +98,13 @@ def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():
     assert out.stdout.split()[1] == "True"
 
 
-@pytest.mark.parametrize("C", [1, 64])
-def test_imu_draws_in_the_loop_equal_numpy_bit_for_bit(C):
-    """The 12 normals of an IMU sample that ``sense`` draws (one vehicle: the pairs of 8 samples
-    at once, whatever order the samples come in; a chunk: across vehicles) are the NumPy draws
-    bit for bit: the kernels that draw are compiled without fused multiply-adds."""
+@pytest.mark.parametrize("C", [1, 8])
+def test_sensor_draws_in_the_loop_equal_numpy_bit_for_bit(C):
+    """The 12 normals of an IMU sample and the 3 of a pose sample's position that ``sense`` draws
+    (one vehicle: the pairs of 8 samples at once, whatever order the samples come in; a chunk:
+    across vehicles) are the NumPy draws bit for bit: the kernels that draw are compiled
+    without fused multiply-adds, also when a kernel with them calls them (as here: a kernel
+    that leaves ``fastmath`` unset inherits its caller's)."""
     from tiltcopter.engine import kernels as k
     from tiltcopter.engine.batch import tag_of
 
@@ -112,12 +114,14 @@ def test_imu_draws_in_the_loop_equal_numpy_bit_for_bit(C):
     KEY = np.concatenate(keys)
     Z = np.zeros((13 + 6 * N) * C)
     P = np.zeros((k.NV + k.NR * N) * C)
+    P[k.V_SIGP * C:(k.V_SIGP + 1) * C] = 1.0      # the position sample is the draw itself
     Y = np.zeros(k.y_fields(D) * C)
     RING = np.zeros(7 * (D + 1) * C)
     BIAS = np.zeros(k.bias_fields(C) * C)
     if C == 1:
-        BIAS[k.BIAS_BLOCK] = -1.0
+        BIAS[[k.BIAS_IMU_AT, k.BIAS_POSE_AT]] = -1.0
     for kk in (13, 14, 0, 8, 7, 21, 22):          # out of order and across blocks of 8
-        k.sense(tag_of(C, N), kk, Z, P, Y, BIAS, RING, KEY, D, 1000, 1, 0.01)
+        k.sense_serial(tag_of(C, N), kk, Z[None], P[None], Y[None], BIAS[None], RING[None], KEY[None], D, 1, 1, 0.01)
         for b in range(C):
             assert np.array_equal(BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12))
+            assert np.array_equal(Y[np.arange(3) * C + b], normals(int(keys[1][b]), 6 * kk, 3))

@@ -46,6 +46,7 @@ __all__ = [
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 TWO_PI = 2.0 * math.pi
+INV_TWO_PI = 1.0 / TWO_PI     # wraps counted by a product (a division costs the compiled twin's vector loop more)
 HALF_PI = 0.5 * math.pi
 ANGLE_TOL = 1e-9
 """rad: an angle this far outside its limits still counts as inside (round-off)."""
@@ -219,12 +220,13 @@ def _wrap_near(x: float, ref: float, lo: float, hi: float) -> tuple[float, float
     the one of least violation (ties: the nearer ``ref``, then the lower); and its violation.
 
     The wraps inside are ``k_lo <= k <= k_hi``; the distance to ``ref`` is convex in ``k``, so
-    the nearest is ``k0 = round((ref - x) / 2 pi)`` clipped to them.  With none inside
-    (``k_hi = k_lo - 1``) the least violation is at ``k_lo`` (above ``hi``) or ``k_hi`` (below ``lo``).
+    the nearest is ``k0 = round((ref - x) / 2 pi)`` clipped to them (counts taken as products by
+    ``1 / 2 pi``).  With none inside (``k_hi = k_lo - 1``) the least violation is at ``k_lo``
+    (above ``hi``) or ``k_hi`` (below ``lo``).
     """
-    k0 = float(round((ref - x) / TWO_PI))
-    k_lo = float(math.ceil((lo - ANGLE_TOL - x) / TWO_PI)) if math.isfinite(lo) else -math.inf
-    k_hi = float(math.floor((hi + ANGLE_TOL - x) / TWO_PI)) if math.isfinite(hi) else math.inf
+    k0 = float(round((ref - x) * INV_TWO_PI))
+    k_lo = float(math.ceil((lo - ANGLE_TOL - x) * INV_TWO_PI)) if math.isfinite(lo) else -math.inf
+    k_hi = float(math.floor((hi + ANGLE_TOL - x) * INV_TWO_PI)) if math.isfinite(hi) else math.inf
     if k_lo <= k_hi:
         k = min(max(k0, k_lo), k_hi)
     else:

@@ -30,13 +30,14 @@ from .random import normal, normal_pair
 
 # fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
 # but no other fast-math licence; the kernels that draw random numbers do without, so that
-# their draws keep the bits of the NumPy definition (engine.random)
+# their draws keep the bits of the NumPy definition (engine.random): they say fastmath=False,
+# as a kernel that leaves it unset inherits its caller's
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"})
 # kernels that allocate nothing are compiled without reference counting: Numba otherwise
 # increments and decrements (atomically) the count of every array a kernel passes on to
 # another, which cost a one-vehicle derivative a third of its time
 _LEAF = dict(_OPT, _nrt=False)
-_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False)
+_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False, fastmath=False)
 
 NX = 13
 NPID = 18
@@ -49,15 +50,15 @@ NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
 Y_EP, Y_EQ, Y_EV, Y_EW, Y_EBG, Y_EBA, Y_EK, Y_ERING = 19, 22, 26, 29, 32, 35, 38, 39
 
 
-# a single vehicle's BIAS holds the pairs of 8 IMU samples (``sense``) and the index of
-# those samples' block (-1: none yet)
-BIAS_BLOCK = 130
+# a single vehicle's BIAS holds the pairs of 8 IMU samples (``sense``; 2 x 48 from field 34)
+# and the index of their block (-1: none yet), then the pairs of 8 pose samples (2 x 24) and theirs
+BIAS_IMU, BIAS_IMU_AT, BIAS_POSE, BIAS_POSE_AT = 34, 130, 131, 179
 
 
 def bias_fields(C: int) -> int:
     """Fields of ``BIAS`` for a chunk of ``C``: biases, the sample's normals, scratch, and for one
-    vehicle the block of draws."""
-    return BIAS_BLOCK + 1 if C == 1 else 34
+    vehicle the blocks of draws."""
+    return BIAS_POSE_AT + 1 if C == 1 else 34
 
 
 def y_fields(D: int) -> int:
@@ -102,6 +103,7 @@ KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
+INV_TWO_PI = 1.0 / TWO_PI
 ANGLE_TOL = 1e-9
 AXIS_TOL = 1e-12
 
@@ -565,9 +567,9 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
 @nb.njit(inline="always", **_OPT)
 def _wrap_near(x, ref, lo, hi):
     """Twin of ``allocation._wrap_near`` (closed form, branch-free): ``(y, violation)``."""
-    k0 = np.rint((ref - x) / TWO_PI)
-    k_lo = np.ceil((lo - ANGLE_TOL - x) / TWO_PI)      # -inf / +inf for infinite limits
-    k_hi = np.floor((hi + ANGLE_TOL - x) / TWO_PI)
+    k0 = np.rint((ref - x) * INV_TWO_PI)
+    k_lo = np.ceil((lo - ANGLE_TOL - x) * INV_TWO_PI)      # -inf / +inf for infinite limits
+    k_hi = np.floor((hi + ANGLE_TOL - x) * INV_TWO_PI)
     y_up = x + TWO_PI * k_lo
     y_dn = x + TWO_PI * k_hi
     v_up = y_up - hi
@@ -1199,12 +1201,28 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     if k % pose_every == 0:
         j = k // pose_every
         src = (k - D) % (D + 1) if k >= D else (k + 1) % (D + 1)
+        o = 0
+        if C == 1:
+            # one vehicle draws the pairs of 8 pose samples at once (as the IMU's below)
+            jb = j >> 3
+            if BIAS[BIAS_POSE_AT] != jb:
+                key = KEY[1]
+                for t in range(24):
+                    BIAS[BIAS_POSE + t], BIAS[BIAS_POSE + 24 + t] = normal_pair(key, 24 * jb + t)
+                BIAS[BIAS_POSE_AT] = jb
+            o = BIAS_POSE + 3 * (j - 8 * jb)
+        # branch-free with the own sincos: the loop vectorises across a chunk
         for b in range(C):
-            key = KEY[C + b]
+            if C == 1:
+                n0, n1 = BIAS[o], BIAS[o + 24]
+                n2, n3 = BIAS[o + 1], BIAS[o + 25]
+                n4, n5 = BIAS[o + 2], BIAS[o + 26]
+            else:
+                key = KEY[C + b]
+                n0, n1 = normal_pair(key, 3 * j)
+                n2, n3 = normal_pair(key, 3 * j + 1)
+                n4, n5 = normal_pair(key, 3 * j + 2)
             sp, sq = P[V_SIGP * C + b], P[V_SIGQ * C + b]
-            n0, n1 = normal_pair(key, 3 * j)
-            n2, n3 = normal_pair(key, 3 * j + 1)
-            n4, n5 = normal_pair(key, 3 * j + 2)
             for f in range(3):
                 pm = RING[(src * 7 + f) * C + b] + sp * (n0 if f == 0 else (n1 if f == 1 else n2))
                 Y[(13 + f) * C + b] = 0.0 if j == 0 else (pm - Y[(16 + f) * C + b]) / pose_dt
@@ -1212,12 +1230,9 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
                 Y[f * C + b] = pm
             r0, r1, r2 = sq * n3, sq * n4, sq * n5
             th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-            if th == 0.0:
-                s = 0.5
-            else:
-                y = math.pi * (th / (2.0 * math.pi))
-                s = 0.5 * (math.sin(y) / y)
-            qx2, qy2, qz2, qw2 = s * r0, s * r1, s * r2, math.cos(th / 2.0)
+            sh, ch = sincos(0.5 * th)
+            s = 0.5 if th == 0.0 else sh / th
+            qx2, qy2, qz2, qw2 = s * r0, s * r1, s * r2, ch
             px, py, pz, pw = (RING[(src * 7 + 3) * C + b], RING[(src * 7 + 4) * C + b],
                               RING[(src * 7 + 5) * C + b], RING[(src * 7 + 6) * C + b])
             Y[3 * C + b] = pw * qx2 + px * qw2 + py * qz2 - pz * qy2
@@ -1229,19 +1244,19 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
         # the sample's 12 normals into BIAS 6..17 in one loop: it vectorises across the draws
         # for one vehicle and across vehicles for a chunk
         if C == 1:
-            # one vehicle draws the pairs of 8 samples at once into BIAS 34..129 (BIAS_BLOCK: the
+            # one vehicle draws the pairs of 8 samples at once into BIAS 34..129 (BIAS_IMU_AT: the
             # block drawn): a loop of 48 pairs vectorises and overlaps, where the 6 pairs of one
             # sample are one vector's latency; the key in a local, as KEY may alias BIAS for LLVM
             jb = j >> 3
-            if BIAS[BIAS_BLOCK] != jb:
+            if BIAS[BIAS_IMU_AT] != jb:
                 key = KEY[0]
                 for t in range(48):
-                    BIAS[34 + t], BIAS[82 + t] = normal_pair(key, 3 + 48 * jb + t)
-                BIAS[BIAS_BLOCK] = jb
-            o = 6 * (j - 8 * jb)
+                    BIAS[BIAS_IMU + t], BIAS[BIAS_IMU + 48 + t] = normal_pair(key, 3 + 48 * jb + t)
+                BIAS[BIAS_IMU_AT] = jb
+            o = BIAS_IMU + 6 * (j - 8 * jb)
             for s in range(6):
-                BIAS[6 + 2 * s] = BIAS[34 + o + s]
-                BIAS[7 + 2 * s] = BIAS[82 + o + s]
+                BIAS[6 + 2 * s] = BIAS[o + s]
+                BIAS[7 + 2 * s] = BIAS[o + 48 + s]
         else:
             for s in range(6):
                 for b in range(C):

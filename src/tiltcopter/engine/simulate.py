@@ -367,7 +367,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     KEY = to_chunks(keys, C, dtype=np.uint64)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
     if C == 1:
-        bias0[:, k.BIAS_BLOCK] = -1.0            # no block of draws yet
+        bias0[:, [k.BIAS_IMU_AT, k.BIAS_POSE_AT]] = -1.0     # no blocks of draws yet
     XW0 = np.zeros((B, 5))
     if use_sensors and noise:
         n6 = normals_of(keys[:, 0], 0, 6)
