@@ -9,8 +9,8 @@ import pytest
 from tiltcopter import Vehicle
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
 from tiltcopter.engine.batch import group_vehicles, initial_states, pack_parameters, vehicle_row
-from tiltcopter.engine.random import (cos_turn, log_unit, normals, normals_nb, normals_of, sin_turn, stream_key,
-                                      stream_keys)
+from tiltcopter.engine.random import (cos_turn, log_unit, normals, normals_nb, normals_of, normals_of_nb, sin_turn,
+                                      stream_key, stream_keys)
 from tiltcopter.engine.reference import initial_plant_state
 from tiltcopter.plant.wind import Wind, wind_filter
 
@@ -60,6 +60,9 @@ def test_vectorised_keys_and_draws_equal_the_scalar_ones():
     many = normals_of(keys, 5, 7)
     for j, kk in enumerate(keys):
         assert np.array_equal(many[j], normals(int(kk), 5, 7))
+    compiled = np.empty((3, 7))
+    normals_of_nb(keys, 5, compiled)
+    assert np.array_equal(compiled, many)
 
 
 def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
@@ -80,6 +83,17 @@ def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
         assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], cache={}, **kw))
         z, h = initial_plant_state(v, X0[b])
         assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
+
+
+def test_packing_kept_across_runs_takes_each_runs_wind_and_flags():
+    """Rows kept across calls for the same vehicle and config objects: a second run with another
+    wind or other flags packs what ``vehicle_row`` gives for it, and another config its own gains."""
+    cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"))
+    slow = cfg.model_copy(update={"lead_time": 0.0})
+    for wind, noise, c in ((Wind(), True, cfg), (Wind(mean_W=(3.0, -1.0, 0.0), turbulence="dryden"), True, cfg),
+                           (Wind(), False, cfg), (Wind(), True, slow)):
+        kw = dict(gyroscopic=True, sensors=True, noise=noise, wind_filter=wind_filter(wind, 1e-3))
+        assert np.array_equal(pack_parameters([V, V], [c, c], **kw)[1], vehicle_row(V, c, cache={}, **kw))
 
 
 def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():

@@ -56,6 +56,9 @@ def _geometry_key(vehicle, weights) -> bytes:
 
 
 _ALLOCATION_FIELDS: dict = {}     # geometry key -> rows: repeated runs of one vehicle solve once
+# (id(vehicle), id(config), flags) -> (vehicle, config, row): repeated runs of the same objects
+# (frozen, and kept here so that their ids stay theirs) pack once; the wind fields are set per run
+_ROWS: dict = {}
 
 
 def _allocation_fields(vehicle, config, cache: dict) -> np.ndarray:
@@ -179,11 +182,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
             r[k.V_SIGP], r[k.V_SIGQ] = pose.position_noise, pose.attitude_noise
         r[k.V_PHIG] = bias_step(1.0, 0.0, 0.0, imu.gyro_tau, imu.dt)
         r[k.V_PHIA] = bias_step(1.0, 0.0, 0.0, imu.accel_tau, imu.dt)
-    f = wind_filter
-    r[k.V_WMEAN:k.V_WMEAN + 3] = f.mean_W
-    r[k.V_PHI:k.V_PHI + 25] = f.Phi.ravel()
-    r[k.V_GAM:k.V_GAM + 25] = f.Gamma.ravel()
-    r[k.V_RC:k.V_RC + 15] = (f.R_WA @ f.C).ravel()
+    _wind_fields(r, wind_filter)
     rot = r[k.NV:].reshape(k.NR, N)
     rot[k.R_RBA:k.R_RBA + 9] = A.R_BA.reshape(N, 9).T
     rot[k.R_OFF:k.R_OFF + 3] = A.offset.T
@@ -241,17 +240,16 @@ def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mass, J, np.linalg.inv(J)
 
 
-def pack_parameters(vehicles, configs, **kw) -> np.ndarray:
+def pack_parameters(vehicles, configs, groups=None, **kw) -> np.ndarray:
     """Rows ``(B, NV + NR N)`` of :func:`vehicle_row`, packed once per group of vehicles equal
-    but for their body (``group_vehicles``) and distinct config; the body fields (mass, J,
-    J^-1, weight) are then set per vehicle with array operations."""
-    reps, group = group_vehicles(vehicles)
+    but for their body (``groups``: ``group_vehicles``, found here if not given) and distinct
+    config; the body fields (mass, J, J^-1, weight) are then set per vehicle with array operations."""
+    reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
     cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
     cfg_of = {cid[id(c)]: c for c in configs}
     pair, inverse = np.unique(group * len(cid) + cfg_index, return_inverse=True)
-    cache: dict = {}
-    table = np.array([vehicle_row(reps[p // len(cid)], cfg_of[p % len(cid)], cache=cache, **kw) for p in pair])
+    table = np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair])
     rows = table[inverse.ravel()]
     mass, J, J_inv = body_arrays(vehicles)
     gravity = rows[:, k.V_G]
@@ -263,13 +261,36 @@ def pack_parameters(vehicles, configs, **kw) -> np.ndarray:
     return rows
 
 
-def initial_states(vehicles, X0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _packed_row(vehicle, config, kw: dict) -> np.ndarray:
+    """``vehicle_row``, kept across calls for a vehicle without a table (the 256 latest)."""
+    if vehicle.aero is not None and vehicle.aero.model == "table":
+        return vehicle_row(vehicle, config, cache={}, **kw)     # its row holds where this run packs its table
+    key = (id(vehicle), id(config), kw["gyroscopic"], kw["sensors"], kw["noise"])
+    hit = _ROWS.get(key)
+    if hit is None or hit[0] is not vehicle or hit[1] is not config:
+        if len(_ROWS) >= 256:
+            _ROWS.pop(next(iter(_ROWS)))
+        hit = _ROWS[key] = (vehicle, config, vehicle_row(vehicle, config, cache={}, **kw))
+    r = hit[2].copy()
+    _wind_fields(r, kw["wind_filter"])
+    return r
+
+
+def _wind_fields(r: np.ndarray, f) -> None:
+    """The wind filter's fields of a row (``plant.wind.wind_filter``)."""
+    r[k.V_WMEAN:k.V_WMEAN + 3] = f.mean_W
+    r[k.V_PHI:k.V_PHI + 25] = f.Phi.ravel()
+    r[k.V_GAM:k.V_GAM + 25] = f.Gamma.ravel()
+    r[k.V_RC:k.V_RC + 15] = (f.R_WA @ f.C).ravel()
+
+
+def initial_states(vehicles, X0: np.ndarray, groups=None) -> tuple[np.ndarray, np.ndarray]:
     """``engine.reference.initial_plant_state`` of every vehicle, with array operations per
-    group: ``(z0 (B, 13 + 6N), held inputs (B, 4N))``."""
+    group (``groups`` as for ``pack_parameters``): ``(z0 (B, 13 + 6N), held inputs (B, 4N))``."""
     from ..plant.motor import DC, motor_project, steady_state_voltage
     from ..plant.servo import servo_project
 
-    reps, group = group_vehicles(vehicles)
+    reps, group = group_vehicles(vehicles) if groups is None else groups
     B, N = len(vehicles), vehicles[0].n_arms
     weight = np.array([v.weight for v in vehicles], dtype=float)
     z0 = np.empty((B, 13 + 6 * N))

@@ -25,8 +25,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normal", "normal_pair", "log_unit", "cos_turn",
-           "sin_turn"]
+__all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normals_of_nb", "normal", "normal_pair", "log_unit",
+           "cos_turn", "sin_turn"]
 
 _G = 0x9E3779B97F4A7C15
 _M1 = 0xBF58476D1CE4E5B9
@@ -211,8 +211,17 @@ def normal(key, n):
     return even if n & 1 == 0 else odd
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", fastmath=False)
 def normals_nb(key, start, out):
     """``out[j] = normal(key, start + j)`` (compiled; for tests and set-up)."""
     for j in range(out.shape[0]):
         out[j] = normal(key, start + j)
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=False)
+def normals_of_nb(keys, start, out):
+    """``out[b, j] = normal(keys[b], start + j)``: ``normals_of`` compiled (a batch's set-up
+    draws; the NumPy form costs a third of a millisecond even for one vehicle)."""
+    for b in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[b, j] = normal(keys[b], start + j)

@@ -11,8 +11,9 @@ from typing import Callable
 import numpy as np
 
 from . import kernels as k
-from .batch import TablePack, chunk_width, from_chunks, initial_states, pack_parameters, tag_of, to_chunks
-from .random import normals_of, stream_keys
+from .batch import (TablePack, chunk_width, from_chunks, group_vehicles, initial_states, pack_parameters, tag_of,
+                    to_chunks)
+from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
 
@@ -351,11 +352,12 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     C = chunk_width(B)
     tag = tag_of(C, N)
     tables = TablePack()
-    rows = pack_parameters(vs, cfgs, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt,
+    groups = group_vehicles(vs)
+    rows = pack_parameters(vs, cfgs, groups, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt,
                            tables=tables)
     TAB = tables.array()
     P = to_chunks(rows, C)
-    z0, held = initial_states(vs, X0)
+    z0, held = initial_states(vs, X0, groups)
     Z = to_chunks(z0, C)
     NZ = 13 + 6 * N
     U0 = np.concatenate([held, np.tile(filt.mean_W, (B, 1))], axis=1)
@@ -370,11 +372,14 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
         bias0[:, [k.BIAS_IMU_AT, k.BIAS_POSE_AT]] = -1.0     # no blocks of draws yet
     XW0 = np.zeros((B, 5))
     if use_sensors and noise:
-        n6 = normals_of(keys[:, 0], 0, 6)
-        on = np.array([(v.sensors.imu.gyro_turn_on_bias, v.sensors.imu.accel_turn_on_bias) for v in vs])
+        n6 = np.empty((B, 6))
+        normals_of_nb(keys[:, 0], 0, n6)
+        on = np.array([(r.sensors.imu.gyro_turn_on_bias, r.sensors.imu.accel_turn_on_bias) for r in groups[0]])[groups[1]]
         bias0[:, :3], bias0[:, 3:6] = on[:, 0:1] * n6[:, :3], on[:, 1:2] * n6[:, 3:]
     if wind_on:
-        XW0[:] = wind_initial_state(filt, normals_of(keys[:, 2], 0, 5))
+        n5 = np.empty((B, 5))
+        normals_of_nb(keys[:, 2], 0, n5)
+        XW0[:] = wind_initial_state(filt, n5)
         U0[:, 4 * N:] = filt.mean_W + (filt.R_WA @ filt.C @ XW0.T).T
         U = to_chunks(U0, C)
     BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
