@@ -55,13 +55,14 @@ def main():
     v = tc.Vehicle.from_preset("double-tilt")
     ref = [0.5, -0.2, 1.0, 0, 0, 0, 1]
     tc.simulate(v, 0.01, reference=ref)
-    tc.simulate([v] * 64, 0.01, reference=ref)
+    tc.simulate([v] * 16, 0.01, reference=ref)
 
-    # one flight of 20 s, set-up included (best of 3: the machines are shared and noisy);
-    # a 5 s flight shows what the ~2 ms set-up costs a short one
+    # one flight of 20 s, set-up included (best of 7: the machines are shared, and their speed
+    # swings by a factor of up to 2 between minutes); a 5 s flight shows what the ~1 ms set-up
+    # costs a short one
     T1 = 20.0
-    single = T1 * 1000 / best_of(3, lambda: tc.simulate(v, T1, reference=ref, log_rate=10))
-    short = 5000 / best_of(3, lambda: tc.simulate(v, 5.0, reference=ref, log_rate=10))
+    single = T1 * 1000 / best_of(7, lambda: tc.simulate(v, T1, reference=ref, log_rate=10))
+    short = 5000 / best_of(5, lambda: tc.simulate(v, 5.0, reference=ref, log_rate=10))
     setup1 = best_of(5, lambda: tc.simulate(v, 0.001, reference=ref, log_rate=10))
     print(f"one vehicle, one core: {single / 1e6:.2f} M steps/s ({single / 1000:.0f}x real time; a {T1:g} s flight)"
           f"   [target >= 1.5 M]")
@@ -77,7 +78,7 @@ def main():
     t = time.perf_counter()
     tc.simulate(vs, 0.001, reference=ref, gains=cfg)
     setup = time.perf_counter() - t
-    batch = B * TB * 1000 / best_of(2, lambda: tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10))
+    batch = B * TB * 1000 / best_of(3, lambda: tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10))
     print(f"batch of {B} (heterogeneous masses), all cores: {batch / 1e6:.2f} M vehicle-steps/s   [target >= 8 M]"
           f"  (set-up and one step: {setup:.2f} s)")
     vr = [v.replace(body__mass=m) for m in np.linspace(0.9, 1.1, 1000)]
@@ -105,9 +106,7 @@ def main():
     rows = np.zeros((n_ref + 1, 19))
     rows[:, 0:3], rows[:, 9:13] = ref[:3], ref[3:]
     x = np.r_[0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0]
-    t = time.perf_counter()
-    reference_loop(v, cfg, opts, n_ref, x, rows, True, 0)
-    reference = n_ref / (time.perf_counter() - t)
+    reference = n_ref / best_of(2, lambda: reference_loop(v, cfg, opts, n_ref, x, rows, True, 0))
     print(f"NumPy reference, same loop, one vehicle: {reference / 1e3:.2f} k steps/s; "
           f"engine/reference: single {single / reference:.0f}x, batch {batch / reference:.0f}x")
     print(json.dumps({"single_steps_per_s": single, "batch_vehicle_steps_per_s": batch, "compile_s": compile_s,
