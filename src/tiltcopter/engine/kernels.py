@@ -789,15 +789,15 @@ def _propagate(Y, P, b, C, dt, ES):
 
 
 @nb.njit(inline="always", **_LEAF)
-def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES):
-    """``estimate``'s correction at a pose step for every vehicle of the chunk (``Y`` p, q the
-    raw sample, the ring updated to step ``k``): the errors against the ring's entry of the
-    sample's step ``cs``, then the entries of the steps since, in loops across vehicles.
+def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1):
+    """``estimate``'s correction at a pose step for vehicles ``b0 <= b < b1`` of the chunk (``Y``
+    p, q the raw sample, the ring updated to step ``k``): the errors against the ring's entry of
+    the sample's step ``cs``, then the entries of the steps since, in loops across vehicles.
     ``ES`` fields 18..33 keep ``kp e_p``, ``kv e_p``, ``dq``, ``e_th`` and ``e_p`` for the biases."""
     n = D + 1
     c = max(k - D, 0)
     rc = Y_ERING + 10 * cs
-    for b in range(C):
+    for b in range(b0, b1):
         ep0 = Y[b] - Y[rc * C + b]
         ep1 = Y[C + b] - Y[(rc + 1) * C + b]
         ep2 = Y[2 * C + b] - Y[(rc + 2) * C + b]
@@ -821,10 +821,10 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES):
         ts = (s - c) * dt
         r = Y_ERING + 10 * rs
         for f in range(3):
-            for b in range(C):
+            for b in range(b0, b1):
                 Y[(r + f) * C + b] = Y[(r + f) * C + b] + ES[(18 + f) * C + b] + ES[(21 + f) * C + b] * ts
                 Y[(r + 7 + f) * C + b] = Y[(r + 7 + f) * C + b] + ES[(21 + f) * C + b]
-        for b in range(C):
+        for b in range(b0, b1):
             rx, ry, rz, rw = _qmul(ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b], Y[(r + 3) * C + b],
                                    Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b])
             Y[(r + 3) * C + b], Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b] = rx, ry, rz, rw
@@ -832,10 +832,10 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES):
 
 
 @nb.njit(inline="always", **_LEAF)
-def _correct_biases(C, P, Y, T, ES):
-    """The bias step of ``estimate``'s correction for every vehicle, from ``_correct_chunk``'s
-    ``e_th`` and ``e_p`` and the corrected attitude."""
-    for b in range(C):
+def _correct_biases(C, P, Y, T, ES, b0, b1):
+    """The bias step of ``estimate``'s correction for vehicles ``b0 <= b < b1``, from
+    ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude."""
+    for b in range(b0, b1):
         t0, t1, t2 = ES[28 * C + b], ES[29 * C + b], ES[30 * C + b]
         ep0, ep1, ep2 = ES[31 * C + b], ES[32 * C + b], ES[33 * C + b]
         kg = P[V_KBG * C + b] / T
@@ -879,7 +879,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
             if pose:
-                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES)
+                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, C)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
@@ -890,7 +890,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
             if pose:
-                _correct_biases(C, P, Y, T, ES)
+                _correct_biases(C, P, Y, T, ES, 0, C)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
@@ -927,30 +927,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(10):
             Y[ring(slot, f)] = ES[(18 + f) * C + b]
         if pose:
-            c = max(k - D, 0)
-            ep0, ep1, ep2 = y(0) - Y[ring(cs, 0)], y(1) - Y[ring(cs, 1)], y(2) - Y[ring(cs, 2)]
-            cx, cy, cz, cw = -Y[ring(cs, 3)], -Y[ring(cs, 4)], -Y[ring(cs, 5)], Y[ring(cs, 6)]
-            ex, ey, ez, ew = _qmul(y(3), y(4), y(5), y(6), cx, cy, cz, cw)
-            nv = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if nv == 0.0:
-                t0 = t1 = t2 = 0.0
-            else:
-                sg = -1.0 if ew < 0 else 1.0
-                fac = 2.0 * math.atan2(nv, abs(ew)) / nv * sg
-                t0, t1, t2 = fac * ex, fac * ey, fac * ez
-            kq = P[V_KQ * C + b]
-            dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2)
-            kp = P[V_KPOS * C + b]
-            kv = P[V_KVEL * C + b] / T
-            ep = (ep0, ep1, ep2)
-            rs = cs
-            for s in range(c, k + 1):
-                for f in range(3):
-                    Y[ring(rs, f)] = Y[ring(rs, f)] + kp * ep[f] + kv * ep[f] * ((s - c) * dt)
-                    Y[ring(rs, 7 + f)] = Y[ring(rs, 7 + f)] + kv * ep[f]
-                rx, ry, rz, rw = _qmul(dx, dy, dz, dw, Y[ring(rs, 3)], Y[ring(rs, 4)], Y[ring(rs, 5)], Y[ring(rs, 6)])
-                Y[ring(rs, 3)], Y[ring(rs, 4)], Y[ring(rs, 5)], Y[ring(rs, 6)] = rx, ry, rz, rw
-                rs = rs + 1 if rs + 1 < n else 0
+            _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b, b + 1)
         for f in range(10):
             Y[(Y_EP + f) * C + b] = Y[ring(slot, f)]
         for f in range(7):
@@ -958,17 +935,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(3):
             Y[(13 + f) * C + b] = Y[ring(slot, 7 + f)]
         if pose:
-            qx, qy, qz, qw = y(Y_EQ), y(Y_EQ + 1), y(Y_EQ + 2), y(Y_EQ + 3)
-            # R^T e: columns of R
-            kg = P[V_KBG * C + b] / T
-            ka = P[V_KBA * C + b] / (T * T)
-            R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
-            Y[Y_EBG * C + b] -= kg * (R00 * t0 + R10 * t1 + R20 * t2)
-            Y[(Y_EBG + 1) * C + b] -= kg * (R01 * t0 + R11 * t1 + R21 * t2)
-            Y[(Y_EBG + 2) * C + b] -= kg * (R02 * t0 + R12 * t1 + R22 * t2)
-            Y[Y_EBA * C + b] -= ka * (R00 * ep0 + R10 * ep1 + R20 * ep2)
-            Y[(Y_EBA + 1) * C + b] -= ka * (R01 * ep0 + R11 * ep1 + R21 * ep2)
-            Y[(Y_EBA + 2) * C + b] -= ka * (R02 * ep0 + R12 * ep1 + R22 * ep2)
+            _correct_biases(C, P, Y, T, ES, b, b + 1)
 
 
 @nb.njit(inline="always", **_OPT)
