@@ -80,7 +80,7 @@ def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
     X0[:, 0] = np.arange(len(vs))
     z0, held = initial_states(vs, X0)
     for b, v in enumerate(vs):
-        assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], cache={}, **kw))
+        assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], **kw))
         z, h = initial_plant_state(v, X0[b])
         assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
 
@@ -93,7 +93,7 @@ def test_packing_kept_across_runs_takes_each_runs_wind_and_flags():
     for wind, noise, c in ((Wind(), True, cfg), (Wind(mean_W=(3.0, -1.0, 0.0), turbulence="dryden"), True, cfg),
                            (Wind(), False, cfg), (Wind(), True, slow)):
         kw = dict(gyroscopic=True, sensors=True, noise=noise, wind_filter=wind_filter(wind, 1e-3))
-        assert np.array_equal(pack_parameters([V, V], [c, c], **kw)[1], vehicle_row(V, c, cache={}, **kw))
+        assert np.array_equal(pack_parameters([V, V], [c, c], **kw)[1], vehicle_row(V, c, **kw))
 
 
 def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():

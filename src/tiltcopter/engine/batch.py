@@ -61,7 +61,7 @@ _ALLOCATION_FIELDS: dict = {}     # geometry key -> rows: repeated runs of one v
 _ROWS: dict = {}
 
 
-def _allocation_fields(vehicle, config, cache: dict) -> np.ndarray:
+def _allocation_fields(vehicle, config) -> np.ndarray:
     """Rotor rows of the allocator (``R_AK .. R_WCOL``), ``(NR, N)``; one solve per distinct
     geometry (kept across calls, the 256 latest)."""
     w = config.allocation.rotor_weights
@@ -70,7 +70,6 @@ def _allocation_fields(vehicle, config, cache: dict) -> np.ndarray:
         return _ALLOCATION_FIELDS[key]
     if len(_ALLOCATION_FIELDS) >= 256:
         _ALLOCATION_FIELDS.pop(next(iter(_ALLOCATION_FIELDS)))
-    cache = _ALLOCATION_FIELDS
     g = RotorGeometry(vehicle)
     if not g.lever_constant:
         raise ValueError(f"vehicle {vehicle.name!r}: the compiled allocators need a constant lever (L along the arm "
@@ -98,8 +97,8 @@ def _allocation_fields(vehicle, config, cache: dict) -> np.ndarray:
     rows[k.R_RHO:k.R_RHO + 3] = alloc._rest_lever.T
     rows[k.R_C] = g.c
     rows[k.R_WCOL] = alloc.rotor_weights ** -0.5
-    cache[key] = (rows, 1.0 / g.l_ref)
-    return cache[key]
+    _ALLOCATION_FIELDS[key] = (rows, 1.0 / g.l_ref)
+    return _ALLOCATION_FIELDS[key]
 
 
 @lru_cache(maxsize=64)
@@ -141,7 +140,7 @@ class TablePack:
         return np.concatenate(self._parts) if self._parts else np.zeros(1)
 
 
-def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool, wind_filter, cache: dict,
+def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool, wind_filter,
                 tables: TablePack | None = None
                 ) -> np.ndarray:
     """One vehicle's parameter row ``(NV + NR N,)`` in the kernels' field order; a vehicle
@@ -206,7 +205,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
             raise ValueError(f"the compiled controller allocates 'exact' or 'paper', not "
                              f"{config.allocation.method.value!r}; set ControllerConfig.allocation.method or use a "
                              "Python controller")
-        rows, scale = _allocation_fields(vehicle, config, cache)
+        rows, scale = _allocation_fields(vehicle, config)
         rot[k.R_AK:k.R_WCOL + 1] = rows[k.R_AK:k.R_WCOL + 1]
         r[k.V_SCALE] = scale
     return r
@@ -264,13 +263,13 @@ def pack_parameters(vehicles, configs, groups=None, **kw) -> np.ndarray:
 def _packed_row(vehicle, config, kw: dict) -> np.ndarray:
     """``vehicle_row``, kept across calls for a vehicle without a table (the 256 latest)."""
     if vehicle.aero is not None and vehicle.aero.model == "table":
-        return vehicle_row(vehicle, config, cache={}, **kw)     # its row holds where this run packs its table
+        return vehicle_row(vehicle, config, **kw)     # its row holds where this run packs its table
     key = (id(vehicle), id(config), kw["gyroscopic"], kw["sensors"], kw["noise"])
     hit = _ROWS.get(key)
     if hit is None or hit[0] is not vehicle or hit[1] is not config:
         if len(_ROWS) >= 256:
             _ROWS.pop(next(iter(_ROWS)))
-        hit = _ROWS[key] = (vehicle, config, vehicle_row(vehicle, config, cache={}, **kw))
+        hit = _ROWS[key] = (vehicle, config, vehicle_row(vehicle, config, **kw))
     r = hit[2].copy()
     _wind_fields(r, kw["wind_filter"])
     return r

@@ -976,7 +976,7 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
-    ``CW`` (``24 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
+    ``CW`` (``6 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
@@ -1084,10 +1084,10 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
 
 @nb.njit(inline="always", **_LEAF)
 def _allocation_scratch(CW, N, C):
-    """The parts of ``CW``: the chunk's wrenches (6 C), then one vehicle's wrench, servo angles,
-    and allocated angles and thrusts."""
-    return (CW[24 + 5 * N:24 + 5 * N + 6 * C], CW[18:24], CW[24:24 + N], CW[24 + N:24 + 2 * N],
-            CW[24 + 2 * N:24 + 3 * N], CW[24 + 3 * N:24 + 4 * N], CW[24 + 4 * N:24 + 5 * N])
+    """The parts of ``CW``: the chunk's wrenches (6 C, at the end), one vehicle's wrench (the first
+    6), its servo angles and its allocated angles and thrusts (N each, in between)."""
+    return (CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N],
+            CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N])
 
 
 @nb.njit(inline="always", **_LEAF)
@@ -1385,7 +1385,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     WR = np.empty(NWR * C)
     FR = np.empty(N * C + 26)
     FW = np.empty(NWR * N * C)
-    CW = np.empty(24 + 5 * N + 6 * C)
+    CW = np.empty(6 + 5 * N + 6 * C)
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
