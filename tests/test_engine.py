@@ -71,6 +71,23 @@ def test_sincos_matches_libm():
     np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
 
 
+def test_series_forms_match_the_closed_forms():
+    """The stage increment's sine and cosine (|d| <= SMALL_TURN), and one vehicle's rotation-vector
+    exponential and lead coefficients below 1 rad (above it they take the closed forms)."""
+    from tiltcopter.control.estimator import rotvec_exp
+
+    rng = np.random.default_rng(4)
+    for d in np.r_[np.linspace(-k.SMALL_TURN, k.SMALL_TURN, 2001), 0.0, 1e-9]:
+        s, c = k._sincos_small(d)
+        assert abs(s - np.sin(d)) <= 2.3e-17 + np.spacing(abs(np.sin(d))) and abs(c - np.cos(d)) <= 1.2e-16
+    for scale in (1e-4, 0.3, 1.0, 1.5):
+        for r in rng.normal(size=(200, 3)) * scale:
+            th = np.linalg.norm(r)
+            np.testing.assert_allclose(k._rotvec_exp(*r, True), rotvec_exp(r), rtol=0, atol=5e-16)
+            s, c = k._lead_coeffs(*r, True)
+            assert abs(s - np.sin(th) / th) <= 5e-16 and abs(c - 2 * np.sin(th / 2) ** 2 / th ** 2) <= 5e-16
+
+
 def test_atan2_matches_libm_within_two_ulp():
     rng = np.random.default_rng(1)
     n = 200_000
@@ -126,6 +143,20 @@ def test_loop_without_sensors_equals_reference():
 def test_rotor_by_rotor_allocation_loop_equals_reference(vehicle):
     """Rotors other than two tilting joints and a one-way motor take the vehicle-by-vehicle path."""
     compare(vehicle, 0.15, tilted_ref(0.05))
+
+
+def test_servos_that_turn_far_within_a_stage_take_full_sines_and_cosines():
+    """RK4 stages take the servo angles' sines and cosines by angle addition from the step's
+    while no angle moves more than ``SMALL_TURN`` (rad) within a stage; servos without a rate limit and
+    a 300 Hz cutoff move farther when the tilted reference is commanded, and the loop still
+    equals the reference step by step (the far stages in full, the rest by addition)."""
+    fast = V.replace(arms__alpha__servo__rate_limit=None, arms__alpha__servo__cutoff_hz=300.0,
+                     arms__beta__servo__rate_limit=None, arms__beta__servo__cutoff_hz=300.0)
+    r = compare(fast, 0.1, tilted_ref(0.4))
+    N = fast.n_arms
+    wc = 2 * np.pi * 300.0
+    stage = DT / 2 * wc * np.abs(r.commands[0][:, :2 * N] - r.servo[0][:, np.r_[0:N, 2 * N:3 * N]])
+    assert np.max(stage) > 2 * k.SMALL_TURN and np.median(stage) < k.SMALL_TURN
 
 
 @pytest.mark.parametrize("method", ["exact", "paper"])

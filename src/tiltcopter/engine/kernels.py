@@ -135,6 +135,20 @@ def sincos(x):
     return s_sign * sn, c_sign * cn
 
 
+@nb.njit(inline="always", **_OPT)
+def _sincos_small(d):
+    """``(sin d, cos d)`` for ``|d| <= SMALL_TURN`` by Taylor series (truncation below 3e-18):
+    the few multiply-adds of an RK4 stage's servo-angle increment."""
+    z = d * d
+    s = d + d * z * (-1.0 / 6 + z * (1.0 / 120 + z * (-1.0 / 5040 + z * (1.0 / 362880 + z * (-1.0 / 39916800)))))
+    c = 1.0 + z * (-0.5 + z * (1.0 / 24 + z * (-1.0 / 720 + z * (1.0 / 40320 + z * (
+        -1.0 / 3628800 + z * (1.0 / 479001600))))))
+    return s, c
+
+
+SMALL_TURN = 0.25
+
+
 # atan on [0, 1] (Cephes atan: x + x z P(z) / Q(z) on [0, 0.66], (x - 1) / (x + 1) above)
 _AP = (-8.750608600031904122785e-01, -1.615753718733365076637e+01, -7.500855792314704667340e+01,
        -1.228866684490136173410e+02, -6.485021904942025371773e+01)
@@ -289,34 +303,64 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 
 # ---- plant ---------------------------------------------------------------------------
-MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES = 1, 2, 4, 8, 16
+MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES, MODE_NEAR = 1, 2, 4, 8, 16, 32
+
+
+@nb.njit(inline="always", cache=True)
+def fr_fields(N, C):
+    """Fields of ``derivative``'s scratch ``FR``: the motors' Coulomb friction (N C), the tables'
+    scratch (26), then twice the servo angles' sines and cosines (4 N C each: sin alpha, cos
+    alpha, sin beta, cos beta): at the step's state, kept for the later RK4 stages, and at a
+    stage too far from it (``rk4_step``)."""
+    return 9 * N * C + 26
+
+
+@nb.njit(inline="always", **_LEAF)
+def _trig(C, N, Z, FR, o):
+    """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
+    for i in range(N):
+        for b in range(C):
+            sa, ca = sincos(Z[(13 + i) * C + b])
+            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
+            FR[o + i * C + b], FR[o + (N + i) * C + b] = sa, ca
+            FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b] = sb, cb
+
+
 
 
 @nb.njit(**_LEAF)
-def chunk_mode(tag, P, gyro_on, react_on):
-    """The ``mode`` bits of ``derivative`` for a chunk, found once per run: the gyroscopic and
-    servo-reaction terms on; the lean rotor loop (every servo first order, every motor a DC
-    motor with quasi-static current); a motor with Coulomb friction; a vehicle with a table."""
+def chunk_mode(tag, P, gyro_on, react_on, dt):
+    """The ``mode`` bits of ``derivative`` and ``rk4_step`` for a chunk, found once per run: the
+    gyroscopic and servo-reaction terms on; the lean rotor loop (every servo first order, every
+    motor a DC motor with quasi-static current); a motor with Coulomb friction; a vehicle with a
+    table; every servo's rate limit so low that no RK4 stage moves an angle by half of
+    ``SMALL_TURN`` (a joint's rate is within its limit in every servo model)."""
     C = len(tag[0])
     N = len(tag[1])
     lean = True
     coulomb = False
+    near = True
     for j in range(N * C):
         lean &= ((P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
                  & (P[(NV + M_KIND * N) * C + j] == 1.0) & (P[(NV + M_DYN * N) * C + j] < 0.5))
         coulomb |= P[(NV + M_TC * N) * C + j] != 0.0
+        for base in (R_SA, R_SB):
+            near &= (P[(NV + base * N) * C + j] == 0.0) | (dt * P[(NV + (base + 4) * N) * C + j] <= 0.5 * SMALL_TURN)
     tabled = False
     for b in range(C):
         tabled |= P[V_TAB * C + b] >= 0.0
     return ((MODE_GYRO if gyro_on else 0) | (MODE_REACT if react_on else 0) | (MODE_LEAN if lean else 0)
-            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0))
+            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0))
 
 
 @nb.njit(inline="always", **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, add, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
-    other models left out."""
+    other models left out.  ``add`` (a constant): the servo angles' sines and cosines by angle
+    addition (``_sincos_small``, a third of the instructions of the full ones) from those of
+    ``Z0``'s in ``FR`` from ``o``, whose angles are within ``SMALL_TURN`` of ``Z``'s; else in
+    full, kept there."""
     def p(f):
         return P[(NV + f * N + i) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
@@ -378,8 +422,18 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean):
     # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
     a = Z[(13 + i) * C + b]
     be = Z[(13 + 2 * N + i) * C + b]
-    sa, ca = sincos(a)
-    sb, cb = sincos(be)
+    if add:
+        sda, cda = _sincos_small(a - Z0[(13 + i) * C + b])
+        sdb, cdb = _sincos_small(be - Z0[(13 + 2 * N + i) * C + b])
+        sa0, ca0 = FR[o + i * C + b], FR[o + (N + i) * C + b]
+        sb0, cb0 = FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b]
+        sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
+        sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
+    else:
+        sa, ca = sincos(a)
+        sb, cb = sincos(be)
+        FR[o + i * C + b], FR[o + (N + i) * C + b] = sa, ca
+        FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b] = sb, cb
     dx, dy, dz = -cb, ca * sb, sa * sb
     L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
     l0, l1, l2 = p(R_LP), p(R_LP + 1), p(R_LP + 2)
@@ -431,9 +485,18 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     (N m): twin of the reference loop's ``f`` (servo_derivative, speed_derivative /
     motor_derivative / speed_lag_derivative, rotor_wrench with omega_dot, aero_wrench (linear
     or the vehicle's table in ``TAB``), with ``react_on`` servo_reaction_torque of
-    servo_acceleration, state_derivative); ``mode`` from ``chunk_mode``.  ``FR`` (N C + 26) and ``FW`` (6 N C) are scratch:
-    the motors' Coulomb friction, then the tables' scratch; each rotor's wrench (separate
-    arrays: views of one keep the loops from vectorising)."""
+    servo_acceleration, state_derivative); ``mode`` from ``chunk_mode``.  ``FR``
+    (``fr_fields``) and ``FW`` (6 N C) are scratch (separate arrays: views of one keep the
+    loops from vectorising): the motors' Coulomb friction, the tables' scratch and the servo
+    angles' sines and cosines, kept for ``rk4_step``; each rotor's wrench."""
+    N = len(tag[1])
+    _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, False, Z, len(tag[0]) * N + 26)
+
+
+@nb.njit(inline="always", **_LEAF)
+def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, add, Z0, o):
+    """``derivative`` with ``_rotor``'s ``add``, ``Z0`` and ``o``; inlined in ``rk4_step`` (a call
+    costs a one-vehicle step the pushing of 70 arguments)."""
     C = len(tag[0])
     N = len(tag[1])
     gyro_on = (mode & MODE_GYRO) != 0
@@ -451,11 +514,11 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     if mode & MODE_LEAN:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True, add, Z0, o)
     else:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False, add, Z0, o)
     for f in range(NWR):
         for b in range(C):
             s = 0.0
@@ -507,11 +570,11 @@ def project(tag, Z, P, U):
     N = len(tag[1])
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
-        nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        Z[3 * C + b] = qx / nq
-        Z[4 * C + b] = qy / nq
-        Z[5 * C + b] = qz / nq
-        Z[6 * C + b] = qw / nq
+        iq = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        Z[3 * C + b] = qx * iq
+        Z[4 * C + b] = qy * iq
+        Z[5 * C + b] = qz * iq
+        Z[6 * C + b] = qw * iq
     for i in range(N):
         for b in range(C):
             def p(f):
@@ -543,20 +606,32 @@ def project(tag, Z, P, U):
 
 @nb.njit(**_LEAF)
 def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
-    """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``), then ``project``."""
+    """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``, with the
+    servo angles' sines and cosines kept in ``FR``), then ``project``.  A stage whose servo
+    angles are within ``SMALL_TURN`` of ``Z``'s (all, with ``MODE_NEAR``; else as counted) takes
+    their sines and cosines by angle addition."""
     C = len(tag[0])
     N = len(tag[1])
     n = (13 + 6 * N) * C
     h = dt / 2
-    for j in range(n):
-        ZS[j] = Z[j] + h * K1[j]
-    derivative(tag, ZS, P, U, K2, WR, FR, FW, mode, TAB)
-    for j in range(n):
-        ZS[j] = Z[j] + h * K2[j]
-    derivative(tag, ZS, P, U, K3, WR, FR, FW, mode, TAB)
-    for j in range(n):
-        ZS[j] = Z[j] + dt * K3[j]
-    derivative(tag, ZS, P, U, K4, WR, FR, FW, mode, TAB)
+    for st in range(3):
+        Kp = K1 if st == 0 else (K2 if st == 1 else K3)
+        Kn = K2 if st == 0 else (K3 if st == 1 else K4)
+        c = h if st < 2 else dt
+        for j in range(n):
+            ZS[j] = Z[j] + c * Kp[j]
+        far = 0     # a count (a max would not vectorise); NaN counts as near and stays NaN
+        if not mode & MODE_NEAR:
+            for j in range(13 * C, (13 + N) * C):
+                far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
+            for j in range((13 + 2 * N) * C, (13 + 3 * N) * C):
+                far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
+        Z0 = Z if far == 0 else ZS
+        o = N * C + 26 if far == 0 else 5 * N * C + 26
+        if far != 0:
+            # in full at the stage: the addition from its own angles adds sin 0, cos 0 exactly
+            _trig(C, N, ZS, FR, o)
+        _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, True, Z0, o)
     s = dt / 6
     for j in range(n):
         Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
@@ -746,7 +821,18 @@ def _qmul(px, py, pz, pw, qx, qy, qz, qw):
 
 
 @nb.njit(inline="always", **_OPT)
-def _rotvec_exp(r0, r1, r2):
+def _rotvec_exp(r0, r1, r2, series):
+    """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``);
+    ``series`` (a constant, for one vehicle): below 1 rad by the series of ``sin(th/2) / th``
+    and ``cos(th/2)`` in ``th^2 / 4`` (truncation below 1e-18), without the square root,
+    division and reduction that stand on the estimator's chain."""
+    x = 0.25 * (r0 * r0 + r1 * r1 + r2 * r2)
+    if series and x <= 0.25:
+        s = 0.5 + x * (-1.0 / 12 + x * (1.0 / 240 + x * (-1.0 / 10080 + x * (1.0 / 725760 + x * (
+            -1.0 / 79833600 + x * (1.0 / 12454041600 + x * (-1.0 / 2615348736000)))))))
+        ch = 1.0 + x * (-0.5 + x * (1.0 / 24 + x * (-1.0 / 720 + x * (1.0 / 40320 + x * (
+            -1.0 / 3628800 + x * (1.0 / 479001600 + x * (-1.0 / 87178291200)))))))
+        return s * r0, s * r1, s * r2, ch
     th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     sh, ch = sincos(0.5 * th)
     s = 0.5 if th == 0.0 else sh / th
@@ -770,18 +856,18 @@ def _propagate(Y, P, b, C, dt, ES):
     aW1 = 2 * (qx * qy + qz * qw) * f0 + (1 - 2 * (qx * qx + qz * qz)) * f1 + 2 * (qy * qz - qx * qw) * f2
     aW2 = (2 * (qx * qz - qy * qw) * f0 + 2 * (qy * qz + qx * qw) * f1 + (1 - 2 * (qx * qx + qy * qy)) * f2
            - P[V_G * C + b])
-    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt)
+    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt, C == 1)
     qx, qy, qz, qw = _qmul(qx, qy, qz, qw, ex, ey, ez, ew)
-    nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    iq = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     v0, v1, v2 = y(Y_EV), y(Y_EV + 1), y(Y_EV + 2)
     n0, n1, n2 = v0 + aW0 * dt, v1 + aW1 * dt, v2 + aW2 * dt
     ES[18 * C + b] = y(Y_EP) + (v0 + n0) * dt / 2
     ES[19 * C + b] = y(Y_EP + 1) + (v1 + n1) * dt / 2
     ES[20 * C + b] = y(Y_EP + 2) + (v2 + n2) * dt / 2
-    ES[21 * C + b] = qx / nq
-    ES[22 * C + b] = qy / nq
-    ES[23 * C + b] = qz / nq
-    ES[24 * C + b] = qw / nq
+    ES[21 * C + b] = qx * iq
+    ES[22 * C + b] = qy * iq
+    ES[23 * C + b] = qz * iq
+    ES[24 * C + b] = qw * iq
     ES[25 * C + b] = n0
     ES[26 * C + b] = n1
     ES[27 * C + b] = n2
@@ -808,7 +894,7 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1):
         fac = 2.0 * atan2v(nv, abs(ew)) / (1.0 if nv == 0.0 else nv) * sg     # 0 where nv = 0
         t0, t1, t2 = fac * ex, fac * ey, fac * ez
         kq = P[V_KQ * C + b]
-        dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2)
+        dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2, C == 1)
         kp = P[V_KPOS * C + b]
         kv = P[V_KVEL * C + b] / T
         ES[18 * C + b], ES[19 * C + b], ES[20 * C + b] = kp * ep0, kp * ep1, kp * ep2
@@ -939,10 +1025,19 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
 
 
 @nb.njit(inline="always", **_OPT)
-def _lead_coeffs(u0, u1, u2):
+def _lead_coeffs(u0, u1, u2, series):
     """``(s, c)`` of ``_lead_apply`` for the rotation vector ``u``: ``sin th / th`` and
-    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is)."""
-    th = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is);
+    ``series`` (a constant, for one vehicle): below 1 rad by their series in ``th^2``
+    (truncation below 1e-17)."""
+    y = u0 * u0 + u1 * u1 + u2 * u2
+    if series and y <= 1.0:
+        s = 1.0 + y * (-1.0 / 6 + y * (1.0 / 120 + y * (-1.0 / 5040 + y * (1.0 / 362880 + y * (
+            -1.0 / 39916800 + y * (1.0 / 6227020800 + y * (-1.0 / 1307674368000 + y * (1.0 / 355687428096000))))))))
+        c = 0.5 + y * (-1.0 / 24 + y * (1.0 / 720 + y * (-1.0 / 40320 + y * (1.0 / 3628800 + y * (
+            -1.0 / 479001600 + y * (1.0 / 87178291200 + y * (-1.0 / 20922789888000 + y * (1.0 / 6402373705728000))))))))
+        return s, c
+    th = math.sqrt(y)
     ths = 1.0 if th == 0.0 else th
     sh, _ = sincos(0.5 * ths)
     st, _ = sincos(ths)
@@ -1033,7 +1128,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         Jwz = P[J + 6 * C] * wx + P[J + 7 * C] * wy + P[J + 8 * C] * wz
         lead = P[V_LEAD * C + b]
         l0, l1, l2 = lead * wx, lead * wy, lead * wz
-        ls, lc = _lead_coeffs(l0, l1, l2)
+        ls, lc = _lead_coeffs(l0, l1, l2, C == 1)
         f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
                                  R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
         vr0, vr1, vr2 = ref(3), ref(4), ref(5)
@@ -1383,14 +1478,14 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     K3 = np.empty(n)
     K4 = np.empty(n)
     WR = np.empty(NWR * C)
-    FR = np.empty(N * C + 26)
+    FR = np.empty(fr_fields(N, C))
     FW = np.empty(NWR * N * C)
     CW = np.empty(6 + 5 * N + 6 * C)
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
-    mode = chunk_mode(tag, P, gyro_on, react_on)
+    mode = chunk_mode(tag, P, gyro_on, react_on, dt)
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     for k in range(k0, kend):
