@@ -227,3 +227,34 @@ def test_tracking_terms_beat_the_issue_targets_at_55_deg_with_noise():
                  bound=10.0, max_rate=50.0)
     p_err = np.max(np.linalg.norm(r.state[0, :, :3] - ref.p_W[::10][:r.t.size], axis=1))
     assert p_err > 5e-3
+
+
+@pytest.mark.parametrize("spin", [3.0, 1500.0], ids=["near", "far"])
+def test_chunk_estimator_equals_each_vehicle_alone(spin):
+    """A chunk's estimator (in loops across vehicles) equals the one-vehicle estimator of each
+    (whose rotations take their series below 1 rad per step, and the closed form above, as one
+    vehicle's at 1500 rad/s), between pose samples and at one."""
+    from tiltcopter.engine import kernels as k
+    from tiltcopter.engine.batch import tag_of
+
+    C, N, D, pe, dt = 8, 4, 10, 10, 1e-3
+    rng = np.random.default_rng(3)
+    nY = k.y_fields(D)
+    Y = rng.normal(size=(nY, C)) * 0.1
+    unit = lambda q: q / np.linalg.norm(q, axis=0)
+    for f in [3, k.Y_EQ] + [k.Y_ERING + 10 * r + 3 for r in range(D + 1)]:
+        Y[f:f + 4] = unit(rng.normal(size=(4, C)))
+    Y[k.Y_EK] = 0.0
+    Y[7:10, 3] = Y[k.Y_EW:k.Y_EW + 3, 3] = spin / np.sqrt(3)
+    Y[k.Y_EBG:k.Y_EBG + 3, 3] = 0.0
+    assert (np.linalg.norm(Y[7:10, 3]) * dt > 1.0) == (spin > 1000)
+    P = np.zeros((k.NV + k.NR * N, C))
+    P[k.V_EST], P[k.V_G] = 1.0, 9.81
+    P[[k.V_KQ, k.V_KPOS, k.V_KVEL, k.V_KBG, k.V_KBA]] = [[0.3], [0.2], [0.1], [0.05], [0.02]]
+    for kk in (25, 30):                       # between pose samples, at one
+        Yc = Y.reshape(-1).copy()
+        k.estimate(tag_of(C, N), kk, P.reshape(-1), Yc, D, pe, dt, np.zeros(k.bias_fields(C) * C))
+        for b in range(C):
+            Y1 = Y[:, b].copy()
+            k.estimate(tag_of(1, N), kk, P[:, b].copy(), Y1, D, pe, dt, np.zeros(k.bias_fields(1)))
+            np.testing.assert_allclose(Yc.reshape(nY, C)[:, b], Y1, rtol=0, atol=1e-14)
