@@ -315,6 +315,18 @@ def fr_fields(N, C):
     return 9 * N * C + 26
 
 
+@nb.njit(inline="always", cache=True)
+def _fr_kept(N, C):
+    """Offset in ``FR`` of the step's sines and cosines (``fr_fields``)."""
+    return N * C + 26
+
+
+@nb.njit(inline="always", cache=True)
+def _fr_stage(N, C):
+    """Offset in ``FR`` of a far stage's sines and cosines (``fr_fields``)."""
+    return 5 * N * C + 26
+
+
 @nb.njit(inline="always", **_LEAF)
 def _trig(C, N, Z, FR, o):
     """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
@@ -354,13 +366,13 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
 
 
 @nb.njit(inline="always", **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, add, Z0, o):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
-    other models left out.  ``add`` (a constant): the servo angles' sines and cosines by angle
-    addition (``_sincos_small``, a third of the instructions of the full ones) from those of
-    ``Z0``'s in ``FR`` from ``o``, whose angles are within ``SMALL_TURN`` of ``Z``'s; else in
-    full, kept there."""
+    other models left out.  The servo angles' sines and cosines by angle addition
+    (``_sincos_small``, a third of the instructions of the full ones) from those of ``Z0``'s in
+    ``FR`` from ``o`` (``_trig``), whose angles are within ``SMALL_TURN`` of ``Z``'s (``Z0 = Z``
+    adds sin 0 = 0 and cos 0 = 1: the kept values exactly)."""
     def p(f):
         return P[(NV + f * N + i) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
@@ -422,18 +434,12 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, add, Z0, o):
     # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
     a = Z[(13 + i) * C + b]
     be = Z[(13 + 2 * N + i) * C + b]
-    if add:
-        sda, cda = _sincos_small(a - Z0[(13 + i) * C + b])
-        sdb, cdb = _sincos_small(be - Z0[(13 + 2 * N + i) * C + b])
-        sa0, ca0 = FR[o + i * C + b], FR[o + (N + i) * C + b]
-        sb0, cb0 = FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b]
-        sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
-        sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
-    else:
-        sa, ca = sincos(a)
-        sb, cb = sincos(be)
-        FR[o + i * C + b], FR[o + (N + i) * C + b] = sa, ca
-        FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b] = sb, cb
+    sda, cda = _sincos_small(a - Z0[(13 + i) * C + b])
+    sdb, cdb = _sincos_small(be - Z0[(13 + 2 * N + i) * C + b])
+    sa0, ca0 = FR[o + i * C + b], FR[o + (N + i) * C + b]
+    sb0, cb0 = FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b]
+    sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
+    sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
     dx, dy, dz = -cb, ca * sb, sa * sb
     L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
     l0, l1, l2 = p(R_LP), p(R_LP + 1), p(R_LP + 2)
@@ -489,13 +495,15 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     (``fr_fields``) and ``FW`` (6 N C) are scratch (separate arrays: views of one keep the
     loops from vectorising): the motors' Coulomb friction, the tables' scratch and the servo
     angles' sines and cosines, kept for ``rk4_step``; each rotor's wrench."""
+    C = len(tag[0])
     N = len(tag[1])
-    _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, False, Z, len(tag[0]) * N + 26)
+    _trig(C, N, Z, FR, _fr_kept(N, C))
+    _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z, _fr_kept(N, C))
 
 
 @nb.njit(inline="always", **_LEAF)
-def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, add, Z0, o):
-    """``derivative`` with ``_rotor``'s ``add``, ``Z0`` and ``o``; inlined in ``rk4_step`` (a call
+def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
+    """``derivative`` with ``_rotor``'s ``Z0`` and ``o``; inlined in ``rk4_step`` (a call
     costs a one-vehicle step the pushing of 70 arguments)."""
     C = len(tag[0])
     N = len(tag[1])
@@ -514,11 +522,11 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, add, Z0, o):
     if mode & MODE_LEAN:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True, add, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True, Z0, o)
     else:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False, add, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False, Z0, o)
     for f in range(NWR):
         for b in range(C):
             s = 0.0
@@ -627,11 +635,11 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
             for j in range((13 + 2 * N) * C, (13 + 3 * N) * C):
                 far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
         Z0 = Z if far == 0 else ZS
-        o = N * C + 26 if far == 0 else 5 * N * C + 26
+        o = _fr_kept(N, C) if far == 0 else _fr_stage(N, C)
         if far != 0:
             # in full at the stage: the addition from its own angles adds sin 0, cos 0 exactly
             _trig(C, N, ZS, FR, o)
-        _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, True, Z0, o)
+        _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, Z0, o)
     s = dt / 6
     for j in range(n):
         Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
