@@ -25,6 +25,7 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
 from .random import normal, normal_pair
 
@@ -33,11 +34,28 @@ from .random import normal, normal_pair
 # their draws keep the bits of the NumPy definition (engine.random): they say fastmath=False,
 # as a kernel that leaves it unset inherits its caller's
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"})
-# kernels that allocate nothing are compiled without reference counting: Numba otherwise
+
+
+class _NoAliasCompiler(CompilerBase):
+    """Numba's nopython pipeline with its ``noalias`` flag: every array argument's data is
+    marked ``noalias`` for LLVM.  Without it each vectorised loop across vehicles first checks
+    at run time whether its arrays overlap (hundreds of instructions per loop entry) and loads
+    cannot move past stores; a chunk's step is 8-10 % faster.  Sound for the leaf kernels: no
+    memory a leaf writes reaches it through two arguments (scratch passed twice is passed as
+    disjoint slices), and a leaf counts no references (``_nrt=False``), so it writes no array's
+    meminfo either."""
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
+
+# kernels that allocate nothing are compiled without reference counting (Numba otherwise
 # increments and decrements (atomically) the count of every array a kernel passes on to
-# another, which cost a one-vehicle derivative a third of its time
-_LEAF = dict(_OPT, _nrt=False)
-_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False, fastmath=False)
+# another, which cost a one-vehicle derivative a third of its time) and with noalias arguments
+_LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
+_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False, fastmath=False,
+             pipeline_class=_NoAliasCompiler)
 
 NX = 13
 NPID = 18
