@@ -458,21 +458,22 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, Z0, o):
     sb0, cb0 = FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b]
     sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
     sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
-    dx, dy, dz = -cb, ca * sb, sa * sb
-    L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
-    l0, l1, l2 = p(R_LP), p(R_LP + 1), p(R_LP + 2)
-    ax = L0 + (-cb * l0 - sb * l2)
-    ay = (sa * L1 + ca * L2) + (ca * sb * l0 + sa * l1 - ca * cb * l2)
-    az = (-ca * L1 + sa * L2) + (sa * sb * l0 - ca * l1 - sa * cb * l2)
-    r00, r01, r02 = p(R_RBA), p(R_RBA + 1), p(R_RBA + 2)
-    r10, r11, r12 = p(R_RBA + 3), p(R_RBA + 4), p(R_RBA + 5)
-    r20, r21, r22 = p(R_RBA + 6), p(R_RBA + 7), p(R_RBA + 8)
-    Dx = r00 * dx + r01 * dy + r02 * dz
-    Dy = r10 * dx + r11 * dy + r12 * dz
-    Dz = r20 * dx + r21 * dy + r22 * dz
-    rx = p(R_OFF) + (r00 * ax + r01 * ay + r02 * az)
-    ry = p(R_OFF + 1) + (r10 * ax + r11 * ay + r12 * az)
-    rz = p(R_OFF + 2) + (r20 * ax + r21 * ay + r22 * az)
+    # R_BA's columns e0, e1, e2: thrust direction R_BA (-cb, ca sb, sa sb) = sb g - cb e0 and
+    # position off + R_BA a = off + ax e0 + m2 g + m1 h with g = ca e1 + sa e2, h = sa e1 - ca e2
+    # (the servo reaction's beta axis is h too): Eqs. 7-9 regrouped, a third fewer operations
+    r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+    r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
+    r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
+    gx, gy, gz = ca * r01 + sa * r02, ca * r11 + sa * r12, ca * r21 + sa * r22
+    hx, hy, hz = sa * r01 - ca * r02, sa * r11 - ca * r12, sa * r21 - ca * r22
+    Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
+    l0, l2 = p(R_LP), p(R_LP + 2)
+    ax = p(R_L) - (cb * l0 + sb * l2)
+    m1 = p(R_L + 1) + p(R_LP + 1)
+    m2 = p(R_L + 2) + (sb * l0 - cb * l2)
+    rx = p(R_OFF) + (ax * r00 + m2 * gx + m1 * hx)
+    ry = p(R_OFF + 1) + (ax * r10 + m2 * gy + m1 * hy)
+    rz = p(R_OFF + 2) + (ax * r20 + m2 * gz + m1 * hz)
     ww = w * abs(w)
     T = p(R_K) * ww
     Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
@@ -490,9 +491,9 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, Z0, o):
         # -I_a dd_a R_BA e_x - I_b dd_b R_BA (0, sin alpha, -cos alpha)
         ta = p(R_IA) * dd_a
         tb = p(R_IB) * dd_b
-        Mx -= ta * r00 + tb * (r01 * sa - r02 * ca)
-        My -= ta * r10 + tb * (r11 * sa - r12 * ca)
-        Mz -= ta * r20 + tb * (r21 * sa - r22 * ca)
+        Mx -= ta * r00 + tb * hx
+        My -= ta * r10 + tb * hy
+        Mz -= ta * r20 + tb * hz
     # stored per rotor and summed below: a sum across rotors here is a reduction that
     # keeps the one-vehicle loop (across rotors) from vectorising
     FW[i * C + b] = Fx
