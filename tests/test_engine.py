@@ -183,10 +183,10 @@ def test_vehicle_result_independent_of_batch_size_and_position():
     heavy = V.replace(body__mass=1.1)
     ref = tilted_ref()
     one = simulate(heavy, 0.3, reference=ref, seeds=42)
-    refs = np.tile(ref, (40, 1))
-    batch = [V] * 40
+    refs = np.tile(ref, (43, 1))         # 43: the last chunk is padded
+    batch = [V] * 43
     batch[33] = heavy
-    seeds = np.arange(40)
+    seeds = np.arange(43)
     seeds[33] = 42
     many = simulate(batch, 0.3, reference=refs, seeds=seeds)
     for name in ("state", "servo", "motor", "commands", "measurement", "wrench"):
@@ -217,15 +217,26 @@ def test_exit_statuses_and_table():
         w = 0.5 * np.sqrt(V.weight / (4 * V.arrays.k[0]))
         return np.r_[np.full(8, np.pi / 2), np.full(4, w)]
 
-    r = simulate([V, V], 2.0, controller=falling, control_rate=250, ground_z=-0.5, sensors=False)
-    st, t = r.exit_status(1)
-    assert st == ExitStatus.HIT_GROUND and 0.2 < t < 2.0
-    # free fall at about (3/4) g: z = -0.5 near t = sqrt(2 0.5 / (0.75 g)), within the motors' lag
-    assert abs(t - np.sqrt(1.0 / (0.75 * 9.81))) < 0.1
-    tab = r.to_table()
-    assert list(tab) == list(r.columns()) == list(COLUMNS)
-    assert all(len(v) == 2 * r.t.size for v in tab.values())
-    assert np.all(np.isnan(tab["p_z"][tab["t"] > t + 1e-9]))
+    # vehicle 0 starts 0.5 m higher and falls on after vehicle 1 has hit the ground
+    x0 = np.zeros((2, 13))
+    x0[:, 6] = 1.0
+    x0[0, 2] = 0.5
+    for cut in (False, True):
+        r = simulate([V, V] * (4 if cut else 1), 2.0, x0=np.tile(x0, (4 if cut else 1, 1)), controller=falling,
+                     control_rate=250, ground_z=-0.5, sensors=False)
+        st, t = r.exit_status(1)
+        assert st == ExitStatus.HIT_GROUND and 0.2 < t < 2.0
+        # free fall at about (3/4) g: z = -0.5 near t = sqrt(2 0.5 / (0.75 g)), within the motors' lag
+        assert abs(t - np.sqrt(1.0 / (0.75 * 9.81))) < 0.1
+        st0, t0 = r.exit_status(0)
+        assert st0 == ExitStatus.HIT_GROUND and t0 > t + 0.05
+        tab = r.to_table()
+        assert list(tab) == list(r.columns()) == list(COLUMNS)
+        assert all(len(v) == r.n_vehicles * r.t.size for v in tab.values())
+        for b, tb in ((0, t0), (1, t)):
+            mine = tab["vehicle"] == b
+            assert np.all(np.isnan(tab["p_z"][mine & (tab["t"] > tb + 1e-9)]))
+            assert np.all(np.isfinite(tab["p_z"][mine & (tab["t"] <= tb - 1e-9)]))
 
 
 def test_python_controller_sees_measurements_and_matches_builtin_commands_path():

@@ -30,12 +30,17 @@ def tag_of(C: int, N: int) -> tuple:
 
 
 def to_chunks(a: np.ndarray, C: int, dtype=float) -> np.ndarray:
-    """``(B, F)`` per-vehicle rows to ``(n_chunks, F * C)`` field-major chunks (last vehicle padded)."""
+    """``(B, F)`` per-vehicle rows to ``(n_chunks, F * C)`` field-major chunks (last vehicle padded),
+    a new array (one transposing copy)."""
     a = np.asarray(a, dtype=dtype)
     B, F = a.shape
-    nc = -(-B // C)
-    pad = np.concatenate([a, np.repeat(a[-1:], nc * C - B, axis=0)], axis=0)
-    return np.ascontiguousarray(pad.reshape(nc, C, F).transpose(0, 2, 1).reshape(nc, F * C))
+    out = np.empty((-(-B // C), F, C), dtype=dtype)
+    full = B // C
+    out[:full] = a[:full * C].reshape(full, C, F).transpose(0, 2, 1)
+    if full < out.shape[0]:
+        out[full, :, :B - full * C] = a[full * C:].T
+        out[full, :, B - full * C:] = a[-1][:, None]
+    return out.reshape(out.shape[0], F * C)
 
 
 def from_chunks(a: np.ndarray, C: int, B: int, F: int) -> np.ndarray:
@@ -233,31 +238,42 @@ def group_vehicles(vehicles) -> tuple[list, np.ndarray]:
 
 
 def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(mass (B,) kg, J (B, 3, 3) kg m^2, J_inv (B, 3, 3))`` as ``Vehicle.arrays`` computes them."""
+    """``(mass (B,) kg, J (B, 3, 3) kg m^2, J_inv (B, 3, 3))`` as ``Vehicle.arrays`` computes them;
+    vehicles sharing an inertia tensor (a sweep over mass) convert and invert it once."""
     mass = np.array([v.body.mass for v in vehicles], dtype=float)
-    J = np.array([v.body.inertia for v in vehicles], dtype=float).reshape(-1, 3, 3)
-    return mass, J, np.linalg.inv(J)
+    at: dict = {}
+    which = np.array([at.setdefault(id(v.body.inertia), (len(at), v.body.inertia))[0] for v in vehicles])
+    J = np.array([t for _, t in at.values()], dtype=float).reshape(-1, 3, 3)
+    return mass, J[which], np.linalg.inv(J)[which]
 
 
-def pack_parameters(vehicles, configs, groups=None, **kw) -> np.ndarray:
-    """Rows ``(B, NV + NR N)`` of :func:`vehicle_row`, packed once per group of vehicles equal
-    but for their body (``groups``: ``group_vehicles``, found here if not given) and distinct
-    config; the body fields (mass, J, J^-1, weight) are then set per vehicle with array operations."""
+def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, **kw) -> np.ndarray:
+    """The rows of :func:`vehicle_row` in chunks of ``chunk`` vehicles, ``(n_chunks, (NV + NR N)
+    chunk)`` as ``to_chunks`` lays them out (``chunk=1``: the rows, ``(B, NV + NR N)``).  A row
+    is packed once per group of vehicles equal but for their body (``groups``:
+    ``group_vehicles``, found here if not given) and distinct config, and written straight
+    into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
     cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
     cfg_of = {cid[id(c)]: c for c in configs}
     pair, inverse = np.unique(group * len(cid) + cfg_index, return_inverse=True)
     table = np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair])
-    rows = table[inverse.ravel()]
+    B, F, C = len(vehicles), table.shape[1], chunk
+    nc = -(-B // C)
+    lane = np.minimum(np.arange(nc * C), B - 1)      # the vehicle in each lane (padding: the last)
+    out = np.empty((nc, F, C))
+    if len(pair) == 1:
+        out[:] = table[0][None, :, None]
+    else:
+        out.transpose(0, 2, 1)[...] = table[inverse.ravel()[lane]].reshape(nc, C, F)
     mass, J, J_inv = body_arrays(vehicles)
-    gravity = rows[:, k.V_G]
-    rows[:, k.V_MASS] = mass
-    rows[:, k.V_INVM] = 1.0 / mass
-    rows[:, k.V_J:k.V_J + 9] = J.reshape(-1, 9)
-    rows[:, k.V_JINV:k.V_JINV + 9] = J_inv.reshape(-1, 9)
-    rows[:, k.V_WEIGHT] = mass * gravity
-    return rows
+    gravity = table[inverse.ravel(), k.V_G]
+    for f, x in ((k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
+                 (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)):
+        x = x.reshape(B, -1)[lane]
+        out[:, f:f + x.shape[1], :] = x.reshape(nc, C, -1).transpose(0, 2, 1)
+    return out.reshape(nc, F * C)
 
 
 def _packed_row(vehicle, config, kw: dict) -> np.ndarray:

@@ -1493,7 +1493,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction; ``TAB``
     the aerodynamic tables (``table_lookup``).  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
-    log (rows ``k // log_every`` of ``LZ, LU, LY, LR, LW``), RK4 rest, wind step, envelope.
+    log (row ``k // log_every`` of each vehicle's ``LZ, LU, LY, LR, LW``, ``(C, rows, fields)``
+    each), RK4 rest, wind step, envelope.
     The kernels it calls are compiled without reference counting; the reference row is read
     in place (a view taken per step would count references every step)."""
     C = len(tag[0])
@@ -1533,16 +1534,18 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             true_measurement(tag, Z, K1, P, Y)
         row, phase = _every(k, log_every)
         if phase == 0:
-            for j in range(n):
-                LZ[row, j] = Z[j]
-            for j in range(4 * N * C):
-                LU[row, j] = U[j]
-            for j in range(NMEAS * C):
-                LY[row, j] = Y[j]
-            for j in range(NREF * C):
-                LR[row, j] = REFT[ref_row, j]
-            for j in range(NWR * C):
-                LW[row, j] = WR[j]
+            # vehicle-major rows: the result is the logs reshaped, without a transposing copy
+            for b in range(C):
+                for f in range(13 + 6 * N):
+                    LZ[b, row, f] = Z[f * C + b]
+                for f in range(4 * N):
+                    LU[b, row, f] = U[f * C + b]
+                for f in range(NMEAS):
+                    LY[b, row, f] = Y[f * C + b]
+                for f in range(NREF):
+                    LR[b, row, f] = REFT[ref_row, f * C + b]
+                for f in range(NWR):
+                    LW[b, row, f] = WR[f * C + b]
         if k == n_steps:
             break
         rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB)

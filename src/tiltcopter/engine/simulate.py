@@ -353,10 +353,9 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     tag = tag_of(C, N)
     tables = TablePack()
     groups = group_vehicles(vs)
-    rows = pack_parameters(vs, cfgs, groups, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt,
-                           tables=tables)
+    P = pack_parameters(vs, cfgs, groups, chunk=C, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise,
+                        wind_filter=filt, tables=tables)
     TAB = tables.array()
-    P = to_chunks(rows, C)
     z0, held = initial_states(vs, X0, groups)
     Z = to_chunks(z0, C)
     NZ = 13 + 6 * N
@@ -386,11 +385,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)
     REFT = np.ascontiguousarray(np.stack([to_chunks(ref[:, j, :], C) for j in range(Kr)], axis=1))
     n_log = n_steps // log_every + 1
-    LZ = np.full((nc, n_log, NZ * C), np.nan)
-    LU = np.full((nc, n_log, 4 * N * C), np.nan)
-    LY = np.full((nc, n_log, k.NMEAS * C), np.nan)
-    LR = np.full((nc, n_log, k.NREF * C), np.nan)
-    LW = np.full((nc, n_log, k.NWR * C), np.nan)
+    LZ, LU, LY, LR, LW = (np.full((nc, C, n_log, F), np.nan) for F in (NZ, 4 * N, k.NMEAS, k.NREF, k.NWR))
     status = np.zeros((nc, C), dtype=np.int64)
     t_exit = np.full((nc, C), np.nan)
     Xinit = to_chunks(X0, C)
@@ -443,10 +438,11 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     t = np.arange(n_log) * log_every * dt
     exits = from_chunks(t_exit[:, None, :], C, B, 1)[:, 0, 0]
     stat = from_chunks(status[:, None, :].astype(float), C, B, 1)[:, 0, 0].astype(np.int64)
-    z = from_chunks(LZ, C, B, NZ)
-    out = dict(state=z[..., :13], servo=z[..., 13:13 + 4 * N], motor=z[..., 13 + 4 * N:],
-               commands=from_chunks(LU, C, B, 4 * N), measurement=from_chunks(LY, C, B, k.NMEAS),
-               reference=from_chunks(LR, C, B, k.NREF), wrench=from_chunks(LW, C, B, k.NWR))
+    # the logs are vehicle-major: per vehicle, a reshape; samples after a vehicle's exit go NaN in place
+    z, u, y, r, w = (a.reshape((nc * C,) + a.shape[2:])[:B] for a in (LZ, LU, LY, LR, LW))
     late = t[None, :] > exits[:, None] + 1e-12
-    out = {name: np.where(late[..., None], np.nan, a) for name, a in out.items()}
-    return SimulationResult(t=t, status=stat, exit_time=exits, **out)
+    if late.any():
+        for a in (z, u, y, r, w):
+            a[late] = np.nan
+    return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
+                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w)
