@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import lru_cache, wraps
 
 import numpy as np
 
@@ -41,16 +41,6 @@ def to_chunks(a: np.ndarray, C: int, dtype=float) -> np.ndarray:
         out[full, :, :B - full * C] = a[full * C:].T
         out[full, :, B - full * C:] = a[-1][:, None]
     return out.reshape(out.shape[0], F * C)
-
-
-def from_chunks(a: np.ndarray, C: int, B: int, F: int) -> np.ndarray:
-    """Inverse of ``to_chunks`` over a leading chunk axis; extra axes between are kept:
-    ``(nc, ..., F * C)`` -> ``(B, ..., F)``."""
-    nc = a.shape[0]
-    mid = a.shape[1:-1]
-    x = a.reshape((nc,) + mid + (F, C))
-    x = np.moveaxis(x, -1, 1)
-    return x.reshape((nc * C,) + mid + (F,))[:B]
 
 
 def _geometry_key(vehicle, weights) -> bytes:
@@ -106,10 +96,32 @@ def _allocation_fields(vehicle, config) -> np.ndarray:
     return _ALLOCATION_FIELDS[key]
 
 
+def identity_cached(maxsize: int):
+    """Cache a one-argument function on its argument's identity (the argument is kept, so its id
+    stays its own; the oldest of ``maxsize`` goes first): a repeated run of the same objects
+    skips hashing a model tree, which costs a one-vehicle set-up tens of microseconds."""
+    def wrap(fn):
+        store: dict = {}
+
+        @wraps(fn)
+        def cached(obj):
+            hit = store.get(id(obj))
+            if hit is not None and hit[0] is obj:
+                return hit[1]
+            if len(store) >= maxsize:
+                store.pop(next(iter(store)))
+            value = fn(obj)
+            store[id(obj)] = (obj, value)
+            return value
+        return cached
+    return wrap
+
+
+@identity_cached(64)
 @lru_cache(maxsize=64)
 def arm_parts(arms) -> tuple:
-    """``(servo alpha, servo beta, motor)`` params of a vehicle's arms, cached: a sweep over
-    body parameters packs its arms once."""
+    """``(servo alpha, servo beta, motor)`` params of a vehicle's arms, cached (by identity, then
+    equality): a sweep over body parameters packs its arms once."""
     from types import SimpleNamespace
     v = SimpleNamespace(arms=arms)
     return servo_params(v, "alpha"), servo_params(v, "beta"), motor_params(v)
@@ -299,11 +311,23 @@ def _wind_fields(r: np.ndarray, f) -> None:
     r[k.V_RC:k.V_RC + 15] = (f.R_WA @ f.C).ravel()
 
 
+@identity_cached(256)
+def _rest_parts(vehicle) -> tuple:
+    """A vehicle's arrays, arm params and servos at rest on their fixed angles (``initial_states``)."""
+    from ..plant.servo import servo_project
+
+    A = vehicle.arrays
+    N = vehicle.n_arms
+    sa, sb, mp = arm_parts(vehicle.arms)
+    ta, tda = servo_project(A.alpha_fixed, np.zeros(N), A.alpha_fixed, sa)
+    tb, tdb = servo_project(A.beta_fixed, np.zeros(N), A.beta_fixed, sb)
+    return A, mp, np.concatenate([ta, tda, tb, tdb]), np.concatenate([A.alpha_fixed, A.beta_fixed])
+
+
 def initial_states(vehicles, X0: np.ndarray, groups=None) -> tuple[np.ndarray, np.ndarray]:
     """``engine.reference.initial_plant_state`` of every vehicle, with array operations per
     group (``groups`` as for ``pack_parameters``): ``(z0 (B, 13 + 6N), held inputs (B, 4N))``."""
     from ..plant.motor import DC, motor_project, steady_state_voltage
-    from ..plant.servo import servo_project
 
     reps, group = group_vehicles(vehicles) if groups is None else groups
     B, N = len(vehicles), vehicles[0].n_arms
@@ -312,19 +336,16 @@ def initial_states(vehicles, X0: np.ndarray, groups=None) -> tuple[np.ndarray, n
     held = np.empty((B, 4 * N))
     z0[:, :13] = X0
     for g, rep in enumerate(reps):
-        sel = np.flatnonzero(group == g)
-        A = rep.arrays
-        sa, sb, mp = arm_parts(rep.arms)
+        sel = np.flatnonzero(group == g) if len(reps) > 1 else slice(None)
+        A, mp, servos, fixed = _rest_parts(rep)
         w0 = np.sqrt(weight[sel, None] / (N * A.k))
-        ta, tda = servo_project(A.alpha_fixed, np.zeros(N), A.alpha_fixed, sa)
-        tb, tdb = servo_project(A.beta_fixed, np.zeros(N), A.beta_fixed, sb)
         volt = np.where(mp.kind == DC, np.clip(steady_state_voltage(w0, mp), mp.V_min, mp.V_s), 0.0)
         w, cur = motor_project(w0, np.zeros_like(w0), volt, w0, mp)
         cur = np.where(mp.dynamic & (mp.kind == DC), (volt - mp.K_e * w) / mp.R, cur)
-        z0[sel, 13:13 + 4 * N] = np.concatenate([ta, tda, tb, tdb])
+        z0[sel, 13:13 + 4 * N] = servos
         z0[sel, 13 + 4 * N:13 + 5 * N] = w
         z0[sel, 13 + 5 * N:] = cur
-        held[sel, :2 * N] = np.concatenate([A.alpha_fixed, A.beta_fixed])
+        held[sel, :2 * N] = fixed
         held[sel, 2 * N:3 * N] = w0
         held[sel, 3 * N:] = volt
     return z0, held

@@ -66,6 +66,8 @@ def stream_keys(seeds, stream: int) -> np.ndarray:
     s = np.asarray(seeds)
     if s.ndim != 1 or not (np.issubdtype(s.dtype, np.integer) or s.size == 0) or np.any(s < 0):
         raise ValueError(f"seeds must be non-negative integers, got {seeds!r}")
+    if s.size <= 16:        # Python's integers beat NumPy's call overheads on a few seeds
+        return np.array([stream_key(int(x), stream) for x in s], dtype=np.uint64)
     with np.errstate(over="ignore"):
         z = _mix(s.astype(np.uint64) + np.uint64(_G))
         return _mix(z + np.uint64(((stream + 1) * _G) & _MASK))

@@ -11,8 +11,8 @@ from typing import Callable
 import numpy as np
 
 from . import kernels as k
-from .batch import (TablePack, chunk_width, from_chunks, group_vehicles, initial_states, pack_parameters, tag_of,
-                    to_chunks)
+from .batch import (TablePack, chunk_width, group_vehicles, identity_cached, initial_states, pack_parameters,
+                    tag_of, to_chunks)
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
@@ -125,6 +125,7 @@ class SimulationResult:
         return _columns(self.motor.shape[-1] // 2)
 
 
+@identity_cached(256)
 @lru_cache(maxsize=256)
 def _default_gains(vehicle):
     """``ControllerConfig.for_vehicle(vehicle, exact allocation)``, kept for repeated runs (a
@@ -333,7 +334,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     wind_on = wind.turbulence != "none"
 
     if x0 is None:
-        x0 = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     X0 = _per_vehicle(x0, B, k.NX, "x0")
     if np.any(np.abs(np.linalg.norm(X0[:, 3:7], axis=1) - 1) > 1e-6):
         raise ValueError("x0's quaternion q_WB (entries 3-6) must have unit norm")
@@ -436,8 +437,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     t_exit[status == k.RUNNING] = n_steps * dt
     status[status == k.RUNNING] = k.FINISHED
     t = np.arange(n_log) * log_every * dt
-    exits = from_chunks(t_exit[:, None, :], C, B, 1)[:, 0, 0]
-    stat = from_chunks(status[:, None, :].astype(float), C, B, 1)[:, 0, 0].astype(np.int64)
+    exits, stat = t_exit.reshape(-1)[:B].copy(), status.reshape(-1)[:B].copy()    # vehicle c C + b
     # the logs are vehicle-major: per vehicle, a reshape; samples after a vehicle's exit go NaN in place
     z, u, y, r, w = (a.reshape((nc * C,) + a.shape[2:])[:B] for a in (LZ, LU, LY, LR, LW))
     late = t[None, :] > exits[:, None] + 1e-12
