@@ -1,5 +1,6 @@
 """Engine set-up and random draws: branch-free log and cos against libm, NumPy definition equal
-to the compiled draws bit for bit, grouped packing equal to packing each vehicle alone."""
+to the compiled set-up draws bit for bit and to the kernels' (with FMAs) within two ulp, grouped
+packing equal to packing each vehicle alone."""
 
 import math
 
@@ -113,12 +114,11 @@ def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():
 
 
 @pytest.mark.parametrize("C", [1, 8])
-def test_sensor_draws_in_the_loop_equal_numpy_bit_for_bit(C):
+def test_sensor_draws_in_the_loop_are_numpy_within_two_ulp(C):
     """The 12 normals of an IMU sample and the 3 of a pose sample's position that ``sense`` draws
     (one vehicle: the pairs of 8 samples at once, whatever order the samples come in; a chunk:
-    across vehicles) are the NumPy draws bit for bit: the kernels that draw are compiled
-    without fused multiply-adds, also when a kernel with them calls them (as here: a kernel
-    that leaves ``fastmath`` unset inherits its caller's)."""
+    across vehicles) are the NumPy draws to two ulp: the kernels evaluate the definition's
+    polynomials with fused multiply-adds (the set-up draws keep its bits, above)."""
     from tiltcopter.engine import kernels as k
     from tiltcopter.engine.batch import tag_of
 
@@ -137,5 +137,6 @@ def test_sensor_draws_in_the_loop_equal_numpy_bit_for_bit(C):
     for kk in (13, 14, 0, 8, 7, 21, 22):          # out of order and across blocks of 8
         k.sense_serial(tag_of(C, N), kk, Z[None], P[None], Y[None], BIAS[None], RING[None], KEY[None], D, 1, 1, 0.01)
         for b in range(C):
-            assert np.array_equal(BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12))
-            assert np.array_equal(Y[np.arange(3) * C + b], normals(int(keys[1][b]), 6 * kk, 3))
+            for got, want in ((BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12)),
+                              (Y[np.arange(3) * C + b], normals(int(keys[1][b]), 6 * kk, 3))):
+                assert np.all(np.abs(got - want) <= 2 * np.spacing(np.abs(want)))

@@ -30,9 +30,10 @@ from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from .random import normal, normal_pair
 
 # fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
-# but no other fast-math licence; the kernels that draw random numbers do without, so that
-# their draws keep the bits of the NumPy definition (engine.random): they say fastmath=False,
-# as a kernel that leaves it unset inherits its caller's
+# but no other fast-math licence.  The kernels that draw random numbers contract too: their
+# draws are the NumPy definition's (engine.random) evaluated with FMAs, within an ulp or two of
+# its bits (the compiled set-up draws, normals_of_nb, keep them exactly); the polynomials of
+# the log and the sines and cosines in FMAs make a chunk's step 5-8 % faster
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"})
 
 
@@ -54,8 +55,6 @@ class _NoAliasCompiler(CompilerBase):
 # increments and decrements (atomically) the count of every array a kernel passes on to
 # another, which cost a one-vehicle derivative a third of its time) and with noalias arguments
 _LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
-_DRAW = dict(cache=True, error_model="numpy", boundscheck=False, _nrt=False, fastmath=False,
-             pipeline_class=_NoAliasCompiler)
 
 NX = 13
 NPID = 18
@@ -1278,7 +1277,7 @@ def _every(k, m):
     return k // m, k % m
 
 
-@nb.njit(**_DRAW)
+@nb.njit(**_LEAF)
 def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     """Pose ring, pose sample and gyro at step ``k`` (twins of ``pose_measure`` and the gyro of
     ``imu_measure``; the accelerometer and the bias step follow the first RK4 stage)."""
@@ -1412,7 +1411,7 @@ def wind_set(tag, P, U, XW):
             U[(4 * N + r) * C + b] = P[(V_WMEAN + r) * C + b] + s
 
 
-@nb.njit(**_DRAW)
+@nb.njit(**_LEAF)
 def wind_advance(tag, k, P, XW, KEY, WS):
     """``x <- Phi x + Gamma n`` with normals ``5 (k + 1) ..`` (twin of ``plant.wind.wind_step``);
     ``WS`` (10) is scratch."""

@@ -10,8 +10,10 @@ in, its position there, or how many numbers other components drew.
 
 ``log``, ``cos`` and ``sin`` are this module's own branch-free forms (``log_unit``, ``cos_turn``, ``sin_turn``:
 within 1 ulp of libm), written once as NumPy and once compiled with the same operations in
-the same order, so the two give the same bits and the compiled draw vectorises across
-vehicles.  The NumPy functions define the draws; ``normal`` is the compiled twin the kernels call.
+the same order, so the two give the same bits (``normals_nb``, ``normals_of_nb``: compiled
+without fast-math) and the compiled draw vectorises across vehicles.  The NumPy functions
+define the draws; ``normal`` is the compiled twin the kernels call, and there the polynomials
+contract into fused multiply-adds like the rest of a kernel (within an ulp or two of the bits).
 
 Draw indices per stream (``plant.sensors`` stream numbers): IMU ``0..5`` turn-on biases, then
 ``6 + 12 j + slot`` for sample ``j`` (slots as ``plant.sensors.imu_measure``); pose
