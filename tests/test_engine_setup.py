@@ -24,6 +24,19 @@ def test_log_and_cos_within_one_ulp_of_libm():
                         [2.0 ** -54, 0.5, math.sqrt(0.5), 1 - 2.0 ** -53]])
     ref = np.log(x)
     assert np.all(np.abs(log_unit(x) - ref) <= np.spacing(np.abs(ref)))
+    # the compiled twin (its exponent from the bits) gives the same bits, powers of two and 1 included
+    import numba as nb
+
+    from tiltcopter.engine.random import log_unit_nb
+
+    @nb.njit
+    def compiled(x, out):
+        for j in range(x.size):
+            out[j] = log_unit_nb(x[j])
+    x = np.concatenate([x, 2.0 ** -np.arange(64.0), 2.0 ** -np.arange(1.0, 64.0) * 1.5, [2.0 ** -63 * (1 + 2.0 ** -52)]])
+    out = np.empty_like(x)
+    compiled(x, out)
+    assert np.array_equal(out, log_unit(x))
     u = np.concatenate([rng.integers(0, 2 ** 53, 50000) * 2.0 ** -53, [0.0, 0.125, 0.25, 0.5, 0.75]])
     # libm's cos(2 pi u) rounds 2 pi u first, so allow its error in the argument too
     assert np.max(np.abs(cos_turn(u) - np.cos(2 * np.pi * u))) < 1e-15

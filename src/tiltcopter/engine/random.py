@@ -26,6 +26,9 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import types as nbt
+from numba.extending import intrinsic
 
 __all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normals_of_nb", "normal", "normal_pair", "log_unit",
            "cos_turn", "sin_turn"]
@@ -154,17 +157,30 @@ def _mix_nb(z):
     return z ^ (z >> np.uint64(31))
 
 
+@intrinsic
+def _as_bits(typingctx, x):
+    """The bits of a float64 as a uint64 (a register move)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return nbt.uint64(nbt.float64), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, i):
+    """The float64 of 64 bits (a register move)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return nbt.float64(nbt.uint64), codegen
+
+
 @nb.njit(inline="always", cache=True, error_model="numpy")
 def log_unit_nb(x):
-    """Compiled twin of ``log_unit`` (scalar, branch-free)."""
-    e = 0.0
-    # the steps of log_unit written out: a loop here would keep the callers' loops from vectorising
-    x, e = (x * 2.0 ** 32, e - 32.0) if x < 2.0 ** -32 else (x, e)
-    x, e = (x * 2.0 ** 16, e - 16.0) if x < 2.0 ** -16 else (x, e)
-    x, e = (x * 2.0 ** 8, e - 8.0) if x < 2.0 ** -8 else (x, e)
-    x, e = (x * 2.0 ** 4, e - 4.0) if x < 2.0 ** -4 else (x, e)
-    x, e = (x * 2.0 ** 2, e - 2.0) if x < 2.0 ** -2 else (x, e)
-    x, e = (x * 2.0, e - 1.0) if x < 2.0 ** -1 else (x, e)
+    """Compiled twin of ``log_unit`` (scalar, branch-free; the same bits for ``x`` in ``[2^-63, 1]``)."""
+    # x = 2^e m, m in [1/2, 1), from the bits (x is normal): log_unit's six exact scalings give
+    # the same m and e; here in three integer operations that vectorise
+    bits = _as_bits(x)
+    e = float(np.int64(bits >> np.uint64(52))) - 1022.0
+    x = _from_bits((bits & np.uint64(0x000FFFFFFFFFFFFF)) | np.uint64(0x3FE0000000000000))
     low = x < _SQRT_HALF
     x = x + x if low else x
     e = e - 1.0 if low else e
