@@ -134,6 +134,15 @@ def test_tracking_terms_loop_equals_reference_in_the_translation_with_noise():
     assert np.max(np.abs(r.reference[0, :, 3:6])) > 0.05 and np.max(np.abs(r.state[0, :, 10])) > 0.05
 
 
+@pytest.mark.parametrize("latency", [0.035, 0.004], ids=["several-samples-late", "within-a-sample"])
+def test_estimator_with_other_pose_latencies_equals_reference(latency):
+    """The compiled estimator corrects only the ring entries read again (a later sample's step
+    and the present): with a latency of several sample periods that is most of the ring, with
+    one below the period only the present; either way the loop equals the reference's, which
+    corrects every entry since the sample."""
+    compare(V.replace(sensors__pose__latency=latency), 0.25, tilted_ref())
+
+
 def test_loop_without_sensors_equals_reference():
     compare(V, 0.15, tilted_ref(), sensors=False)
 

@@ -901,13 +901,21 @@ def _propagate(Y, P, b, C, dt, ES):
 
 
 @nb.njit(inline="always", **_LEAF)
-def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1):
+def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     """``estimate``'s correction at a pose step for vehicles ``b0 <= b < b1`` of the chunk (``Y``
     p, q the raw sample, the ring updated to step ``k``): the errors against the ring's entry of
-    the sample's step ``cs``, then the entries of the steps since, in loops across vehicles.
-    ``ES`` fields 18..33 keep ``kp e_p``, ``kv e_p``, ``dq``, ``e_th`` and ``e_p`` for the biases."""
+    the sample's step ``cs``, then the entries of the steps since that are read again, in loops
+    across vehicles.  ``ES`` fields 18..33 keep ``kp e_p``, ``kv e_p``, ``dq``, ``e_th`` and
+    ``e_p`` for the biases.
+
+    The reference corrects every entry from the sample's step ``c = k - D`` to ``k``; an entry
+    is read again only as a later sample's ``c`` (at ``k + pose_every`` the first) or as the
+    estimate (``k``), and the ring overwrites the others first, so the steps before
+    ``min(k, k + pose_every - D)`` are left out: the same results, and with the preset's
+    ``pose_every = D`` one entry instead of ``D + 1``."""
     n = D + 1
     c = max(k - D, 0)
+    live = min(k, max(c, k + pose_every - D))
     rc = Y_ERING + 10 * cs
     for b in range(b0, b1):
         ep0 = Y[b] - Y[rc * C + b]
@@ -928,8 +936,8 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1):
         ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b] = dx, dy, dz, dw
         ES[28 * C + b], ES[29 * C + b], ES[30 * C + b] = t0, t1, t2
         ES[31 * C + b], ES[32 * C + b], ES[33 * C + b] = ep0, ep1, ep2
-    rs = cs
-    for s in range(c, k + 1):
+    rs = live % n
+    for s in range(live, k + 1):
         ts = (s - c) * dt
         r = Y_ERING + 10 * rs
         for f in range(3):
@@ -991,7 +999,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
             if pose:
-                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, C)
+                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, C, pose_every)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
@@ -1039,7 +1047,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(10):
             Y[ring(slot, f)] = ES[(18 + f) * C + b]
         if pose:
-            _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b, b + 1)
+            _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b, b + 1, pose_every)
         for f in range(10):
             Y[(Y_EP + f) * C + b] = Y[ring(slot, f)]
         for f in range(7):
