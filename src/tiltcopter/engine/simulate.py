@@ -272,8 +272,11 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
     if not vs or not all(isinstance(v, Vehicle) for v in vs):
         raise ValueError("vehicles must be a Vehicle or a non-empty sequence of Vehicles")
+    # vehicles of a group share arms and sensors: the checks on those run over the groups
+    groups = group_vehicles(vs)
+    reps = groups[0]
     N = vs[0].n_arms
-    if any(v.n_arms != N for v in vs):
+    if any(v.n_arms != N for v in reps):
         raise ValueError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
     B = len(vs)
     if not (dt > 0 and np.isfinite(dt)):
@@ -297,7 +300,8 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
             raise ValueError(f"gains must be one ControllerConfig or a list of {B}, got {len(cfgs)}")
-        if len({c.rate for c in cfgs}) != 1 or len({c.allocation.method for c in cfgs}) != 1:
+        distinct = {id(c): c for c in cfgs}.values()
+        if len({c.rate for c in distinct}) != 1 or len({c.allocation.method for c in distinct}) != 1:
             raise ValueError("every ControllerConfig of a batch needs the same rate and allocation method; split the batch")
         rate = cfgs[0].rate
         method = k.PAPER if cfgs[0].allocation.method == AllocationMethod.PAPER else k.EXACT
@@ -310,18 +314,18 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     ctl_every = every(rate, "control_rate")
     log_every = every(log_rate, "log_rate")
 
-    have = [v.sensors is not None and v.sensors.imu is not None and v.sensors.pose is not None for v in vs]
+    have = [v.sensors is not None and v.sensors.imu is not None and v.sensors.pose is not None for v in reps]
     use_sensors = all(have) if sensors is None else bool(sensors)
     imu_every = pose_every = 1
     D = 0
     pose_dt = dt
     if use_sensors:
         if not all(have):
-            raise ValueError(f"sensors=True needs an IMU and a pose sensor on every vehicle ({vs[have.index(False)].name!r} "
+            raise ValueError(f"sensors=True needs an IMU and a pose sensor on every vehicle ({reps[have.index(False)].name!r} "
                              "lacks one); add [sensors.imu] and [sensors.pose] or pass sensors=False")
         s0 = vs[0].sensors
         if any((v.sensors.imu.rate_hz, v.sensors.pose.rate_hz, v.sensors.pose.latency)
-               != (s0.imu.rate_hz, s0.pose.rate_hz, s0.pose.latency) for v in vs):
+               != (s0.imu.rate_hz, s0.pose.rate_hz, s0.pose.latency) for v in reps):
             raise ValueError("every vehicle of a batch needs the same IMU rate, pose rate and latency; split the batch")
         imu_every = every(s0.imu.rate_hz, "sensors.imu.rate_hz")
         pose_every = every(s0.pose.rate_hz, "sensors.pose.rate_hz")
@@ -353,7 +357,6 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     C = chunk_width(B)
     tag = tag_of(C, N)
     tables = TablePack()
-    groups = group_vehicles(vs)
     P = pack_parameters(vs, cfgs, groups, chunk=C, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise,
                         wind_filter=filt, tables=tables)
     TAB = tables.array()
