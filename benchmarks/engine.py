@@ -68,7 +68,8 @@ def main():
           f"   [target >= 1.5 M]")
     print(f"  a 5 s flight: {short / 1e6:.2f} M steps/s; set-up and one step: {setup1 * 1e3:.2f} ms")
 
-    # 10,000 masses, one controller tuned for the nominal vehicle (a robustness sweep); the
+    # 10,000 masses, one controller tuned for the nominal vehicle (a robustness sweep; set-up and
+    # result included, best of 5 as the machine's speed swings); the
     # vehicles share their arms, aero and sensors objects (model_copy), so set-up groups them
     # without comparing them
     B, TB = 10_000, 1.0
@@ -78,7 +79,7 @@ def main():
     t = time.perf_counter()
     tc.simulate(vs, 0.001, reference=ref, gains=cfg)
     setup = time.perf_counter() - t
-    batch = B * TB * 1000 / best_of(3, lambda: tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10))
+    batch = B * TB * 1000 / best_of(5, lambda: tc.simulate(vs, TB, reference=ref, gains=cfg, log_rate=10))
     print(f"batch of {B} (heterogeneous masses), all cores: {batch / 1e6:.2f} M vehicle-steps/s   [target >= 8 M]"
           f"  (set-up and one step: {setup:.2f} s)")
     vr = [v.replace(body__mass=m) for m in np.linspace(0.9, 1.1, 1000)]
