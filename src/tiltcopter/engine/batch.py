@@ -273,18 +273,17 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, **kw) -> 
     table = np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair])
     B, F, C = len(vehicles), table.shape[1], chunk
     nc = -(-B // C)
-    lane = np.minimum(np.arange(nc * C), B - 1)      # the vehicle in each lane (padding: the last)
-    out = np.empty((nc, F, C))
-    if len(pair) == 1:
+    if len(pair) == 1:      # one row for all: a broadcast, no per-vehicle copy to transpose
+        out = np.empty((nc, F, C))
         out[:] = table[0][None, :, None]
     else:
-        out.transpose(0, 2, 1)[...] = table[inverse.ravel()[lane]].reshape(nc, C, F)
+        out = to_chunks(table[inverse.ravel()], C).reshape(nc, F, C)
     mass, J, J_inv = body_arrays(vehicles)
     gravity = table[inverse.ravel(), k.V_G]
     for f, x in ((k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
                  (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)):
-        x = x.reshape(B, -1)[lane]
-        out[:, f:f + x.shape[1], :] = x.reshape(nc, C, -1).transpose(0, 2, 1)
+        x = x.reshape(B, -1)
+        out[:, f:f + x.shape[1], :] = to_chunks(x, C).reshape(nc, x.shape[1], C)
     return out.reshape(nc, F * C)
 
 
