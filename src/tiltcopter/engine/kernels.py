@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
-from .random import normal, normal_pair
+from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 
 # fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
 # but no other fast-math licence.  The kernels that draw random numbers contract too: their
@@ -139,10 +139,8 @@ def sincos(x):
     n = np.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
     z = r * r
-    s = r + r * z * (-1.0 / 6 + z * (1.0 / 120 + z * (-1.0 / 5040 + z * (1.0 / 362880 + z * (
-        -1.0 / 39916800 + z * (1.0 / 6227020800 + z * (-1.0 / 1307674368000 + z * (1.0 / 355687428096000))))))))
-    c = 1.0 + z * (-0.5 + z * (1.0 / 24 + z * (-1.0 / 720 + z * (1.0 / 40320 + z * (-1.0 / 3628800 + z * (
-        1.0 / 479001600 + z * (-1.0 / 87178291200 + z * (1.0 / 20922789888000))))))))
+    s = r + r * z * sin_tail_nb(z)
+    c = 1.0 + z * cos_tail_nb(z)
     q = n - 4.0 * np.floor(n * 0.25)
     swap = (q == 1.0) | (q == 3.0)
     s_sign = -1.0 if q >= 2.0 else 1.0
@@ -854,11 +852,8 @@ def _rotvec_exp(r0, r1, r2, series):
     division and reduction that stand on the estimator's chain."""
     x = 0.25 * (r0 * r0 + r1 * r1 + r2 * r2)
     if series and x <= 0.25:
-        s = 0.5 + x * (-1.0 / 12 + x * (1.0 / 240 + x * (-1.0 / 10080 + x * (1.0 / 725760 + x * (
-            -1.0 / 79833600 + x * (1.0 / 12454041600 + x * (-1.0 / 2615348736000)))))))
-        ch = 1.0 + x * (-0.5 + x * (1.0 / 24 + x * (-1.0 / 720 + x * (1.0 / 40320 + x * (
-            -1.0 / 3628800 + x * (1.0 / 479001600 + x * (-1.0 / 87178291200)))))))
-        return s * r0, s * r1, s * r2, ch
+        s = 0.5 + 0.5 * x * sin_tail_nb(x)
+        return s * r0, s * r1, s * r2, 1.0 + x * cos_tail_nb(x)
     th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     sh, ch = sincos(0.5 * th)
     s = 0.5 if th == 0.0 else sh / th
@@ -1066,11 +1061,8 @@ def _lead_coeffs(u0, u1, u2, series):
     (truncation below 1e-17)."""
     y = u0 * u0 + u1 * u1 + u2 * u2
     if series and y <= 1.0:
-        s = 1.0 + y * (-1.0 / 6 + y * (1.0 / 120 + y * (-1.0 / 5040 + y * (1.0 / 362880 + y * (
-            -1.0 / 39916800 + y * (1.0 / 6227020800 + y * (-1.0 / 1307674368000 + y * (1.0 / 355687428096000))))))))
-        c = 0.5 + y * (-1.0 / 24 + y * (1.0 / 720 + y * (-1.0 / 40320 + y * (1.0 / 3628800 + y * (
-            -1.0 / 479001600 + y * (1.0 / 87178291200 + y * (-1.0 / 20922789888000 + y * (1.0 / 6402373705728000))))))))
-        return s, c
+        sh = 1.0 + 0.25 * y * sin_tail_nb(0.25 * y)      # sin(th / 2) / (th / 2)
+        return 1.0 + y * sin_tail_nb(y), 0.5 * sh * sh
     th = math.sqrt(y)
     ths = 1.0 if th == 0.0 else th
     sh, _ = sincos(0.5 * ths)

@@ -52,6 +52,22 @@ _C = (-0.5, 1.0 / 24, -1.0 / 720, 1.0 / 40320, -1.0 / 3628800, 1.0 / 479001600, 
       1.0 / 20922789888000)
 
 
+def sin_tail(z):
+    """``(sin r / r - 1) / r^2`` at ``z = r^2`` by the Taylor series above (first omitted term
+    below 1e-17 for ``|r| <= 1``): ``sin r = r + r z sin_tail(z)``.  Plain arithmetic, so the one source serves NumPy arrays
+    and, as ``sin_tail_nb``, the compiled twins (the same operations in the same order)."""
+    return _S[0] + z * (_S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * (_S[5] + z * (_S[6] + z * _S[7]))))))
+
+
+def cos_tail(z):
+    """``(cos r - 1) / r^2`` at ``z = r^2``: ``cos r = 1 + z cos_tail(z)``; as ``sin_tail``."""
+    return _C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (_C[6] + z * _C[7]))))))
+
+
+sin_tail_nb = nb.njit(inline="always", cache=True, error_model="numpy")(sin_tail)
+cos_tail_nb = nb.njit(inline="always", cache=True, error_model="numpy")(cos_tail)
+
+
 def _mix_int(z: int) -> int:
     z &= _MASK
     z = ((z ^ (z >> 30)) * _M1) & _MASK
@@ -122,10 +138,8 @@ def _sincos_turn(u):
     n = np.floor(4.0 * u + 0.5)
     r = (u - 0.25 * n) * _TWO_PI
     z = r * r
-    s = r + r * z * (_S[0] + z * (_S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * (_S[5] + z * (
-        _S[6] + z * _S[7])))))))
-    c = 1.0 + z * (_C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (
-        _C[6] + z * _C[7])))))))
+    s = r + r * z * sin_tail(z)
+    c = 1.0 + z * cos_tail(z)
     q = n - 4.0 * np.floor(n * 0.25)
     return (np.where(q == 0.0, s, np.where(q == 1.0, c, np.where(q == 2.0, -s, -c))),
             np.where(q == 0.0, c, np.where(q == 1.0, -s, np.where(q == 2.0, -c, s))))
@@ -201,10 +215,8 @@ def sincos_turn_nb(u):
     n = np.floor(4.0 * u + 0.5)
     r = (u - 0.25 * n) * _TWO_PI
     z = r * r
-    s = r + r * z * (_S[0] + z * (_S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * (_S[5] + z * (
-        _S[6] + z * _S[7])))))))
-    c = 1.0 + z * (_C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (
-        _C[6] + z * _C[7])))))))
+    s = r + r * z * sin_tail_nb(z)
+    c = 1.0 + z * cos_tail_nb(z)
     q = n - 4.0 * np.floor(n * 0.25)
     return ((s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))),
             (c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))))
