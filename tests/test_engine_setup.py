@@ -153,3 +153,31 @@ def test_sensor_draws_in_the_loop_are_numpy_within_two_ulp(C):
             for got, want in ((BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12)),
                               (Y[np.arange(3) * C + b], normals(int(keys[1][b]), 6 * kk, 3))):
                 assert np.all(np.abs(got - want) <= 2 * np.spacing(np.abs(want)))
+
+
+def _normalise_pairs(tag, Z):
+    C = len(tag[0])
+    for b in range(C):
+        x, y = Z[b], Z[C + b]
+        s = 1.0 / math.sqrt(x * x + y * y)
+        Z[b], Z[C + b] = x * s, y * s
+
+
+def test_chunk_kernels_are_slp_vectorised_and_one_vehicle_kernels_are_not():
+    """The kernels' compiler turns LLVM's SLP vectoriser on for a chunk (``C > 1``): a loop
+    across the chunk short enough to be unrolled in full (a normalisation) becomes vector
+    square roots; for one vehicle it stays off, and Numba's own setting is left as it was."""
+    import numba as nb
+    from numba.core import config as nb_config
+    from tiltcopter.engine import kernels as k
+    before = nb_config.SLP_VECTORIZE
+    f = nb.njit(error_model="numpy", pipeline_class=k._Compiler)(_normalise_pairs)
+    ir = {}
+    for C in (1, 8):
+        Z = np.arange(1.0, 2 * C + 1)
+        f(((0,) * C, (0,) * 4), Z)
+        assert np.allclose(Z[:C] ** 2 + Z[C:] ** 2, 1.0)
+        ir[C] = f.inspect_llvm(f.signatures[-1])
+    assert "x double> @llvm.sqrt" in ir[8]
+    assert "x double> @llvm.sqrt" not in ir[1]
+    assert nb_config.SLP_VECTORIZE == before

@@ -25,6 +25,8 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import config as nb_config
+from numba.core import types
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
 from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
@@ -34,10 +36,42 @@ from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 # draws are the NumPy definition's (engine.random) evaluated with FMAs, within an ulp or two of
 # its bits (the compiled set-up draws, normals_of_nb, keep them exactly); the polynomials of
 # the log and the sines and cosines in FMAs make a chunk's step 5-8 % faster
-_OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"})
 
 
-class _NoAliasCompiler(CompilerBase):
+def _chunk_width(args) -> int:
+    """``C`` of a kernel whose first argument is the ``tag``, else 1."""
+    t = args[0] if args else None
+    if isinstance(t, types.BaseTuple) and len(t) == 2 and isinstance(t[0], types.BaseTuple):
+        return len(t[0])
+    return 1
+
+
+class _Compiler(CompilerBase):
+    """Numba's nopython pipeline, with LLVM's SLP vectoriser on for a chunk's kernels (``C > 1``).
+
+    Numba leaves the SLP vectoriser off by default.  LLVM unrolls a loop across a chunk's vehicles
+    in full when its body is short (a few operations times C = 8: a quaternion's normalisation,
+    the sums over rotors, the accelerometer) before the loop vectoriser sees it, and without SLP
+    those copies stay scalar: with it a chunk's step is 7-11 % faster.  For one vehicle it packs
+    a vehicle's three components into vectors and shuffles them: 590 -> 850 ns a step, so it
+    stays off there (and for kernels without a ``tag``)."""
+
+    def define_pipelines(self):
+        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
+    def _compile_core(self):
+        old = nb_config.SLP_VECTORIZE
+        nb_config.SLP_VECTORIZE = 1 if _chunk_width(self.state.args) > 1 else 0
+        try:
+            return super()._compile_core()
+        finally:
+            nb_config.SLP_VECTORIZE = old
+
+
+_OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"}, pipeline_class=_Compiler)
+
+
+class _NoAliasCompiler(_Compiler):
     """Numba's nopython pipeline with its ``noalias`` flag: every array argument's data is
     marked ``noalias`` for LLVM.  Without it each vectorised loop across vehicles first checks
     at run time whether its arrays overlap (hundreds of instructions per loop entry) and loads
@@ -48,7 +82,7 @@ class _NoAliasCompiler(CompilerBase):
 
     def define_pipelines(self):
         self.state.flags.noalias = True
-        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+        return super().define_pipelines()
 
 
 # kernels that allocate nothing are compiled without reference counting (Numba otherwise
