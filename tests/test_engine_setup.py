@@ -87,16 +87,20 @@ def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
     vs = shared + [V.replace(body__mass=1.05), other, shared[2]]
     reps, group = group_vehicles(vs)
     assert len(reps) == 2 and group[len(shared) + 1] == 1 and np.all(np.delete(group, len(shared) + 1) == 0)
-    cfgs = [ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact")) for v in vs]
+    reps, group = group_vehicles(shared)      # a sweep over bodies alone: one group without comparing
+    assert len(reps) == 1 and reps[0] is shared[0] and not group.any()
+    one = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"))
     kw = dict(gyroscopic=False, sensors=True, noise=True, wind_filter=wind_filter(Wind(), 1e-3))
-    rows = pack_parameters(vs, cfgs, **kw)
-    X0 = np.tile(np.r_[0.0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], (len(vs), 1))
-    X0[:, 0] = np.arange(len(vs))
-    z0, held = initial_states(vs, X0)
-    for b, v in enumerate(vs):
-        assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], **kw))
-        z, h = initial_plant_state(v, X0[b])
-        assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
+    for batch, cfgs in ((vs, [ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact")) for v in vs]),
+                        (shared, [one] * len(shared))):
+        rows = pack_parameters(batch, cfgs, **kw)
+        X0 = np.tile(np.r_[0.0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], (len(batch), 1))
+        X0[:, 0] = np.arange(len(batch))
+        z0, held = initial_states(batch, X0)
+        for b, v in enumerate(batch):
+            assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], **kw))
+            z, h = initial_plant_state(v, X0[b])
+            assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
 
 
 def test_packing_kept_across_runs_takes_each_runs_wind_and_flags():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache, wraps
+from operator import attrgetter
 
 import numpy as np
 
@@ -228,11 +229,20 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     return r
 
 
+def _shared(vehicles, name: str, obj) -> bool:
+    """Every vehicle's attribute ``name`` is ``obj`` itself (C loops: a few tenths of a ms for 10,000)."""
+    return set(map(id, map(attrgetter(name), vehicles))) == {id(obj)}
+
+
 def group_vehicles(vehicles) -> tuple[list, np.ndarray]:
     """``(representatives, group (B,) int)``: vehicles equal in everything but their body (arms,
     aero, sensors, gravity) share a group, so a sweep over mass and inertia packs one vehicle.
     Vehicles sharing those sub-objects (``model_copy(update={"body": ...})``) are grouped
     without comparing them; others are compared with each representative once."""
+    v0 = vehicles[0]
+    if all(_shared(vehicles, name, getattr(v0, name)) for name in ("arms", "aero", "sensors")) and \
+            all(g == v0.gravity for g in map(attrgetter("gravity"), vehicles)):
+        return [v0], np.zeros(len(vehicles), dtype=np.int64)     # a sweep over bodies: no dict, no comparison
     reps: list = []
     group = np.empty(len(vehicles), dtype=np.int64)
     by_id: dict = {}
@@ -252,33 +262,42 @@ def group_vehicles(vehicles) -> tuple[list, np.ndarray]:
 def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(mass (B,) kg, J (B, 3, 3) kg m^2, J_inv (B, 3, 3))`` as ``Vehicle.arrays`` computes them;
     vehicles sharing an inertia tensor (a sweep over mass) convert and invert it once."""
-    mass = np.array([v.body.mass for v in vehicles], dtype=float)
-    at: dict = {}
-    which = np.array([at.setdefault(id(v.body.inertia), (len(at), v.body.inertia))[0] for v in vehicles])
-    J = np.array([t for _, t in at.values()], dtype=float).reshape(-1, 3, 3)
-    return mass, J[which], np.linalg.inv(J)[which]
+    bodies = list(map(attrgetter("body"), vehicles))
+    mass = np.fromiter(map(attrgetter("mass"), bodies), dtype=float, count=len(bodies))
+    tensors = list(map(attrgetter("inertia"), bodies))
+    _, first, which = np.unique(np.fromiter(map(id, tensors), dtype=np.int64, count=len(tensors)),
+                                return_index=True, return_inverse=True)
+    J = np.array([tensors[j] for j in first], dtype=float).reshape(-1, 3, 3)
+    return mass, J[which.ravel()], np.linalg.inv(J)[which.ravel()]
 
 
-def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, **kw) -> np.ndarray:
+def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=None, **kw) -> np.ndarray:
     """The rows of :func:`vehicle_row` in chunks of ``chunk`` vehicles, ``(n_chunks, (NV + NR N)
     chunk)`` as ``to_chunks`` lays them out (``chunk=1``: the rows, ``(B, NV + NR N)``).  A row
     is packed once per group of vehicles equal but for their body (``groups``:
     ``group_vehicles``, found here if not given) and distinct config, and written straight
-    into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle."""
+    into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle
+    (``bodies``: ``body_arrays(vehicles)``, found here if not given)."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
-    cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
-    cfg_of = {cid[id(c)]: c for c in configs}
+    c0 = configs[0]
+    if all(c is c0 for c in configs):
+        cid[id(c0)] = 0
+        cfg_index = np.zeros(len(configs), dtype=np.int64)
+        cfg_of = {0: c0}
+    else:
+        cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
+        cfg_of = {cid[id(c)]: c for c in configs}
     pair, inverse = np.unique(group * len(cid) + cfg_index, return_inverse=True)
     table = np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair])
     B, F, C = len(vehicles), table.shape[1], chunk
     nc = -(-B // C)
-    if len(pair) == 1:      # one row for all: a broadcast, no per-vehicle copy to transpose
+    if len(pair) == 1:      # one row for all: one chunk copied, no per-vehicle copy to transpose
         out = np.empty((nc, F, C))
-        out[:] = table[0][None, :, None]
+        out[:] = np.repeat(table[0], C).reshape(F, C)
     else:
         out = to_chunks(table[inverse.ravel()], C).reshape(nc, F, C)
-    mass, J, J_inv = body_arrays(vehicles)
+    mass, J, J_inv = body_arrays(vehicles) if bodies is None else bodies
     gravity = table[inverse.ravel(), k.V_G]
     for f, x in ((k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
                  (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)):
@@ -323,14 +342,16 @@ def _rest_parts(vehicle) -> tuple:
     return A, mp, np.concatenate([ta, tda, tb, tdb]), np.concatenate([A.alpha_fixed, A.beta_fixed])
 
 
-def initial_states(vehicles, X0: np.ndarray, groups=None) -> tuple[np.ndarray, np.ndarray]:
+def initial_states(vehicles, X0: np.ndarray, groups=None, masses=None) -> tuple[np.ndarray, np.ndarray]:
     """``engine.reference.initial_plant_state`` of every vehicle, with array operations per
-    group (``groups`` as for ``pack_parameters``): ``(z0 (B, 13 + 6N), held inputs (B, 4N))``."""
+    group (``groups`` as for ``pack_parameters``; ``masses`` (B,) kg, found here if not given):
+    ``(z0 (B, 13 + 6N), held inputs (B, 4N))``."""
     from ..plant.motor import DC, motor_project, steady_state_voltage
 
     reps, group = group_vehicles(vehicles) if groups is None else groups
     B, N = len(vehicles), vehicles[0].n_arms
-    weight = np.array([v.weight for v in vehicles], dtype=float)
+    mass = np.array([v.body.mass for v in vehicles], dtype=float) if masses is None else masses
+    weight = mass * np.array([r.gravity for r in reps])[group]      # Vehicle.weight, a group's gravity
     z0 = np.empty((B, 13 + 6 * N))
     held = np.empty((B, 4 * N))
     z0[:, :13] = X0

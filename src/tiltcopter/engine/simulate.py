@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from enum import IntEnum
@@ -11,8 +12,8 @@ from typing import Callable
 import numpy as np
 
 from . import kernels as k
-from .batch import (TablePack, chunk_width, group_vehicles, identity_cached, initial_states, pack_parameters,
-                    tag_of, to_chunks)
+from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
+                    pack_parameters, tag_of, to_chunks)
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
@@ -137,6 +138,18 @@ def _default_gains(vehicle):
 def _n_threads() -> int:
     import numba
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
+
+
+def _pool(threads: int):
+    """A pool of ``threads`` workers kept for later runs (starting threads costs a few ms a run);
+    per process, as a forked child has none of its parent's threads."""
+    return _pool_of(threads, os.getpid())
+
+
+@lru_cache(maxsize=4)
+def _pool_of(threads: int, pid: int):
+    from concurrent.futures import ThreadPoolExecutor
+    return ThreadPoolExecutor(threads, thread_name_prefix="tiltcopter")
 
 
 def _per_vehicle(x, B: int, width: int, name: str) -> np.ndarray:
@@ -270,7 +283,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     from ..vehicle import Vehicle
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
-    if not vs or not all(isinstance(v, Vehicle) for v in vs):
+    if not vs or not all(issubclass(t, Vehicle) for t in set(map(type, vs))):
         raise ValueError("vehicles must be a Vehicle or a non-empty sequence of Vehicles")
     # vehicles of a group share arms and sensors: the checks on those run over the groups
     groups = group_vehicles(vs)
@@ -300,7 +313,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
             raise ValueError(f"gains must be one ControllerConfig or a list of {B}, got {len(cfgs)}")
-        distinct = {id(c): c for c in cfgs}.values()
+        distinct = [gains] if cfgs[0] is gains else {id(c): c for c in cfgs}.values()
         if len({c.rate for c in distinct}) != 1 or len({c.allocation.method for c in distinct}) != 1:
             raise ValueError("every ControllerConfig of a batch needs the same rate and allocation method; split the batch")
         rate = cfgs[0].rate
@@ -357,10 +370,11 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
     C = chunk_width(B)
     tag = tag_of(C, N)
     tables = TablePack()
-    P = pack_parameters(vs, cfgs, groups, chunk=C, gyroscopic=gyroscopic, sensors=use_sensors, noise=noise,
-                        wind_filter=filt, tables=tables)
+    bodies = body_arrays(vs)
+    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, gyroscopic=gyroscopic, sensors=use_sensors,
+                        noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
-    z0, held = initial_states(vs, X0, groups)
+    z0, held = initial_states(vs, X0, groups, bodies[0])
     Z = to_chunks(z0, C)
     NZ = 13 + 6 * N
     U0 = np.concatenate([held, np.tile(filt.mean_W, (B, 1))], axis=1)
@@ -405,15 +419,13 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
         if threads == 1:
             return k.run_serial(tag, *arrays, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt, dt, pose_dt, *logs[:5],
                                 *logs[5:], limits, TAB)
-        from concurrent.futures import ThreadPoolExecutor
         edges = np.linspace(0, nc, threads + 1).astype(int)
 
         def part(j):
             sl = slice(edges[j], edges[j + 1])
             return k.run_serial(tag, *(a[sl] for a in arrays), ref_idx, k0, k1, n_steps, presensed, ctl_on, opt, dt,
                                 pose_dt, *(a[sl] for a in logs), limits, TAB)
-        with ThreadPoolExecutor(threads) as pool:
-            return sum(pool.map(part, range(threads)))
+        return sum(_pool(threads).map(part, range(threads)))
 
     if builtin:
         run(0, n_steps, False, True)
