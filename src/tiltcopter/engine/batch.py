@@ -265,9 +265,14 @@ def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     bodies = list(map(attrgetter("body"), vehicles))
     mass = np.fromiter(map(attrgetter("mass"), bodies), dtype=float, count=len(bodies))
     tensors = list(map(attrgetter("inertia"), bodies))
-    _, first, which = np.unique(np.fromiter(map(id, tensors), dtype=np.int64, count=len(tensors)),
-                                return_index=True, return_inverse=True)
-    J = np.array([tensors[j] for j in first], dtype=float).reshape(-1, 3, 3)
+    t0 = tensors[0]
+    if set(map(id, tensors)) == {id(t0)}:       # one tensor (a sweep over mass, or one vehicle)
+        J = np.array(t0, dtype=float).reshape(1, 3, 3)
+        which = np.zeros(len(tensors), dtype=np.int64)
+    else:
+        _, first, which = np.unique(np.fromiter(map(id, tensors), dtype=np.int64, count=len(tensors)),
+                                    return_index=True, return_inverse=True)
+        J = np.array([tensors[j] for j in first], dtype=float).reshape(-1, 3, 3)
     return mass, J[which.ravel()], np.linalg.inv(J)[which.ravel()]
 
 
