@@ -415,7 +415,7 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
 
 
 @nb.njit(inline="always", **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, Z0, o):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
     other models left out.  The servo angles' sines and cosines by angle addition
@@ -525,14 +525,24 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, lean, Z0, o):
         Mx -= ta * r00 + tb * hx
         My -= ta * r10 + tb * hy
         Mz -= ta * r20 + tb * hz
-    # stored per rotor and summed below: a sum across rotors here is a reduction that
-    # keeps the one-vehicle loop (across rotors) from vectorising
-    FW[i * C + b] = Fx
-    FW[(N + i) * C + b] = Fy
-    FW[(2 * N + i) * C + b] = Fz
-    FW[(3 * N + i) * C + b] = Mx
-    FW[(4 * N + i) * C + b] = My
-    FW[(5 * N + i) * C + b] = Mz
+    if C == 1:
+        # stored per rotor and summed after the loop: a sum across rotors here is a reduction
+        # that keeps the one-vehicle loop (across rotors) from vectorising
+        FW[i * C + b] = Fx
+        FW[(N + i) * C + b] = Fy
+        FW[(2 * N + i) * C + b] = Fz
+        FW[(3 * N + i) * C + b] = Mx
+        FW[(4 * N + i) * C + b] = My
+        FW[(5 * N + i) * C + b] = Mz
+    else:
+        # summed here, rotor after rotor across the chunk (the same order): summed after the
+        # loop, the rotors' terms get gathered (32 gathers a stage)
+        WR[b] += Fx
+        WR[C + b] += Fy
+        WR[2 * C + b] += Fz
+        WR[3 * C + b] += Mx
+        WR[4 * C + b] += My
+        WR[5 * C + b] += Mz
 
 
 @nb.njit(**_LEAF)
@@ -544,7 +554,8 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     servo_acceleration, state_derivative); ``mode`` from ``chunk_mode``.  ``FR``
     (``fr_fields``) and ``FW`` (6 N C) are scratch (separate arrays: views of one keep the
     loops from vectorising): the motors' Coulomb friction, the tables' scratch and the servo
-    angles' sines and cosines, kept for ``rk4_step``; each rotor's wrench."""
+    angles' sines and cosines, kept for ``rk4_step``; each rotor's wrench (one vehicle; a chunk
+    sums the rotors' wrenches into ``WR`` in the rotor loop)."""
     C = len(tag[0])
     N = len(tag[1])
     _trig(C, N, Z, FR, _fr_kept(N, C))
@@ -569,20 +580,23 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
                 tc = P[(NV + M_TC * N + i) * C + b]
                 if tc != 0.0:
                     FR[i * C + b] = tc * math.tanh(Z[(13 + 4 * N + i) * C + b] / P[(NV + M_WS * N + i) * C + b])
+    if C > 1:
+        for j in range(NWR * C):
+            WR[j] = 0.0
     if mode & MODE_LEAN:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, True, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o)
     else:
         for i in range(N):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, gyro_on, react_on, False, Z0, o)
-    for f in range(NWR):
-        for b in range(C):
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o)
+    if C == 1:
+        for f in range(NWR):
             s = 0.0
             for i in range(N):
-                s += FW[(f * N + i) * C + b]
-            WR[f * C + b] = s
+                s += FW[f * N + i]
+            WR[f] = s
     # aerodynamic tables, in a loop of their own (the loop below vectorises)
     if mode & MODE_TABLES:
         tables_add(tag, Z, P, U, TAB, WR, FR[N * C:])
