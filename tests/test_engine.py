@@ -278,3 +278,20 @@ def test_bad_input_is_refused_with_a_message():
         simulate([V, V], 0.01, seeds=[1, 2, 3])
     with pytest.raises(ValueError, match="controller must return"):
         simulate(V, 0.01, controller=lambda t, y: np.zeros(5))
+
+
+def test_motors_with_coulomb_friction_in_one_vehicle_and_in_a_mixed_chunk_equal_the_reference():
+    """Coulomb friction (``tau_c tanh(w / w_s)``) takes loops of its own in the derivative and the
+    E block, run only for a chunk where some motor has it: one vehicle equals the reference, and
+    in a chunk with motors without it its result equals its own run."""
+    rough = V.replace(arms__rotor__motor__friction_torque=2e-3)
+    one = compare(rough, 0.15, tilted_ref())
+    batch = [V] * 9
+    batch[3] = rough
+    seeds = np.full(9, 5)
+    cfg = ControllerConfig.for_vehicle(rough, allocation=AllocationConfig(method="exact"))
+    many = simulate(batch, 0.15, reference=tilted_ref(), gains=cfg, seeds=seeds, log_rate=1000)
+    for name in ("state", "servo", "motor", "commands", "wrench"):
+        np.testing.assert_allclose(getattr(many, name)[3], getattr(one, name)[0], rtol=RTOL, atol=1e-12)
+    # the friction shows: the others' motors need less voltage for the same speed
+    assert np.nanmean(many.commands[3, :, 12:16]) > np.nanmean(many.commands[0, :, 12:16]) + 1e-3

@@ -1302,18 +1302,35 @@ def esc(tag, Z, P, U):
     """The E block (twin of ``plant.esc.speed_to_voltage``): ``U`` voltage from ``U`` omega_ref and the motor speed."""
     C = len(tag[0])
     N = len(tag[1])
-    for i in range(N):
-        for b in range(C):
-            def p(f):
-                return P[(NV + f * N + i) * C + b]
-            wr = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
-            fric = p(M_CV) * wr
-            if p(M_TC) != 0.0:
-                fric = p(M_TC) * math.tanh(wr / p(M_WS)) + fric
-            vss = p(M_KE) * wr + p(M_R) * (fric + p(R_B) * wr * abs(wr)) / p(M_KT)
-            v = vss + p(M_KP) * (wr - Z[(13 + 4 * N + i) * C + b])
-            v = min(max(v, p(M_VMIN)), p(M_VS))
-            U[(3 * N + i) * C + b] = v if p(M_KIND) == 1.0 else 0.0
+    # the loop across a chunk computes both sides of a branch: with the Coulomb term in it, every
+    # lane's tanh is called (32 calls a chunk's update) whether its motor has the term or not
+    coulomb = False
+    for j in range(N * C):
+        coulomb |= P[(NV + M_TC * N) * C + j] != 0.0
+    if coulomb:
+        for i in range(N):
+            for b in range(C):
+                _esc(i, b, C, N, Z, P, U, True)
+    else:
+        for i in range(N):
+            for b in range(C):
+                _esc(i, b, C, N, Z, P, U, False)
+
+
+@nb.njit(inline="always", **_LEAF)
+def _esc(i, b, C, N, Z, P, U, coulomb):
+    """``esc`` for rotor ``i`` of vehicle ``b``; ``coulomb`` (a constant): some motor of the
+    chunk has Coulomb friction."""
+    def p(f):
+        return P[(NV + f * N + i) * C + b]
+    wr = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
+    fric = p(M_CV) * wr
+    if coulomb and p(M_TC) != 0.0:
+        fric = p(M_TC) * math.tanh(wr / p(M_WS)) + fric
+    vss = p(M_KE) * wr + p(M_R) * (fric + p(R_B) * wr * abs(wr)) / p(M_KT)
+    v = vss + p(M_KP) * (wr - Z[(13 + 4 * N + i) * C + b])
+    v = min(max(v, p(M_VMIN)), p(M_VS))
+    U[(3 * N + i) * C + b] = v if p(M_KIND) == 1.0 else 0.0
 
 
 # ---- sensors and wind ------------------------------------------------------------------
