@@ -31,12 +31,6 @@ from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
 from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 
-# fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
-# but no other fast-math licence.  The kernels that draw random numbers contract too: their
-# draws are the NumPy definition's (engine.random) evaluated with FMAs, within an ulp or two of
-# its bits (the compiled set-up draws, normals_of_nb, keep them exactly); the polynomials of
-# the log and the sines and cosines in FMAs make a chunk's step 5-8 % faster
-
 
 def _chunk_width(args) -> int:
     """``C`` of a kernel whose first argument is the ``tag``, else 1."""
@@ -68,6 +62,11 @@ class _Compiler(CompilerBase):
             nb_config.SLP_VECTORIZE = old
 
 
+# fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
+# but no other fast-math licence.  The kernels that draw random numbers contract too: their
+# draws are the NumPy definition's (engine.random) evaluated with FMAs, within an ulp or two of
+# its bits (the compiled set-up draws, normals_of_nb, keep them exactly); the polynomials of
+# the log and the sines and cosines in FMAs make a chunk's step 5-8 % faster
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"}, pipeline_class=_Compiler)
 
 
