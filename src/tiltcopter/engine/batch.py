@@ -20,8 +20,8 @@ from . import kernels as k
 def chunk_width(n_vehicles: int) -> int:
     """Vehicles per chunk: 1 (scalar code) for small batches, 8 (SIMD across vehicles, one
     AVX-512 vector) above.  Eight is the width at which a chunk's parameters stay in the L1
-    cache through the derivative: a derivative costs 36 ns per vehicle at 8 and 71 ns at 64
-    (the full loop 402 against 478-516 ns per vehicle-step, one thread)."""
+    cache through the derivative: the full loop costs 262 ns per vehicle-step at 8 against 309
+    at 16 (one thread, 1,024 vehicles)."""
     return 1 if n_vehicles < 8 else 8
 
 
