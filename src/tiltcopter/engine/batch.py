@@ -229,9 +229,10 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     return r
 
 
-def _shared(vehicles, name: str, obj) -> bool:
-    """Every vehicle's attribute ``name`` is ``obj`` itself (C loops: a few tenths of a ms for 10,000)."""
-    return set(map(id, map(attrgetter(name), vehicles))) == {id(obj)}
+def one_object(objs) -> bool:
+    """Every entry of the non-empty sequence ``objs`` is its first, the same object (a sweep's
+    shared parts: a C loop over ids, a few tenths of a ms for 10,000)."""
+    return set(map(id, objs)) == {id(objs[0])}
 
 
 def group_vehicles(vehicles) -> tuple[list, np.ndarray]:
@@ -240,7 +241,7 @@ def group_vehicles(vehicles) -> tuple[list, np.ndarray]:
     Vehicles sharing those sub-objects (``model_copy(update={"body": ...})``) are grouped
     without comparing them; others are compared with each representative once."""
     v0 = vehicles[0]
-    if all(_shared(vehicles, name, getattr(v0, name)) for name in ("arms", "aero", "sensors")) and \
+    if all(one_object(list(map(attrgetter(name), vehicles))) for name in ("arms", "aero", "sensors")) and \
             all(g == v0.gravity for g in map(attrgetter("gravity"), vehicles)):
         return [v0], np.zeros(len(vehicles), dtype=np.int64)     # a sweep over bodies: no dict, no comparison
     reps: list = []
@@ -265,9 +266,8 @@ def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     bodies = list(map(attrgetter("body"), vehicles))
     mass = np.fromiter(map(attrgetter("mass"), bodies), dtype=float, count=len(bodies))
     tensors = list(map(attrgetter("inertia"), bodies))
-    t0 = tensors[0]
-    if set(map(id, tensors)) == {id(t0)}:       # one tensor (a sweep over mass, or one vehicle)
-        J = np.array(t0, dtype=float).reshape(1, 3, 3)
+    if one_object(tensors):       # one tensor (a sweep over mass, or one vehicle)
+        J = np.array(tensors[0], dtype=float).reshape(1, 3, 3)
         which = np.zeros(len(tensors), dtype=np.int64)
     else:
         _, first, which = np.unique(np.fromiter(map(id, tensors), dtype=np.int64, count=len(tensors)),
@@ -285,11 +285,10 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
     (``bodies``: ``body_arrays(vehicles)``, found here if not given)."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
-    c0 = configs[0]
-    if all(c is c0 for c in configs):
-        cid[id(c0)] = 0
+    if one_object(configs):
+        cid[id(configs[0])] = 0
         cfg_index = np.zeros(len(configs), dtype=np.int64)
-        cfg_of = {0: c0}
+        cfg_of = {0: configs[0]}
     else:
         cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
         cfg_of = {cid[id(c)]: c for c in configs}

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import kernels as k
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
-                    pack_parameters, tag_of, to_chunks)
+                    one_object, pack_parameters, tag_of, to_chunks)
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
@@ -313,7 +313,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
             raise ValueError(f"gains must be one ControllerConfig or a list of {B}, got {len(cfgs)}")
-        distinct = [gains] if cfgs[0] is gains else {id(c): c for c in cfgs}.values()
+        distinct = cfgs[:1] if one_object(cfgs) else {id(c): c for c in cfgs}.values()
         if len({c.rate for c in distinct}) != 1 or len({c.allocation.method for c in distinct}) != 1:
             raise ValueError("every ControllerConfig of a batch needs the same rate and allocation method; split the batch")
         rate = cfgs[0].rate
