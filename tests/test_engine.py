@@ -8,7 +8,7 @@ from tiltcopter.control.allocation import ExactAllocator, PaperAllocator
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
 from tiltcopter.engine import COLUMNS, ExitStatus, simulate
 from tiltcopter.engine import kernels as k
-from tiltcopter.engine.batch import pack_parameters, tag_of, to_chunks
+from tiltcopter.engine.batch import pack_parameters, rotor_slots, tag_of, to_chunks
 from tiltcopter.engine.random import normals, stream_key
 from tiltcopter.engine.reference import LoopOptions, reference_loop
 from tiltcopter.engine.simulate import reference_rows
@@ -72,8 +72,8 @@ def test_sincos_matches_libm():
 
 
 def test_series_forms_match_the_closed_forms():
-    """The stage increment's sine and cosine (|d| <= SMALL_TURN), and one vehicle's rotation-vector
-    exponential and lead coefficients below 1 rad (above it they take the closed forms)."""
+    """The stage increment's sine and cosine (|d| <= SMALL_TURN), the rotation-vector exponential
+    and the lead coefficients."""
     from tiltcopter.control.estimator import rotvec_exp
 
     rng = np.random.default_rng(4)
@@ -83,8 +83,8 @@ def test_series_forms_match_the_closed_forms():
     for scale in (1e-4, 0.3, 1.0, 1.5):
         for r in rng.normal(size=(200, 3)) * scale:
             th = np.linalg.norm(r)
-            np.testing.assert_allclose(k._rotvec_exp(*r, True), rotvec_exp(r), rtol=0, atol=5e-16)
-            s, c = k._lead_coeffs(*r, True)
+            np.testing.assert_allclose(k._rotvec_exp(*r), rotvec_exp(r), rtol=0, atol=5e-16)
+            s, c = k._lead_coeffs(*r)
             assert abs(s - np.sin(th) / th) <= 5e-16 and abs(c - 2 * np.sin(th / 2) ** 2 / th ** 2) <= 5e-16
 
 
@@ -181,7 +181,8 @@ def test_compiled_allocation_equals_the_allocators(method):
         w6 = np.r_[rng.normal(0, 3, 3) + [0, 0, 9.81], rng.normal(0, 0.2, 3)]
         a0, b0 = rng.uniform(0.1, 3.0, N), rng.uniform(0.1, 3.0, N)
         oa, ob, oT = np.empty(N), np.empty(N), np.empty(N)
-        (k.allocate_exact if method == "exact" else k.allocate_paper)(P, N, 1, 0, w6, a0, b0, oa, ob, oT)
+        (k.allocate_exact if method == "exact" else k.allocate_paper)(P, rotor_slots(N), N, 1, 0, w6, a0, b0, oa, ob,
+                                                                         oT)
         ref = alloc.allocate(w6[:3], w6[3:], a0, b0, np.zeros(N))
         np.testing.assert_allclose(oa, ref.alpha, rtol=RTOL, atol=RTOL)
         np.testing.assert_allclose(ob, ref.beta, rtol=RTOL, atol=RTOL)

@@ -9,7 +9,8 @@ import pytest
 
 from tiltcopter import Vehicle
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
-from tiltcopter.engine.batch import group_vehicles, initial_states, pack_parameters, vehicle_row
+from tiltcopter.engine import kernels as k
+from tiltcopter.engine.batch import group_vehicles, initial_states, pack_parameters, vehicle_row, widen
 from tiltcopter.engine.random import (cos_turn, log_unit, normals, normals_nb, normals_of, normals_of_nb, sin_turn,
                                       stream_key, stream_keys)
 from tiltcopter.engine.reference import initial_plant_state
@@ -98,7 +99,7 @@ def test_grouped_packing_and_initial_states_equal_each_vehicle_alone():
         X0[:, 0] = np.arange(len(batch))
         z0, held = initial_states(batch, X0)
         for b, v in enumerate(batch):
-            assert np.array_equal(rows[b], vehicle_row(v, cfgs[b], **kw))
+            assert np.array_equal(rows[b], widen(vehicle_row(v, cfgs[b], **kw)[None], k.NV, v.n_arms)[0])
             z, h = initial_plant_state(v, X0[b])
             assert np.array_equal(z0[b], z) and np.array_equal(held[b], h)
 
@@ -111,31 +112,15 @@ def test_packing_kept_across_runs_takes_each_runs_wind_and_flags():
     for wind, noise, c in ((Wind(), True, cfg), (Wind(mean_W=(3.0, -1.0, 0.0), turbulence="dryden"), True, cfg),
                            (Wind(), False, cfg), (Wind(), True, slow)):
         kw = dict(gyroscopic=True, sensors=True, noise=noise, wind_filter=wind_filter(wind, 1e-3))
-        assert np.array_equal(pack_parameters([V, V], [c, c], **kw)[1], vehicle_row(V, c, **kw))
-
-
-def test_numba_setup_widens_vectors_on_avx512_hosts_and_leaves_a_users_choice():
-    import os
-    import subprocess
-    import sys
-    code = ("import os, tiltcopter, llvmlite.binding as ll; host = ll.get_host_cpu_features().flatten(); "
-            "e = os.environ.get('NUMBA_CPU_FEATURES'); "
-            "print(('+avx512f' in host.split(',')) == (e == host + ',-prefer-256-bit'), e == os.environ.get('MINE'))")
-    env = {k_: v_ for k_, v_ in os.environ.items() if not k_.startswith("NUMBA_CPU")}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split()[0] == "True"
-    mine = "+sse2"
-    out = subprocess.run([sys.executable, "-c", code], env=dict(env, NUMBA_CPU_FEATURES=mine, MINE=mine),
-                         capture_output=True, text=True, check=True)
-    assert out.stdout.split()[1] == "True"
+        assert np.array_equal(pack_parameters([V, V], [c, c], **kw)[1], widen(vehicle_row(V, c, **kw)[None], k.NV, V.n_arms)[0])
 
 
 @pytest.mark.parametrize("C", [1, 8])
-def test_sensor_draws_in_the_loop_are_numpy_within_two_ulp(C):
+def test_sensor_draws_in_the_loop_are_numpys_bits(C):
     """The 12 normals of an IMU sample and the 3 of a pose sample's position that ``sense`` draws
     (one vehicle: the pairs of 8 samples at once, whatever order the samples come in; a chunk:
-    across vehicles) are the NumPy draws to two ulp: the kernels evaluate the definition's
-    polynomials with fused multiply-adds (the set-up draws keep its bits, above)."""
+    across vehicles) are the NumPy draws bit for bit: the kernels evaluate the definition's
+    polynomials in IEEE arithmetic, without fused multiply-adds."""
     from tiltcopter.engine import kernels as k
     from tiltcopter.engine.batch import tag_of
 
@@ -156,7 +141,7 @@ def test_sensor_draws_in_the_loop_are_numpy_within_two_ulp(C):
         for b in range(C):
             for got, want in ((BIAS[(6 + np.arange(12)) * C + b], normals(int(keys[0][b]), 6 + 12 * kk, 12)),
                               (Y[np.arange(3) * C + b], normals(int(keys[1][b]), 6 * kk, 3))):
-                assert np.all(np.abs(got - want) <= 2 * np.spacing(np.abs(want)))
+                assert np.array_equal(got, want)
 
 
 def _normalise_pairs(tag, Z):

@@ -231,9 +231,8 @@ def test_tracking_terms_beat_the_issue_targets_at_55_deg_with_noise():
 
 @pytest.mark.parametrize("spin", [3.0, 1500.0], ids=["near", "far"])
 def test_chunk_estimator_equals_each_vehicle_alone(spin):
-    """A chunk's estimator (in loops across vehicles) equals the one-vehicle estimator of each
-    (whose rotations take their series below 1 rad per step, and the closed form above, as one
-    vehicle's at 1500 rad/s), between pose samples and at one."""
+    """A chunk's estimator (in loops across vehicles) equals the one-vehicle estimator of each, bit
+    for bit (one answer), between pose samples and at one, slow and fast turning."""
     from tiltcopter.engine import kernels as k
     from tiltcopter.engine.batch import tag_of
 
@@ -257,4 +256,4 @@ def test_chunk_estimator_equals_each_vehicle_alone(spin):
         for b in range(C):
             Y1 = Y[:, b].copy()
             k.estimate(tag_of(1, N), kk, P[:, b].copy(), Y1, D, pe, dt, np.zeros(k.bias_fields(1)))
-            np.testing.assert_allclose(Yc.reshape(nY, C)[:, b], Y1, rtol=0, atol=1e-14)
+            assert np.array_equal(Yc.reshape(nY, C)[:, b], Y1)

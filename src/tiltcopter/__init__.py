@@ -1,9 +1,5 @@
 """tiltcopter: model, simulate, control and analyse multirotors with tilting rotors."""
 
-from ._jit import configure as _configure_jit
-
-_configure_jit()
-
 from .control.trim import TrimResult, trim
 from .engine import ExitStatus, SimulationResult, simulate
 from .integrate import RotorInputs, Trajectory, integrate, rk4_step

@@ -25,9 +25,32 @@ def chunk_width(n_vehicles: int) -> int:
     return 1 if n_vehicles < 8 else 8
 
 
+def rotor_slots(N: int) -> int:
+    """Rotor slots of the kernels' layout for ``N`` arms: 8 (any vehicle of up to 8 arms), else
+    the next multiple of 8.  A rotor block is laid out with this stride whatever the arm count,
+    so that the distance between two fields is a compile-time constant (with a run-time one
+    LLVM cannot prove the stores of a loop across vehicles independent, and leaves it scalar)."""
+    return 8 if N <= 8 else -(-N // 8) * 8
+
+
 def tag_of(C: int, N: int) -> tuple:
-    """The compile-time shape tag ``((0,) * C, (0,) * N)`` of the kernels."""
-    return ((0,) * C, (0,) * N)
+    """The kernels' shape tag ``((0,) * C, (0,) * rotor_slots(N), N)``: the chunk width ``C`` and
+    the rotor slots compile-time constants (the lengths of tuples: one kernel set per chunk
+    width, 1 or 8, for every vehicle of up to 8 arms), the arm count ``N`` a run-time integer."""
+    return ((0,) * C, (0,) * rotor_slots(N), int(N))
+
+
+def widen(a: np.ndarray, head: int, N: int) -> np.ndarray:
+    """Rows ``(B, head + m N)`` (``head`` fields, then ``m`` blocks of ``N`` rotor fields) laid out
+    with ``rotor_slots(N)`` slots a block, the padding zero: ``(B, head + m rotor_slots(N))``."""
+    a = np.asarray(a)
+    B, F = a.shape
+    NM = rotor_slots(N)
+    m = (F - head) // N if N else 0
+    out = np.zeros((B, head + m * NM), dtype=a.dtype)
+    out[:, :head] = a[:, :head]
+    out[:, head:].reshape(B, m, NM)[:, :, :N] = a[:, head:head + m * N].reshape(B, m, N)
+    return out
 
 
 def to_chunks(a: np.ndarray, C: int, dtype=float) -> np.ndarray:
@@ -293,7 +316,8 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
         cfg_index = np.array([cid.setdefault(id(c), len(cid)) for c in configs], dtype=np.int64)
         cfg_of = {cid[id(c)]: c for c in configs}
     pair, inverse = np.unique(group * len(cid) + cfg_index, return_inverse=True)
-    table = np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair])
+    table = widen(np.array([_packed_row(reps[p // len(cid)], cfg_of[p % len(cid)], kw) for p in pair]), k.NV,
+                  vehicles[0].n_arms)
     B, F, C = len(vehicles), table.shape[1], chunk
     nc = -(-B // C)
     if len(pair) == 1:      # one row for all: one chunk copied, no per-vehicle copy to transpose

@@ -4,10 +4,16 @@ Every kernel is the twin of the NumPy reference loop ``tiltcopter.engine.referen
 names the plant and control functions it composes).  A batch is cut into chunks of ``C``
 vehicles.  Every per-chunk array is flat and field-major: field ``f`` of vehicle ``b``
 (0 <= b < C) lives at ``f * C + b``; rotor field ``f`` of rotor ``i`` is field ``f * N + i``
-of its block.  ``C`` and ``N`` reach the kernels as the lengths of the tuples in
-``tag = ((0,) * C, (0,) * N)``, so they are compile-time constants: for ``C > 1`` the innermost
-loops run across vehicles and vectorise (SIMD); for ``C = 1`` the same code is a scalar loop.
-Of ``fastmath`` only the contraction into fused multiply-adds: results agree with the reference to rounding.
+of its block.  Both reach the kernels in ``tag = ((0,) * C, N)``: ``C`` as the length of a tuple,
+a compile-time constant (1 or 8: for ``C = 8`` the innermost loops run across vehicles and
+vectorise, for ``C = 1`` the same code is a scalar loop), ``N`` as a run-time integer, so that
+one set of kernels per chunk width serves every arm count.  The arithmetic is IEEE's, without
+fast-math, and every decision between two ways of computing a value is taken per vehicle: a
+vehicle's results are the same bits in either kernel set, at any place in any batch.
+
+Helpers are compiled with Numba's ``forceinline`` (LLVM's ``alwaysinline``): LLVM inlines them
+into the loops, where Numba's own ``inline="always"`` copied and re-typed their IR at every call
+site (most of the compile time).
 
 Per chunk: ``Z`` plant state (13 + 6N fields: rigid body, then per rotor alpha, alpha_dot,
 beta, beta_dot, omega, current), ``U`` held inputs (4N + 3: alpha_cmd, beta_cmd, omega_ref,
@@ -23,11 +29,15 @@ from __future__ import annotations
 
 import math
 
+import llvmlite.binding as ll
 import numba as nb
 import numpy as np
 from numba.core import config as nb_config
 from numba.core import types
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import register_pass
+from numba.core.lowering import Lower
+from numba.core.typed_passes import NativeLowering
 
 from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 
@@ -40,18 +50,54 @@ def _chunk_width(args) -> int:
     return 1
 
 
+# On AVX-512 CPUs LLVM's tuning prefers 256-bit vectors; the loops across a chunk's vehicles run
+# about 30 % faster at the full 512-bit width.  The preference is set on the engine's own
+# functions (LLVM's "prefer-vector-width" function attribute), not on Numba's process-wide target.
+_WIDE: list = []
+
+
+def _wide() -> bool:
+    """The host has AVX-512 (read once, when the first kernel compiles: LLVM is set up by then)."""
+    if not _WIDE:
+        _WIDE.append("+avx512f" in ll.get_host_cpu_features().flatten().split(","))
+    return _WIDE[0]
+
+
+class _Lower(Lower):
+    """Numba's lowering, with the engine's function attributes."""
+
+    def pre_lower(self):
+        super().pre_lower()
+        if _wide():
+            # llvmlite knows no string attributes; LLVM's IR parser reads them in this place
+            set.add(self.builder.function.attributes, '"prefer-vector-width"="512"')
+
+
+@register_pass(mutates_CFG=True, analysis_only=False)
+class _NativeLowering(NativeLowering):
+    _name = "tiltcopter_native_lowering"
+
+    @property
+    def lowering_class(self):
+        return _Lower
+
+
 class _Compiler(CompilerBase):
-    """Numba's nopython pipeline, with LLVM's SLP vectoriser on for a chunk's kernels (``C > 1``).
+    """Numba's nopython pipeline for the engine's kernels, with settings scoped to them: the
+    function attributes of ``_Lower``, and while a kernel compiles LLVM's SLP vectoriser on for a
+    chunk's kernels (``C > 1``), restored after.
 
     Numba leaves the SLP vectoriser off by default.  LLVM unrolls a loop across a chunk's vehicles
     in full when its body is short (a few operations times C = 8: a quaternion's normalisation,
     the sums over rotors, the accelerometer) before the loop vectoriser sees it, and without SLP
     those copies stay scalar: with it a chunk's step is 7-11 % faster.  For one vehicle it packs
-    a vehicle's three components into vectors and shuffles them: 590 -> 850 ns a step, so it
-    stays off there (and for kernels without a ``tag``)."""
+    a vehicle's three components into vectors and shuffles them: slower, so it stays off there
+    (and for kernels without a ``tag``)."""
 
     def define_pipelines(self):
-        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.passes = [(_NativeLowering if p is NativeLowering else p, d) for p, d in pm.passes]
+        return [pm]
 
     def _compile_core(self):
         old = nb_config.SLP_VECTORIZE
@@ -62,12 +108,11 @@ class _Compiler(CompilerBase):
             nb_config.SLP_VECTORIZE = old
 
 
-# fused multiply-adds allowed ("contract": one rounding instead of two, about 15 % of a step)
-# but no other fast-math licence.  The kernels that draw random numbers contract too: their
-# draws are the NumPy definition's (engine.random) evaluated with FMAs, within an ulp or two of
-# its bits (the compiled set-up draws, normals_of_nb, keep them exactly); the polynomials of
-# the log and the sines and cosines in FMAs make a chunk's step 5-8 % faster
-_OPT = dict(cache=True, error_model="numpy", boundscheck=False, fastmath={"contract"}, pipeline_class=_Compiler)
+# IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
+# vectorised loop then computes exactly what the scalar code computes for the same vehicle, so a
+# vehicle's results are the same bits alone (C = 1) and in a chunk (C = 8), whatever LLVM's
+# vectorisers pack together.  Fused multiply-adds were 10-15 % of a step; the one answer is worth it.
+_OPT = dict(cache=True, error_model="numpy", boundscheck=False, pipeline_class=_Compiler)
 
 
 class _NoAliasCompiler(_Compiler):
@@ -166,7 +211,7 @@ _PIO2_3 = 2.02226624871116645580e-21
 _TWO_OVER_PI = 6.36619772367581382433e-01
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def sincos(x):
     """``(sin x, cos x)`` within 2 ulp of libm for ``|x| < 1e6`` rad; branch-free so it vectorises."""
     n = np.floor(x * _TWO_OVER_PI + 0.5)
@@ -183,7 +228,7 @@ def sincos(x):
     return s_sign * sn, c_sign * cn
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _sincos_small(d):
     """``(sin d, cos d)`` for ``|d| <= SMALL_TURN`` by Taylor series (truncation below 3e-18):
     the few multiply-adds of an RK4 stage's servo-angle increment."""
@@ -205,7 +250,7 @@ _AQ = (2.485846490142306297962e+01, 1.650270098316988542046e+02, 4.3288106049129
 _MOREBITS = 6.123233995736765886130e-17
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def atan2v(y, x):
     """``atan2(y, x)`` within 2 ulp of libm for finite ``x, y``; branch-free so it vectorises
     (``atan2v(0, 0) = 0``, signed like ``y``)."""
@@ -239,7 +284,7 @@ def sincos_array(x, s, c):
         s[j], c[j] = sincos(x[j])
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _rot(qx, qy, qz, qw):
     """``R_WB`` of the unit quaternion ``q_WB`` (scalar last), row by row (9 scalars)."""
     return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
@@ -247,7 +292,7 @@ def _rot(qx, qy, qz, qw):
             2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy))
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
@@ -314,6 +359,7 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
     ``S`` (26,) is scratch."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     o = int(P[V_TAB * C + b])
     qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
@@ -326,15 +372,16 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
     if d > 3:
         sx = 0.0
         sy = 0.0
-        for i in range(N):
+        for i in range(NA):
+            Zi, Pi = Z[i * C:], P[i * C:]  # views at the rotor's slot (``_rotor``)
             def p(f):
-                return P[(NV + f * N + i) * C + b]
-            sa, ca = sincos(Z[(13 + i) * C + b])
-            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
+                return Pi[(NV + f * N) * C + b]
+            sa, ca = sincos(Zi[(13) * C + b])
+            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
             sx += p(R_RBA) * -cb + p(R_RBA + 1) * (ca * sb) + p(R_RBA + 2) * (sa * sb)
             sy += p(R_RBA + 3) * -cb + p(R_RBA + 4) * (ca * sb) + p(R_RBA + 5) * (sa * sb)
         for m in range(d - 3):
-            x[3 + m] = sx / N if TAB[o + 6 + m] == 0.0 else sy / N
+            x[3 + m] = sx / NA if TAB[o + 6 + m] == 0.0 else sy / NA
     out = S[20:26]
     table_lookup(TAB, o, x, out, S)
     for f in range(6):
@@ -354,7 +401,7 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES, MODE_NEAR = 1, 2, 4, 8, 16, 32
 
 
-@nb.njit(inline="always", cache=True)
+@nb.njit(forceinline=True, cache=True)
 def fr_fields(N, C):
     """Fields of ``derivative``'s scratch ``FR``: the motors' Coulomb friction (N C), the tables'
     scratch (26), then twice the servo angles' sines and cosines (4 N C each: sin alpha, cos
@@ -363,27 +410,28 @@ def fr_fields(N, C):
     return 9 * N * C + 26
 
 
-@nb.njit(inline="always", cache=True)
+@nb.njit(forceinline=True, cache=True)
 def _fr_kept(N, C):
     """Offset in ``FR`` of the step's sines and cosines (``fr_fields``)."""
     return N * C + 26
 
 
-@nb.njit(inline="always", cache=True)
+@nb.njit(forceinline=True, cache=True)
 def _fr_stage(N, C):
     """Offset in ``FR`` of a far stage's sines and cosines (``fr_fields``)."""
     return 5 * N * C + 26
 
 
-@nb.njit(inline="always", **_LEAF)
-def _trig(C, N, Z, FR, o):
+@nb.njit(forceinline=True, **_LEAF)
+def _trig(C, N, NA, Z, FR, o):
     """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
-    for i in range(N):
+    for i in range(NA):
+        Zi, FRo = Z[i * C:], FR[o + i * C:]  # views at the rotor's slot (``_rotor``)
         for b in range(C):
-            sa, ca = sincos(Z[(13 + i) * C + b])
-            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
-            FR[o + i * C + b], FR[o + (N + i) * C + b] = sa, ca
-            FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b] = sb, cb
+            sa, ca = sincos(Zi[(13) * C + b])
+            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
+            FRo[b], FRo[(N) * C + b] = sa, ca
+            FRo[(2 * N) * C + b], FRo[(3 * N) * C + b] = sb, cb
 
 
 
@@ -397,10 +445,11 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
     ``SMALL_TURN`` (a joint's rate is within its limit in every servo model)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     lean = True
     coulomb = False
     near = True
-    for j in range(N * C):
+    for j in range(NA * C):
         lean &= ((P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
                  & (P[(NV + M_KIND * N) * C + j] == 1.0) & (P[(NV + M_DYN * N) * C + j] < 0.5))
         coulomb |= P[(NV + M_TC * N) * C + j] != 0.0
@@ -413,7 +462,7 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
             | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0))
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
@@ -421,18 +470,23 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     (``_sincos_small``, a third of the instructions of the full ones) from those of ``Z0``'s in
     ``FR`` from ``o`` (``_trig``), whose angles are within ``SMALL_TURN`` of ``Z``'s (``Z0 = Z``
     adds sin 0 = 0 and cos 0 = 1: the kept values exactly)."""
+    # views at the rotor's slot: the indices below are constants plus ``b`` (which LLVM proves
+    # non-negative), so Numba's wraparound of negative indices folds away and the loop across
+    # vehicles vectorises (with ``i`` in an index, its stores were not provably independent)
+    Zi, Z0i, Ki, Ui, Pi = Z[i * C:], Z0[i * C:], K[i * C:], U[i * C:], P[i * C:]
+    FRi, FRo, FWi = FR[i * C:], FR[o + i * C:], FW[i * C:]
     def p(f):
-        return P[(NV + f * N + i) * C + b]
+        return Pi[(NV + f * N) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
     dd_a = 0.0
     dd_b = 0.0
     for s in range(2):
         base = R_SA if s == 0 else R_SB
-        th = Z[(13 + 2 * s * N + i) * C + b]
-        td = Z[(13 + (2 * s + 1) * N + i) * C + b]
+        th = Zi[(13 + 2 * s * N) * C + b]
+        td = Zi[(13 + (2 * s + 1) * N) * C + b]
         kind = p(base)
         r = p(base + 4)
-        c = _clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6))
+        c = _clip(Ui[(s * N) * C + b], p(base + 5), p(base + 6))
         d1 = _clip(p(base + 1) * (c - th), -r, r)
         wn = p(base + 2)
         acc = 0.0
@@ -447,8 +501,8 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
             acc = 0.0
         else:
             dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
-        K[(13 + 2 * s * N + i) * C + b] = dth
-        K[(13 + (2 * s + 1) * N + i) * C + b] = acc if kind == 2.0 else 0.0
+        Ki[(13 + 2 * s * N) * C + b] = dth
+        Ki[(13 + (2 * s + 1) * N) * C + b] = acc if kind == 2.0 else 0.0
         if react_on:
             # servo_acceleration: first order -w_c v while the rate is not saturated
             v1 = p(base + 1) * (c - th)
@@ -459,12 +513,12 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
             else:
                 dd_b = dd
     # motor
-    w = Z[(13 + 4 * N + i) * C + b]
-    cur = Z[(13 + 5 * N + i) * C + b]
-    volt = U[(3 * N + i) * C + b]
+    w = Zi[(13 + 4 * N) * C + b]
+    cur = Zi[(13 + 5 * N) * C + b]
+    volt = Ui[(3 * N) * C + b]
     mk = p(M_KIND)
     load = p(R_B) * w * abs(w)
-    fric = FR[i * C + b] + p(M_CV) * w
+    fric = FRi[b] + p(M_CV) * w
     dyn = p(M_DYN) > 0.5
     if lean:
         dw = (p(M_KT) * ((volt - p(M_KE) * w) * p(M_INVR)) - fric - load) * p(M_INVJ)
@@ -473,19 +527,19 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         ic = cur if dyn else (volt - p(M_KE) * w) * p(M_INVR)
         dw_dc = (p(M_KT) * ic - fric - load) * p(M_INVJ)
         di = (volt - p(M_R) * cur - p(M_KE) * w) * p(M_INVL)
-        wc = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
+        wc = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
         itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
         dw = dw_dc if mk == 1.0 else ((wc - w) * itau if mk == 2.0 else 0.0)
         di = di if (mk == 1.0 and dyn) else 0.0
-    K[(13 + 4 * N + i) * C + b] = dw
-    K[(13 + 5 * N + i) * C + b] = di
+    Ki[(13 + 4 * N) * C + b] = dw
+    Ki[(13 + 5 * N) * C + b] = di
     # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
-    a = Z[(13 + i) * C + b]
-    be = Z[(13 + 2 * N + i) * C + b]
-    sda, cda = _sincos_small(a - Z0[(13 + i) * C + b])
-    sdb, cdb = _sincos_small(be - Z0[(13 + 2 * N + i) * C + b])
-    sa0, ca0 = FR[o + i * C + b], FR[o + (N + i) * C + b]
-    sb0, cb0 = FR[o + (2 * N + i) * C + b], FR[o + (3 * N + i) * C + b]
+    a = Zi[(13) * C + b]
+    be = Zi[(13 + 2 * N) * C + b]
+    sda, cda = _sincos_small(a - Z0i[(13) * C + b])
+    sdb, cdb = _sincos_small(be - Z0i[(13 + 2 * N) * C + b])
+    sa0, ca0 = FRo[b], FRo[(N) * C + b]
+    sb0, cb0 = FRo[(2 * N) * C + b], FRo[(3 * N) * C + b]
     sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
     sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
     # R_BA's columns e0, e1, e2: thrust direction R_BA (-cb, ca sb, sa sb) = sb g - cb e0 and
@@ -527,12 +581,12 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
-        FW[i * C + b] = Fx
-        FW[(N + i) * C + b] = Fy
-        FW[(2 * N + i) * C + b] = Fz
-        FW[(3 * N + i) * C + b] = Mx
-        FW[(4 * N + i) * C + b] = My
-        FW[(5 * N + i) * C + b] = Mz
+        FWi[b] = Fx
+        FWi[(N) * C + b] = Fy
+        FWi[(2 * N) * C + b] = Fz
+        FWi[(3 * N) * C + b] = Mx
+        FWi[(4 * N) * C + b] = My
+        FWi[(5 * N) * C + b] = Mz
     else:
         # summed here, rotor after rotor across the chunk (the same order): summed after the
         # loop, the rotors' terms get gathered (32 gathers a stage)
@@ -557,43 +611,46 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     sums the rotors' wrenches into ``WR`` in the rotor loop)."""
     C = len(tag[0])
     N = len(tag[1])
-    _trig(C, N, Z, FR, _fr_kept(N, C))
+    NA = tag[2]
+    _trig(C, N, NA, Z, FR, _fr_kept(N, C))
     _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z, _fr_kept(N, C))
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     """``derivative`` with ``_rotor``'s ``Z0`` and ``o``; inlined in ``rk4_step`` (a call
     costs a one-vehicle step the pushing of 70 arguments)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     gyro_on = (mode & MODE_GYRO) != 0
     react_on = (mode & MODE_REACT) != 0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
-    for j in range(N * C):
+    for j in range(NA * C):
         FR[j] = 0.0
     if mode & MODE_COULOMB:
-        for i in range(N):
+        for i in range(NA):
+            Zi, Pi, FRi = Z[i * C:], P[i * C:], FR[i * C:]  # views at the rotor's slot (``_rotor``)
             for b in range(C):
-                tc = P[(NV + M_TC * N + i) * C + b]
+                tc = Pi[(NV + M_TC * N) * C + b]
                 if tc != 0.0:
-                    FR[i * C + b] = tc * math.tanh(Z[(13 + 4 * N + i) * C + b] / P[(NV + M_WS * N + i) * C + b])
+                    FRi[b] = tc * math.tanh(Zi[(13 + 4 * N) * C + b] / Pi[(NV + M_WS * N) * C + b])
     if C > 1:
         for j in range(NWR * C):
             WR[j] = 0.0
     if mode & MODE_LEAN:
-        for i in range(N):
+        for i in range(NA):
             for b in range(C):
                 _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o)
     else:
-        for i in range(N):
+        for i in range(NA):
             for b in range(C):
                 _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o)
     if C == 1:
         for f in range(NWR):
             s = 0.0
-            for i in range(N):
+            for i in range(NA):
                 s += FW[f * N + i]
             WR[f] = s
     # aerodynamic tables, in a loop of their own (the loop below vectorises)
@@ -639,6 +696,7 @@ def project(tag, Z, P, U):
     """After a step: normalise ``q_WB``; ``servo_project``; ``motor_project``."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         iq = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
@@ -646,45 +704,51 @@ def project(tag, Z, P, U):
         Z[4 * C + b] = qy * iq
         Z[5 * C + b] = qz * iq
         Z[6 * C + b] = qw * iq
-    for i in range(N):
+    for i in range(NA):
+        Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
         for b in range(C):
             def p(f):
-                return P[(NV + f * N + i) * C + b]
+                return Pi[(NV + f * N) * C + b]
             for s in range(2):
                 base = R_SA if s == 0 else R_SB
                 kind = p(base)
                 lo, hi, r = p(base + 5), p(base + 6), p(base + 4)
-                c = _clip(U[(s * N + i) * C + b], lo, hi)
-                th = _clip(Z[(13 + 2 * s * N + i) * C + b], lo, hi)
+                c = _clip(Ui[(s * N) * C + b], lo, hi)
+                th = _clip(Zi[(13 + 2 * s * N) * C + b], lo, hi)
                 if kind == 0.0:
                     th = c
-                td2 = _clip(Z[(13 + (2 * s + 1) * N + i) * C + b], -r, r)
+                td2 = _clip(Zi[(13 + (2 * s + 1) * N) * C + b], -r, r)
                 if (th >= hi and td2 > 0) or (th <= lo and td2 < 0):
                     td2 = 0.0
                 td1 = _clip(p(base + 1) * (c - th), -r, r)
-                Z[(13 + 2 * s * N + i) * C + b] = th
-                Z[(13 + (2 * s + 1) * N + i) * C + b] = td1 if kind == 1.0 else (td2 if kind == 2.0 else 0.0)
+                Zi[(13 + 2 * s * N) * C + b] = th
+                Zi[(13 + (2 * s + 1) * N) * C + b] = td1 if kind == 1.0 else (td2 if kind == 2.0 else 0.0)
             mk = p(M_KIND)
-            w = Z[(13 + 4 * N + i) * C + b]
+            w = Zi[(13 + 4 * N) * C + b]
             if mk == 0.0:
-                w = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
-            volt = U[(3 * N + i) * C + b]
+                w = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
+            volt = Ui[(3 * N) * C + b]
             iq = (volt - p(M_KE) * w) / p(M_R)
-            cur = Z[(13 + 5 * N + i) * C + b]
-            Z[(13 + 4 * N + i) * C + b] = w
-            Z[(13 + 5 * N + i) * C + b] = (cur if p(M_DYN) > 0.5 else iq) if mk == 1.0 else 0.0
+            cur = Zi[(13 + 5 * N) * C + b]
+            Zi[(13 + 4 * N) * C + b] = w
+            Zi[(13 + 5 * N) * C + b] = (cur if p(M_DYN) > 0.5 else iq) if mk == 1.0 else 0.0
 
 
 @nb.njit(**_LEAF)
-def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
+def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
     """RK4 of ``derivative`` with ``U`` held, ``K1`` given (already evaluated at ``Z``, with the
-    servo angles' sines and cosines kept in ``FR``), then ``project``.  A stage whose servo
-    angles are within ``SMALL_TURN`` of ``Z``'s (all, with ``MODE_NEAR``; else as counted) takes
-    their sines and cosines by angle addition."""
+    servo angles' sines and cosines kept in ``FR``), then ``project``.  A stage takes a servo
+    angle's sine and cosine by angle addition from the step's when the angle is within
+    ``SMALL_TURN`` of ``Z``'s, else in full: decided angle by angle, so that a vehicle's result
+    does not depend on the other vehicles of its chunk (``MODE_NEAR``: no angle can be far).
+    ``ZB`` (as ``Z``) is scratch: the angles the additions start from, at a stage with a far angle."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     n = (13 + 6 * N) * C
     h = dt / 2
+    ok = _fr_kept(N, C)
+    os_ = _fr_stage(N, C)
     for st in range(3):
         Kp = K1 if st == 0 else (K2 if st == 1 else K3)
         Kn = K2 if st == 0 else (K3 if st == 1 else K4)
@@ -697,12 +761,24 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
                 far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
             for j in range((13 + 2 * N) * C, (13 + 3 * N) * C):
                 far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
-        Z0 = Z if far == 0 else ZS
-        o = _fr_kept(N, C) if far == 0 else _fr_stage(N, C)
-        if far != 0:
-            # in full at the stage: the addition from its own angles adds sin 0, cos 0 exactly
-            _trig(C, N, ZS, FR, o)
-        _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, Z0, o)
+        if far == 0:
+            _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, Z, ok)
+            continue
+        # the far angles in full at the stage (the addition from their own angles adds sin 0 = 0
+        # and cos 0 = 1 exactly), the near ones from the step's, as with no far angle at all
+        for s in range(2):
+            for i in range(NA):
+                for b in range(C):
+                    j = (13 + 2 * s * N + i) * C + b
+                    fs = os_ + (2 * s * N + i) * C + b
+                    fk = ok + (2 * s * N + i) * C + b
+                    if abs(ZS[j] - Z[j]) > SMALL_TURN:
+                        ZB[j] = ZS[j]
+                        FR[fs], FR[fs + N * C] = sincos(ZS[j])
+                    else:
+                        ZB[j] = Z[j]
+                        FR[fs], FR[fs + N * C] = FR[fk], FR[fk + N * C]
+        _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, ZB, os_)
     s = dt / 6
     for j in range(n):
         Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
@@ -710,7 +786,7 @@ def rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
 
 
 # ---- allocation: twins of control.allocation.recover_rotor and the allocators ----------
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _wrap_near(x, ref, lo, hi):
     """Twin of ``allocation._wrap_near`` (closed form, branch-free): ``(y, violation)``."""
     k0 = np.rint((ref - x) * INV_TWO_PI)
@@ -731,7 +807,7 @@ def _wrap_near(x, ref, lo, hi):
 def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
     """Twin of ``allocation.recover_rotor`` for rotor ``i`` of vehicle ``b``: ``(alpha, beta, T)``."""
     def p(f):
-        return P[(NV + f * N + i) * C + b]
+        return P[(NV + f * N) * C + i * C + b]
     kind = int(p(R_AK))
     a_tilt, b_tilt = p(R_ATILT) > 0.5, p(R_BTILT) > 0.5
     bidir = p(R_BIDIR) > 0.5
@@ -793,7 +869,7 @@ def recover(P, i, N, C, b, fx, fy, fz, alpha0, beta0):
     return ra, rb, rt
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
     """``recover`` for a rotor whose two joints tilt and whose motor turns one way (the candidates
     ``(a, b, T)`` and ``(a + pi, -b, T)``), branch-free so that it vectorises: ``(alpha, beta, T)``."""
@@ -819,11 +895,11 @@ def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
 
 
 @nb.njit(**_LEAF)
-def allocate_exact(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
+def allocate_exact(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
     """Twin of ``ExactAllocator.solve`` for a constant lever (``f_i = Y_i w``) for vehicle ``b``."""
     def p(i, f):
-        return P[(NV + f * N + i) * C + b]
-    for i in range(N):
+        return P[(NV + f * N) * C + i * C + b]
+    for i in range(NA):
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -835,15 +911,15 @@ def allocate_exact(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
 
 
 @nb.njit(**_OPT)
-def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
+def allocate_paper(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
     """Twin of ``PaperAllocator._one`` for vehicle ``b`` (it allocates, so it is kept apart
     from the kernels compiled without reference counting)."""
     def p(i, f):
-        return P[(NV + f * N + i) * C + b]
+        return P[(NV + f * N) * C + i * C + b]
     nF = math.sqrt(w6[0] ** 2 + w6[1] ** 2 + w6[2] ** 2)
-    A = np.empty((6, N))
-    dirs = np.empty((N, 3))
-    for i in range(N):
+    A = np.empty((6, NA))
+    dirs = np.empty((NA, 3))
+    for i in range(NA):
         a = a_meas[i] if p(i, R_ATILT) > 0.5 else p(i, R_AFIX)
         bb = b_meas[i] if p(i, R_BTILT) > 0.5 else p(i, R_BFIX)
         if nF > 0.0:
@@ -876,7 +952,7 @@ def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
     sc = P[V_SCALE * C + b]
     for j in range(6):
         sw[j] = w6[j] if j < 3 else sc * w6[j]
-    for i in range(N):
+    for i in range(NA):
         s = 0.0
         for j in range(6):
             s += Ap[i, j] * sw[j]
@@ -885,29 +961,22 @@ def allocate_paper(P, N, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
                                                out_a[i], out_b[i])
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _qmul(px, py, pz, pw, qx, qy, qz, qw):
     return (pw * qx + px * qw + py * qz - pz * qy, pw * qy - px * qz + py * qw + pz * qx,
             pw * qz + px * qy - py * qx + pz * qw, pw * qw - px * qx - py * qy - pz * qz)
 
 
-@nb.njit(inline="always", **_OPT)
-def _rotvec_exp(r0, r1, r2, series):
-    """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``);
-    ``series`` (a constant, for one vehicle): below 1 rad by the series of ``sin(th/2) / th``
-    and ``cos(th/2)`` in ``th^2 / 4`` (truncation below 1e-18), without the square root,
-    division and reduction that stand on the estimator's chain."""
-    x = 0.25 * (r0 * r0 + r1 * r1 + r2 * r2)
-    if series and x <= 0.25:
-        s = 0.5 + 0.5 * x * sin_tail_nb(x)
-        return s * r0, s * r1, s * r2, 1.0 + x * cos_tail_nb(x)
+@nb.njit(forceinline=True, **_OPT)
+def _rotvec_exp(r0, r1, r2):
+    """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``)."""
     th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     sh, ch = sincos(0.5 * th)
     s = 0.5 if th == 0.0 else sh / th
     return s * r0, s * r1, s * r2, ch
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _propagate(Y, P, b, C, dt, ES):
     """``estimate``'s step between samples for vehicle ``b`` into ``ES`` fields 18..27 (p, q,
     v_W): attitude by the mean gyro, velocity and position by the accelerometer; the gyro kept
@@ -924,7 +993,7 @@ def _propagate(Y, P, b, C, dt, ES):
     aW1 = 2 * (qx * qy + qz * qw) * f0 + (1 - 2 * (qx * qx + qz * qz)) * f1 + 2 * (qy * qz - qx * qw) * f2
     aW2 = (2 * (qx * qz - qy * qw) * f0 + 2 * (qy * qz + qx * qw) * f1 + (1 - 2 * (qx * qx + qy * qy)) * f2
            - P[V_G * C + b])
-    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt, C == 1)
+    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt)
     qx, qy, qz, qw = _qmul(qx, qy, qz, qw, ex, ey, ez, ew)
     iq = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     v0, v1, v2 = y(Y_EV), y(Y_EV + 1), y(Y_EV + 2)
@@ -942,7 +1011,7 @@ def _propagate(Y, P, b, C, dt, ES):
     Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     """``estimate``'s correction at a pose step for vehicles ``b0 <= b < b1`` of the chunk (``Y``
     p, q the raw sample, the ring updated to step ``k``): the errors against the ring's entry of
@@ -970,7 +1039,7 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
         fac = 2.0 * atan2v(nv, abs(ew)) / (1.0 if nv == 0.0 else nv) * sg     # 0 where nv = 0
         t0, t1, t2 = fac * ex, fac * ey, fac * ez
         kq = P[V_KQ * C + b]
-        dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2, C == 1)
+        dx, dy, dz, dw = _rotvec_exp(kq * t0, kq * t1, kq * t2)
         kp = P[V_KPOS * C + b]
         kv = P[V_KVEL * C + b] / T
         ES[18 * C + b], ES[19 * C + b], ES[20 * C + b] = kp * ep0, kp * ep1, kp * ep2
@@ -993,7 +1062,7 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
         rs = rs + 1 if rs + 1 < n else 0
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _correct_biases(C, P, Y, T, ES, b0, b1):
     """The bias step of ``estimate``'s correction for vehicles ``b0 <= b < b1``, from
     ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude."""
@@ -1100,16 +1169,11 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             _correct_biases(C, P, Y, T, ES, b, b + 1)
 
 
-@nb.njit(inline="always", **_OPT)
-def _lead_coeffs(u0, u1, u2, series):
+@nb.njit(forceinline=True, **_OPT)
+def _lead_coeffs(u0, u1, u2):
     """``(s, c)`` of ``_lead_apply`` for the rotation vector ``u``: ``sin th / th`` and
-    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is);
-    ``series`` (a constant, for one vehicle): below 1 rad by their series in ``th^2``
-    (truncation below 1e-17)."""
+    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is)."""
     y = u0 * u0 + u1 * u1 + u2 * u2
-    if series and y <= 1.0:
-        sh = 1.0 + 0.25 * y * sin_tail_nb(0.25 * y)      # sin(th / 2) / (th / 2)
-        return 1.0 + y * sin_tail_nb(y), 0.5 * sh * sh
     th = math.sqrt(y)
     ths = 1.0 if th == 0.0 else th
     sh, _ = sincos(0.5 * ths)
@@ -1117,7 +1181,7 @@ def _lead_coeffs(u0, u1, u2, series):
     return st / ths, 2.0 * sh * sh / (ths * ths)
 
 
-@nb.njit(inline="always", **_OPT)
+@nb.njit(forceinline=True, **_OPT)
 def _lead_apply(s, c, f0, f1, f2, u0, u1, u2):
     """``expm([u]x)^T f`` by Rodrigues from ``_lead_coeffs`` (twin of ``control.controller.lead_rotate``)."""
     a0, a1, a2 = u1 * f2 - u2 * f1, u2 * f0 - u0 * f2, u0 * f1 - u1 * f0
@@ -1125,7 +1189,7 @@ def _lead_apply(s, c, f0, f1, f2, u0, u1, u2):
     return f0 - s * a0 + c * b0, f1 - s * a1 + c * b1, f2 - s * a2 + c * b2
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _pid(j, b, C, P, S, e, rate, dt, run):
     """PID axis ``j`` of vehicle ``b`` (``control.pid``): the output; the state is kept where ``run`` is false."""
     imax = P[(V_IMAX + j) * C + b]
@@ -1144,14 +1208,19 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
-    ``CW`` (``6 + 5 N + 6 C``) is scratch, allocated by the caller once per run.  Every
+    ``CW`` (``6 + 5 N + 7 C``) is scratch, allocated by the caller once per run.  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
     (``_recover_both``), else vehicle by vehicle (``allocate_exact``)."""
     C = len(tag[0])
     N = len(tag[1])
-    W6, w6, am, bm, oa, ob, oT = _allocation_scratch(CW, N, C)
+    NA = tag[2]
+    # CW: one vehicle's wrench (6), its servo angles and its allocated angles and thrusts (N each),
+    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C); sliced in each kernel, as
+    # a helper compiled without reference counting must not return arrays to one that counts them
+    W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
+    oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
     if k == 0:
         for j in range(6):
             for b in range(C):
@@ -1201,7 +1270,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         Jwz = P[J + 6 * C] * wx + P[J + 7 * C] * wy + P[J + 8 * C] * wz
         lead = P[V_LEAD * C + b]
         l0, l1, l2 = lead * wx, lead * wy, lead * wz
-        ls, lc = _lead_coeffs(l0, l1, l2, C == 1)
+        ls, lc = _lead_coeffs(l0, l1, l2)
         f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
                                  R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
         vr0, vr1, vr2 = ref(3), ref(4), ref(5)
@@ -1217,15 +1286,25 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
 
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
-    fast = True
-    for j in range(N * C):
-        fast = fast and (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
-                         and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5)
-    if fast:
-        for i in range(N):
+    # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
+    # loop across rotors and vehicles (``_recover_both``), any other by ``allocate_exact``: decided
+    # per vehicle, so that its allocation does not depend on the other vehicles of its chunk
+    FAST = CW[6 + 5 * N + 6 * C:6 + 5 * N + 7 * C]
+    n_fast = 0
+    for b in range(C):
+        ok = 1.0
+        for i in range(NA):
+            j = i * C + b
+            ok = ok if (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
+                      and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5) else 0.0
+        FAST[b] = ok
+        n_fast += 1 if ok > 0.5 else 0
+    if n_fast > 0:
+        for i in range(NA):
+            Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
             for b in range(C):
                 def p(f):
-                    return P[(NV + f * N + i) * C + b]
+                    return Pi[(NV + f * N) * C + b]
                 f0 = 0.0
                 f1 = 0.0
                 f2 = 0.0
@@ -1233,51 +1312,43 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                     f0 += p(R_Y + j) * W6[j * C + b]
                     f1 += p(R_Y + 6 + j) * W6[j * C + b]
                     f2 += p(R_Y + 12 + j) * W6[j * C + b]
-                a, bb, T = _recover_both(Z[(13 + i) * C + b], Z[(13 + 2 * N + i) * C + b], f0, f1, f2,
+                a, bb, T = _recover_both(Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b], f0, f1, f2,
                                          p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
                 omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
-                run = status[b] == RUNNING
-                U[i * C + b] = a if run else U[i * C + b]
-                U[(N + i) * C + b] = bb if run else U[(N + i) * C + b]
-                U[(2 * N + i) * C + b] = omega if run else U[(2 * N + i) * C + b]
-    else:
+                run = (status[b] == RUNNING) & (FAST[b] > 0.5)
+                Ui[b] = a if run else Ui[b]
+                Ui[(N) * C + b] = bb if run else Ui[(N) * C + b]
+                Ui[(2 * N) * C + b] = omega if run else Ui[(2 * N) * C + b]
+    if n_fast < C:
         for b in range(C):
-            if status[b] != RUNNING:
+            if status[b] != RUNNING or FAST[b] > 0.5:
                 continue
-            _gather(N, C, b, Z, W6, w6, am, bm)
-            allocate_exact(P, N, C, b, w6, am, bm, oa, ob, oT)
-            _hold(N, C, b, P, U, oa, ob, oT)
+            _gather(N, NA, C, b, Z, W6, w6, am, bm)
+            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT)
+            _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
 
-@nb.njit(inline="always", **_LEAF)
-def _allocation_scratch(CW, N, C):
-    """The parts of ``CW``: the chunk's wrenches (6 C, at the end), one vehicle's wrench (the first
-    6), its servo angles and its allocated angles and thrusts (N each, in between)."""
-    return (CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N],
-            CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N])
-
-
-@nb.njit(inline="always", **_LEAF)
-def _gather(N, C, b, Z, W6, w6, am, bm):
+@nb.njit(forceinline=True, **_LEAF)
+def _gather(N, NA, C, b, Z, W6, w6, am, bm):
     """Vehicle ``b``'s desired wrench and servo angles out of the chunk, for a per-vehicle allocator."""
     for j in range(6):
         w6[j] = W6[j * C + b]
-    for i in range(N):
-        am[i] = Z[(13 + i) * C + b]
-        bm[i] = Z[(13 + 2 * N + i) * C + b]
+    for i in range(NA):
+        am[i] = Z[(13) * C + i * C + b]
+        bm[i] = Z[(13 + 2 * N) * C + i * C + b]
 
 
-@nb.njit(inline="always", **_LEAF)
-def _hold(N, C, b, P, U, oa, ob, oT):
+@nb.njit(forceinline=True, **_LEAF)
+def _hold(N, NA, C, b, P, U, oa, ob, oT):
     """Vehicle ``b``'s allocation into the held commands (speeds from the thrusts)."""
-    for i in range(N):
-        kk = P[(NV + R_K * N + i) * C + b]
+    for i in range(NA):
+        kk = P[(NV + R_K * N) * C + i * C + b]
         T = oT[i]
         omega = (1.0 if T > 0 else (-1.0 if T < 0 else 0.0)) * math.sqrt(abs(T) / kk)
         U[i * C + b] = oa[i]
-        U[(N + i) * C + b] = ob[i]
-        U[(2 * N + i) * C + b] = omega
+        U[(N) * C + i * C + b] = ob[i]
+        U[(2 * N) * C + i * C + b] = omega
 
 
 @nb.njit(**_OPT)
@@ -1286,13 +1357,18 @@ def paper_update(tag, Z, P, U, status, CW):
     ``CW``, then the E block."""
     C = len(tag[0])
     N = len(tag[1])
-    W6, w6, am, bm, oa, ob, oT = _allocation_scratch(CW, N, C)
+    NA = tag[2]
+    # CW: one vehicle's wrench (6), its servo angles and its allocated angles and thrusts (N each),
+    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C); sliced in each kernel, as
+    # a helper compiled without reference counting must not return arrays to one that counts them
+    W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
+    oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
     for b in range(C):
         if status[b] != RUNNING:
             continue
-        _gather(N, C, b, Z, W6, w6, am, bm)
-        allocate_paper(P, N, C, b, w6, am, bm, oa, ob, oT)
-        _hold(N, C, b, P, U, oa, ob, oT)
+        _gather(N, NA, C, b, Z, W6, w6, am, bm)
+        allocate_paper(P, N, NA, C, b, w6, am, bm, oa, ob, oT)
+        _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
 
@@ -1301,39 +1377,41 @@ def esc(tag, Z, P, U):
     """The E block (twin of ``plant.esc.speed_to_voltage``): ``U`` voltage from ``U`` omega_ref and the motor speed."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     # the loop across a chunk computes both sides of a branch: with the Coulomb term in it, every
     # lane's tanh is called (32 calls a chunk's update) whether its motor has the term or not
     coulomb = False
-    for j in range(N * C):
+    for j in range(NA * C):
         coulomb |= P[(NV + M_TC * N) * C + j] != 0.0
     if coulomb:
-        for i in range(N):
+        for i in range(NA):
             for b in range(C):
                 _esc(i, b, C, N, Z, P, U, True)
     else:
-        for i in range(N):
+        for i in range(NA):
             for b in range(C):
                 _esc(i, b, C, N, Z, P, U, False)
 
 
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _esc(i, b, C, N, Z, P, U, coulomb):
     """``esc`` for rotor ``i`` of vehicle ``b``; ``coulomb`` (a constant): some motor of the
     chunk has Coulomb friction."""
+    Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
     def p(f):
-        return P[(NV + f * N + i) * C + b]
-    wr = _clip(U[(2 * N + i) * C + b], p(M_WMIN), p(M_WMAX))
+        return Pi[(NV + f * N) * C + b]
+    wr = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
     fric = p(M_CV) * wr
     if coulomb and p(M_TC) != 0.0:
         fric = p(M_TC) * math.tanh(wr / p(M_WS)) + fric
     vss = p(M_KE) * wr + p(M_R) * (fric + p(R_B) * wr * abs(wr)) / p(M_KT)
-    v = vss + p(M_KP) * (wr - Z[(13 + 4 * N + i) * C + b])
+    v = vss + p(M_KP) * (wr - Zi[(13 + 4 * N) * C + b])
     v = min(max(v, p(M_VMIN)), p(M_VS))
-    U[(3 * N + i) * C + b] = v if p(M_KIND) == 1.0 else 0.0
+    Ui[(3 * N) * C + b] = v if p(M_KIND) == 1.0 else 0.0
 
 
 # ---- sensors and wind ------------------------------------------------------------------
-@nb.njit(inline="always", **_LEAF)
+@nb.njit(forceinline=True, **_LEAF)
 def _every(k, m):
     """``(k // m, k % m)``, without the division (tens of cycles) when ``m`` is 1."""
     if m == 1:
@@ -1467,6 +1545,7 @@ def wind_set(tag, P, U, XW):
     """``U`` wind = ``mean_W + R_WA C x`` (twin of ``plant.wind.wind_velocity_W``)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     for r in range(3):
         for b in range(C):
             s = 0.0
@@ -1501,14 +1580,18 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     """Mark vehicles that left the envelope; ``limits`` = (ground_z, bound, max_speed, max_rate)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     ground, bound, vmax, wmax = limits[0], limits[1], limits[2], limits[3]
     # first a branch-free pass (it vectorises): is any vehicle outside?
     bad = 0
     alive = 0
     for b in range(C):
         nf = 0
-        for r in range(13 + 6 * N):
+        for r in range(13):
             nf += 0 if abs(Z[r * C + b]) < math.inf else 1
+        for r in range(6):
+            for i in range(NA):
+                nf += 0 if abs(Z[(13 + r * N) * C + i * C + b]) < math.inf else 1
         dist = max(abs(Z[b] - X0[b]), abs(Z[C + b] - X0[C + b]), abs(Z[2 * C + b] - X0[2 * C + b]))
         v2 = Z[7 * C + b] ** 2 + Z[8 * C + b] ** 2 + Z[9 * C + b] ** 2
         w2 = Z[10 * C + b] ** 2 + Z[11 * C + b] ** 2 + Z[12 * C + b] ** 2
@@ -1523,9 +1606,13 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
         if status[b] != RUNNING:
             continue
         finite = True
-        for r in range(13 + 6 * N):
+        for r in range(13):
             if not math.isfinite(Z[r * C + b]):
                 finite = False
+        for r in range(6):
+            for i in range(NA):
+                if not math.isfinite(Z[(13 + r * N) * C + i * C + b]):
+                    finite = False
         dist = 0.0
         for r in range(3):
             dist = max(dist, abs(Z[r * C + b] - X0[r * C + b]))
@@ -1562,16 +1649,19 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     in place (a view taken per step would count references every step)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     n = (13 + 6 * N) * C
-    ZS = np.empty(n)
-    K1 = np.empty(n)
-    K2 = np.empty(n)
-    K3 = np.empty(n)
-    K4 = np.empty(n)
-    WR = np.empty(NWR * C)
-    FR = np.empty(fr_fields(N, C))
-    FW = np.empty(NWR * N * C)
-    CW = np.empty(6 + 5 * N + 6 * C)
+    # zeros: the padding rotors' fields (NA <= i < N) are never written and stay 0 through RK4
+    ZS = np.zeros(n)
+    ZB = np.zeros(n)
+    K1 = np.zeros(n)
+    K2 = np.zeros(n)
+    K3 = np.zeros(n)
+    K4 = np.zeros(n)
+    WR = np.zeros(NWR * C)
+    FR = np.zeros(fr_fields(N, C))
+    FW = np.zeros(NWR * N * C)
+    CW = np.empty(6 + 5 * N + 7 * C)
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
@@ -1599,10 +1689,14 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
         if phase == 0:
             # vehicle-major rows: the result is the logs reshaped, without a transposing copy
             for b in range(C):
-                for f in range(13 + 6 * N):
+                for f in range(13):
                     LZ[b, row, f] = Z[f * C + b]
-                for f in range(4 * N):
-                    LU[b, row, f] = U[f * C + b]
+                for f in range(6):
+                    for i in range(NA):
+                        LZ[b, row, 13 + f * NA + i] = Z[(13 + f * N) * C + i * C + b]
+                for f in range(4):
+                    for i in range(NA):
+                        LU[b, row, f * NA + i] = U[(f * N) * C + i * C + b]
                 for f in range(NMEAS):
                     LY[b, row, f] = Y[f * C + b]
                 for f in range(NREF):
@@ -1611,7 +1705,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                     LW[b, row, f] = WR[f * C + b]
         if k == n_steps:
             break
-        rk4_step(tag, Z, P, U, dt, ZS, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
+        rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
         if wind_on:
             wind_advance(tag, k, P, XW, KEY, WS)
         alive = _check_exit(tag, Z, X0, status, t_exit, (k + 1) * dt, limits)
@@ -1694,12 +1788,14 @@ def py_command(tag, u, Z, P, U):
     ``U`` (padding lanes take the last vehicle's), then the E block (``esc``)."""
     C = len(tag[0])
     N = len(tag[1])
+    NA = tag[2]
     B = u.shape[0]
     for c in range(Z.shape[0]):
         for b in range(C):
             r = min(c * C + b, B - 1)
-            for j in range(3 * N):
-                U[c, j * C + b] = u[r, j]
+            for f in range(3):
+                for i in range(NA):
+                    U[c, (f * N) * C + i * C + b] = u[r, f * NA + i]
     esc_serial(tag, Z, P, U)
 
 

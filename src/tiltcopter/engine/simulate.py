@@ -13,7 +13,7 @@ import numpy as np
 
 from . import kernels as k
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
-                    one_object, pack_parameters, tag_of, to_chunks)
+                    one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
@@ -375,9 +375,10 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
     z0, held = initial_states(vs, X0, groups, bodies[0])
-    Z = to_chunks(z0, C)
+    Z = to_chunks(widen(z0, 13, N), C)
     NZ = 13 + 6 * N
-    U0 = np.concatenate([held, np.tile(filt.mean_W, (B, 1))], axis=1)
+    NU = 4 * rotor_slots(N)
+    U0 = np.concatenate([widen(held, 0, N), np.tile(filt.mean_W, (B, 1))], axis=1)
     U = to_chunks(U0, C)
     nc = Z.shape[0]
     S = np.zeros((nc, k.NPID * C))
@@ -397,7 +398,7 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
         n5 = np.empty((B, 5))
         normals_of_nb(keys[:, 2], 0, n5)
         XW0[:] = wind_initial_state(filt, n5)
-        U0[:, 4 * N:] = filt.mean_W + (filt.R_WA @ filt.C @ XW0.T).T
+        U0[:, NU:] = filt.mean_W + (filt.R_WA @ filt.C @ XW0.T).T
         U = to_chunks(U0, C)
     BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)

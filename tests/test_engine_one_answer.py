@@ -1,0 +1,139 @@
+"""The engine's compile model: one set of kernels per chunk width for every arm count, and one
+answer per vehicle whatever the batch around it (its size, the vehicle's place, the chunking,
+threads, the other vehicles' parameters)."""
+
+import numpy as np
+import pytest
+
+from tiltcopter import Vehicle, simulate
+from tiltcopter.control.config import AllocationConfig, ControllerConfig
+from tiltcopter.engine import kernels as k
+from tiltcopter.engine import random as engine_random
+from tiltcopter.plant import Wind
+
+V = Vehicle.from_preset("double-tilt")
+REF = np.r_[0.3, -0.2, 1.0, 0.0, np.sin(0.3), 0.0, np.cos(0.3)]      # rolled 0.6 rad
+FIELDS = ("state", "servo", "motor", "commands", "measurement", "reference", "wrench", "status", "exit_time")
+
+
+def _arms(n: int) -> Vehicle:
+    return Vehicle.from_dict({"extends": "double-tilt", "name": f"{n}-arm", "n_arms": n,
+                              "spin": [1 if i % 2 == 0 else -1 for i in range(n)]})
+
+
+def _same(a, b, i: int, j: int) -> None:
+    for f in FIELDS:
+        x, y = getattr(a, f)[i], getattr(b, f)[j]
+        assert np.array_equal(x, y, equal_nan=True), f
+
+
+def _signatures() -> int:
+    total = 0
+    for mod in (k, engine_random):
+        for obj in vars(mod).values():
+            if hasattr(obj, "signatures") and hasattr(obj, "py_func"):
+                total += len(obj.signatures)
+    return total
+
+
+def test_a_vehicle_alone_equals_itself_anywhere_in_any_batch():
+    """The same vehicle, seed and reference: bit for bit alone (scalar kernels, C = 1) and at
+    several places in batches of 5 (C = 1), 8 and 21 (C = 8, a padded last chunk), beside
+    vehicles that take other code paths: a single-tilt one (allocated vehicle by vehicle, not
+    in the loop across the chunk) and one whose fast servos make RK4 stages take their sines
+    and cosines in full (a chunk-wide choice before)."""
+    heavy = V.replace(body__mass=1.1)
+    fast = V.replace(arms__alpha__servo__rate_limit=None, arms__alpha__servo__cutoff_hz=300.0,
+                     arms__beta__servo__rate_limit=None, arms__beta__servo__cutoff_hz=300.0)
+    others = [Vehicle.from_preset("single-tilt"), fast, V]
+    one = simulate(heavy, 0.3, reference=REF, seeds=42)
+    for B, place in ((5, 3), (8, 0), (8, 7), (21, 17), (21, 20)):
+        batch = [others[j % 3] for j in range(B)]
+        batch[place] = heavy
+        seeds = np.arange(B) + 100
+        seeds[place] = 42
+        many = simulate(batch, 0.3, reference=REF, seeds=seeds, parallel=False)
+        _same(one, many, 0, place)
+
+
+def test_threads_and_chunk_ranges_give_the_same_bits():
+    """A batch of 150 heterogeneous vehicles (masses, architectures) on all threads equals the
+    same batch on one thread, vehicle by vehicle."""
+    vs = [V.replace(body__mass=m) if j % 3 else Vehicle.from_preset("single-tilt")
+          for j, m in enumerate(np.linspace(0.9, 1.1, 150))]
+    a = simulate(vs, 0.2, reference=REF, parallel=False)
+    b = simulate(vs, 0.2, reference=REF, parallel=True)
+    for j in range(len(vs)):
+        _same(a, b, j, j)
+
+
+@pytest.mark.parametrize("n", [3, 6, 8])
+def test_other_arm_counts_alone_equal_themselves_in_a_batch(n):
+    """The run-time arm count: a vehicle of ``n`` arms flies (hovers where it was put) and gives
+    the same bits alone and in a chunk."""
+    v = _arms(n)
+    one = simulate(v, 0.3, reference=[0, 0, 0, 0, 0, 0, 1], seeds=5)
+    assert one.exit_status(0).name == "FINISHED"
+    assert np.max(np.abs(one.state[0][:, :3])) < 0.01
+    many = simulate([v.replace(body__mass=1.0 + 0.01 * j) for j in range(9)], 0.3,
+                    reference=[0, 0, 0, 0, 0, 0, 1], seeds=np.r_[6, 7, 5, 8, 9, 10, 11, 12, 13], parallel=False)
+    _same(one, many, 0, 2)
+
+
+def test_no_compile_after_the_first_calls():
+    """Once one vehicle and one batch have flown with each feature (built-in controller with both
+    allocators, sensors on and off, wind, an aerodynamic table, a Python controller), other batch
+    sizes and arm counts with the same features compile nothing: the dispatchers hold no new
+    signature."""
+    from tiltcopter.sweep import paper_setup, roll_sweep, tuned_setup
+
+    table = V.replace(aero__model="table", aero__table="rotor-hull-drag.csv")
+
+    def every_feature(vs, ref):
+        simulate(vs, 0.02, reference=ref)
+        simulate(vs, 0.02, reference=ref, sensors=False, wind=Wind(mean_W=(2.0, 0, 0), turbulence="dryden",
+                                                                     w20=5.0))
+        simulate(vs, 0.02, reference=ref, gains=ControllerConfig.for_vehicle(vs[0], allocation=AllocationConfig(
+            method="paper")))
+        N = vs[0].n_arms
+        simulate(vs, 0.02, controller=lambda t, y: np.r_[np.full(2 * N, np.pi / 2), np.full(N, 500.0)],
+                 control_rate=250)
+        simulate(vs, 0.02, controller=lambda t, y: np.r_[np.full(2 * N, np.pi / 2), np.full(N, 500.0)],
+                 control_rate=250, parallel=True)
+
+    ref = [0, 0, 0, 0, 0, 0, 1]
+    for vs in ([V], [V] * 16):
+        every_feature(vs, ref)
+    simulate([table], 0.02, reference=ref)
+    simulate([table] * 9, 0.02, reference=ref)
+    before = _signatures()
+    for vs in ([V] * 3, [V] * 40, [_arms(6)], [_arms(6)] * 11, [_arms(3)] * 2, [_arms(8)] * 8):
+        every_feature(vs, ref)
+    simulate([table] * 2, 0.02, reference=ref)
+    roll_sweep(rolls_deg=[0.0, 30.0], setups=[paper_setup(), tuned_setup("exact")])
+    assert _signatures() == before
+
+
+def test_importing_and_flying_leave_numba_and_the_environment_alone():
+    """No process-wide side effects: importing tiltcopter and flying leaves ``os.environ``'s
+    Numba variables and Numba's vectoriser settings as they were; the engine's own functions
+    carry LLVM's 512-bit vector preference on AVX-512 hosts (a function attribute)."""
+    import os
+    import subprocess
+    import sys
+    code = ("import os; before = {k: v for k, v in os.environ.items() if k.startswith('NUMBA')}; "
+            "from numba.core import config; s = (config.SLP_VECTORIZE, config.LOOP_VECTORIZE, config.CPU_FEATURES); "
+            "import tiltcopter as tc; tc.simulate(tc.Vehicle.from_preset('double-tilt'), 0.01); "
+            "after = {k: v for k, v in os.environ.items() if k.startswith('NUMBA')}; "
+            "print(before == after, s == (config.SLP_VECTORIZE, config.LOOP_VECTORIZE, config.CPU_FEATURES))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=os.environ)
+    assert out.stdout.split() == ["True", "True"]
+
+    import llvmlite.binding as ll
+    wide = "+avx512f" in ll.get_host_cpu_features().flatten().split(",")
+    f = k.sincos_array
+    x = np.linspace(-3, 3, 7)
+    f(x, np.empty(7), np.empty(7))
+    ir = f.inspect_llvm(f.signatures[0]) if f.signatures else ""
+    if ir:      # compiled in this process (not loaded from the cache)
+        assert ('"prefer-vector-width"="512"' in ir) == wide
