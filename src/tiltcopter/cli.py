@@ -36,6 +36,14 @@ def _cmd_presets(args) -> int:
     return 0
 
 
+def _cmd_warm(args) -> int:
+    from .engine.compiling import cache_dir, warm
+
+    seconds = warm()
+    print(f"engine kernels ready in {seconds:.1f} s (cache: {cache_dir() or 'NUMBA_CACHE_DIR'})")
+    return 0
+
+
 def _cmd_trim(args) -> int:
     from .control.trim import trim
 
@@ -191,6 +199,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: run the set-points on a cluster")
     sp.set_defaults(func=_cmd_sweep)
 
+    sp = sub.add_parser("warm", help="compile the engine's kernels for this machine now (once; then cached)")
+    sp.set_defaults(func=_cmd_warm)
     sp = sub.add_parser("presets", help="list the shipped vehicles")
     sp.set_defaults(func=_cmd_presets)
 

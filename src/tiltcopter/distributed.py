@@ -11,7 +11,21 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["cluster_roll_sweep"]
+__all__ = ["cluster_roll_sweep", "WarmKernels"]
+
+
+class WarmKernels:
+    """A dask worker plugin that compiles (or loads) the engine's kernels when a worker starts:
+    ``client.register_plugin(WarmKernels())``.  Workers of one machine take turns (a file lock in
+    the cache folder), so the first compiles and the others load what it cached; with
+    ``TILTCOPTER_CACHE_DIR`` on a shared file system a cluster compiles once per node kind."""
+
+    name = "tiltcopter-warm-kernels"
+
+    def setup(self, worker=None):
+        from .engine.compiling import warm
+
+        self.seconds = warm()
 
 
 def _chunk(vehicle, rolls, setups, seeds, kwargs):

@@ -4,9 +4,11 @@
 ``SimulationResult``; ``ExitStatus`` says why each vehicle stopped.  The loop is defined by
 ``tiltcopter.engine.reference`` (NumPy); the kernels and their layout are in
 ``tiltcopter.engine.kernels`` and ``tiltcopter.engine.batch``; random streams in
-``tiltcopter.engine.random``.
+``tiltcopter.engine.random``; where they are cached and how to warm them in
+``tiltcopter.engine.compiling``.
 """
 
+from . import compiling  # noqa: F401  (first: its cache locator must be in place before a kernel is defined)
 from .simulate import COLUMNS, ExitStatus, SimulationResult, simulate
 
 __all__ = ["simulate", "SimulationResult", "ExitStatus", "COLUMNS"]

@@ -7,6 +7,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from enum import IntEnum
+from functools import wraps
 from typing import Callable
 
 import numpy as np
@@ -210,7 +211,7 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
     return rt, _full_rows(ref)
 
 
-def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=None, reference_times=None,
+def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=None, reference_times=None,
              controller: Callable | None = None, control_rate: float | None = None, gains=None,
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
              gyroscopic: bool = False, ground_z: float | None = None, bound: float = 100.0,
@@ -462,3 +463,24 @@ def simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=N
             a[late] = np.nan
     return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
                             motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w)
+
+
+_FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown in this process
+
+
+@wraps(_simulate)
+def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
+    from ..vehicle import Vehicle
+    from .compiling import compile_notice
+
+    vs = [vehicles] if isinstance(vehicles, Vehicle) else vehicles
+    try:
+        key = (chunk_width(len(vs)), rotor_slots(vs[0].n_arms), kwargs.get("controller") is None)
+    except (TypeError, IndexError, AttributeError):
+        key = None
+    if key is None or key in _FLOWN:
+        return _simulate(vehicles, t_final, *args, **kwargs)
+    with compile_notice():
+        out = _simulate(vehicles, t_final, *args, **kwargs)
+    _FLOWN.add(key)
+    return out
