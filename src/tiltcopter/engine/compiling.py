@@ -22,7 +22,7 @@ import threading
 import time
 
 from numba.core import event
-from numba.core.caching import UserProvidedCacheLocator, _CacheImpl
+from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
 __all__ = ["cache_dir", "compile_notice", "warm"]
 
@@ -56,8 +56,8 @@ class EngineCacheLocator(UserProvidedCacheLocator):
         return super(UserProvidedCacheLocator, cls).from_function(py_func, py_file)
 
 
-if EngineCacheLocator not in _CacheImpl._locator_classes:
-    _CacheImpl._locator_classes.insert(0, EngineCacheLocator)
+if EngineCacheLocator not in CacheImpl._locator_classes:
+    CacheImpl._locator_classes.insert(0, EngineCacheLocator)
 
 
 class _Notice(event.Listener):
