@@ -154,5 +154,6 @@ def warm(chunks=(1, 8)) -> float:
                 simulate(vs, 0.01, reference=ref, gains=paper)
                 simulate([table] * C, 0.01, reference=ref)
                 simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
-                simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
+                # on threads, a Python controller's commands are held by py_command (two chunks at least)
+                simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
     return time.perf_counter() - t0
