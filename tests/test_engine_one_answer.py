@@ -126,9 +126,15 @@ def test_importing_and_flying_leave_numba_and_the_environment_alone():
     assert out.stdout.split() == ["True", "True"]
 
     import llvmlite.binding as ll
+    import numba as nb
     wide = "+avx512f" in ll.get_host_cpu_features().flatten().split(",")
-    f = k.sincos_array
-    x = np.linspace(-3, 3, 7)
-    f(x, np.empty(7), np.empty(7))
-    ir = f.inspect_llvm(f.signatures[0]) if f.signatures else ""
-    assert ir and isinstance(wide, bool)
+    f = nb.njit(error_model="numpy", pipeline_class=k._Compiler)(_sum)     # not cached: its IR is inspectable
+    assert f(np.arange(4.0)) == 6.0
+    assert ('"prefer-vector-width"="512"' in f.inspect_llvm(f.signatures[0])) == wide
+
+
+def _sum(x):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    return s
