@@ -1,6 +1,11 @@
 """Where the engine's compiled kernels are kept, the notice while they compile, and warming them.
 
-The kernels compile once per machine (per CPU kind and source version) and are cached on disk:
+The kernels compile once per machine (per CPU kind and source version) and are cached on disk.
+The first flight of a kind (one vehicle or a chunked batch) starts a helper process that compiles
+the loop's leaf kernels from the other end (the main process types them from the first one on,
+and loads from the cache what the helper has done), then the other chunk width's whole set: on
+two cores the first flight compiles in about half the time, and a later batch finds its kernels
+cached.  Where they are cached:
 
 * ``$TILTCOPTER_CACHE_DIR`` if set (a folder shared by the nodes of a cluster, say);
 * else, if ``$NUMBA_CACHE_DIR`` is set, Numba's own place under it;
@@ -24,7 +29,7 @@ import time
 from numba.core import event
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
-__all__ = ["cache_dir", "compile_notice", "warm"]
+__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "start_helper", "mark_ready"]
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -157,3 +162,86 @@ def warm(chunks=(1, 8)) -> float:
                 # on threads, a Python controller's commands are held by py_command (two chunks at least)
                 simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
     return time.perf_counter() - t0
+
+
+def _folder() -> str:
+    return cache_dir() or os.environ.get("NUMBA_CACHE_DIR") or os.path.join(PACKAGE, "__pycache__")
+
+
+def _stamp() -> str:
+    import hashlib
+
+    import numba
+
+    h = hashlib.sha1(numba.__version__.encode())
+    for name in ("kernels.py", "random.py"):
+        st = os.stat(os.path.join(PACKAGE, "engine", name))
+        h.update(f"{name}{st.st_mtime_ns}{st.st_size}".encode())
+    return h.hexdigest()[:16]
+
+
+def _marker(C: int, slots: int) -> str:
+    return os.path.join(_folder(), f".ready-{C}-{slots}-{_stamp()}")
+
+
+def mark_ready(C: int, slots: int) -> None:
+    """Note in the cache folder that the kernels of chunk width ``C`` have flown (compiled)."""
+    with contextlib.suppress(OSError):
+        os.makedirs(_folder(), exist_ok=True)
+        open(_marker(C, slots), "a").close()
+
+
+def start_helper(C: int, N: int) -> bool:
+    """Start the helper process (see the module's docstring) unless the kernels of chunk width
+    ``C`` are known cached, or this process is a helper; True if started."""
+    import subprocess
+
+    from .batch import rotor_slots
+
+    if os.environ.get("TILTCOPTER_HELPER") or os.path.exists(_marker(C, rotor_slots(N))):
+        return False
+    try:
+        subprocess.Popen([sys.executable, "-m", "tiltcopter.engine.compiling", str(C), str(N)],
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         env=dict(os.environ, TILTCOPTER_HELPER="1"), start_new_session=True)
+    except OSError:
+        return False
+    return True
+
+
+def leaf_kernels(C: int, N: int) -> list:
+    """``(dispatcher, signature)`` of every kernel ``run_chunk`` calls, in the order it calls them,
+    with the argument types it passes (1-D C-contiguous arrays, int64, float64, booleans)."""
+    import numba
+    import numpy as np
+
+    from . import kernels as k
+    from .batch import rotor_slots, tag_of
+
+    tag, NM = tag_of(C, N), rotor_slots(N)
+    n = (13 + 6 * NM) * C
+    z = np.zeros
+    Z, P, U, TAB = z(n), z((k.NV + k.NR * NM) * C), z((4 * NM + 3) * C), z(1)
+    S, Y, BIAS, XW, RING = z(k.NPID * C), z(k.y_fields(0) * C), z(k.bias_fields(C) * C), z(5 * C), z(7 * C)
+    KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
+    WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(6 * NM * C), z(6 + 5 * NM + 7 * C), z(4)
+    i, x, b = 1, 1.0, True
+    calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.wind_set, (tag, P, U, XW)),
+             (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
+             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
+             (k.paper_update, (tag, Z, P, U, status, CW)), (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
+             (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
+             (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),
+             (k.wind_advance, (tag, i, P, XW, KEY, z(10))), (k._check_exit, (tag, Z, Z, status, z(C), x, lim))]
+    return [(d, tuple(numba.typeof(a) for a in args)) for d, args in calls]
+
+
+def _helper(C: int, N: int) -> None:
+    """The helper process: chunk width ``C``'s leaf kernels from the last, then the other width's set."""
+    for disp, sig in reversed(leaf_kernels(C, N)):
+        disp.compile(sig)
+    warm(chunks=(8 if C == 1 else 1,))
+
+
+if __name__ == "__main__":
+    _helper(int(sys.argv[1]), int(sys.argv[2]))

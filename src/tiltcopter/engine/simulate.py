@@ -471,7 +471,7 @@ _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown
 @wraps(_simulate)
 def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     from ..vehicle import Vehicle
-    from .compiling import compile_notice
+    from .compiling import compile_notice, mark_ready, start_helper
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else vehicles
     try:
@@ -480,7 +480,9 @@ def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
         key = None
     if key is None or key in _FLOWN:
         return _simulate(vehicles, t_final, *args, **kwargs)
+    start_helper(key[0], vs[0].n_arms)
     with compile_notice():
         out = _simulate(vehicles, t_final, *args, **kwargs)
     _FLOWN.add(key)
+    mark_ready(key[0], key[1])
     return out
