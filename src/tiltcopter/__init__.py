@@ -1,15 +1,31 @@
-"""tiltcopter: model, simulate, control and analyse multirotors with tilting rotors."""
+"""tiltcopter: model, simulate, control and analyse multirotors with tilting rotors.
 
-from .control.trim import TrimResult, trim
-from .engine import ExitStatus, SimulationResult, simulate
-from .integrate import RotorInputs, Trajectory, integrate, rk4_step
-from .model.kinematics import rotor_wrench
-from .model.rigid_body import make_state
-from .vehicle import Arm, Body, DescriptionError, Joint, Rotor, Vehicle, presets
+The public names load on first use (``tiltcopter.simulate`` imports the engine then), so that
+the command line answers ``--help`` without importing NumPy, SciPy or Numba.
+"""
 
-__all__ = [
-    "Vehicle", "Body", "Arm", "Joint", "Rotor", "DescriptionError", "presets",
-    "rotor_wrench", "make_state", "simulate", "SimulationResult", "ExitStatus", "integrate", "rk4_step", "RotorInputs", "Trajectory",
-    "trim", "TrimResult",
-]
+from importlib import import_module
+
+_EXPORTS = {
+    "Vehicle": ".vehicle", "Body": ".vehicle", "Arm": ".vehicle", "Joint": ".vehicle", "Rotor": ".vehicle",
+    "DescriptionError": ".vehicle", "presets": ".vehicle",
+    "rotor_wrench": ".model.kinematics", "make_state": ".model.rigid_body",
+    "simulate": ".engine", "SimulationResult": ".engine", "ExitStatus": ".engine",
+    "integrate": ".integrate", "rk4_step": ".integrate", "RotorInputs": ".integrate", "Trajectory": ".integrate",
+    "trim": ".control.trim", "TrimResult": ".control.trim",
+}
+
+__all__ = list(_EXPORTS)
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'tiltcopter' has no attribute {name!r}")
+    value = getattr(import_module(_EXPORTS[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)

@@ -9,8 +9,6 @@ import argparse
 import json
 import sys
 
-import numpy as np
-
 __all__ = ["main"]
 
 
@@ -45,6 +43,7 @@ def _cmd_warm(args) -> int:
 
 
 def _cmd_trim(args) -> int:
+    import numpy as np
     from .control.trim import trim
 
     v = _vehicle(args)
@@ -61,6 +60,7 @@ def _cmd_trim(args) -> int:
 
 
 def _cmd_efficiency(args) -> int:
+    import numpy as np
     from .efficiency import hover_cost
     from .vehicle import Vehicle
 
@@ -75,6 +75,7 @@ def _cmd_efficiency(args) -> int:
 
 
 def _cmd_passage(args) -> int:
+    import numpy as np
     from .control.trim import trim
     from .passage import tunnel_clearance
 
@@ -98,6 +99,7 @@ def _setup(name: str, allocator: str):
 
 
 def _cmd_run(args) -> int:
+    import numpy as np
     import math
     from pathlib import Path
 
@@ -148,6 +150,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    import numpy as np
     from pathlib import Path
 
     from .sweep import roll_sweep
@@ -228,9 +231,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)      # before any heavy import: --help answers at once
     from .vehicle import DescriptionError
 
-    args = _parser().parse_args(argv)
     try:
         return args.func(args)
     except (DescriptionError, ValueError) as e:

@@ -486,3 +486,6 @@ def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     _FLOWN.add(key)
     mark_ready(key[0], key[1])
     return out
+
+
+simulate.__name__ = simulate.__qualname__ = "simulate"
