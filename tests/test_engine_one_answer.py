@@ -138,3 +138,17 @@ def _sum(x):
     for i in range(x.shape[0]):
         s += x[i]
     return s
+
+
+def test_default_gains_of_a_batch_are_each_vehicles_own():
+    """With ``gains=None`` a batch of vehicles that differ in mass and inertia (made by
+    ``Vehicle.replace``, compared rather than shared) flies exactly as with each vehicle's own
+    ``ControllerConfig.for_vehicle`` passed in, and its packed gains are those configs'."""
+    vs = [V.replace(body__mass=m, body__inertia=[[0.007 * m, 0, 0], [0, 0.007 * m, 0], [0, 0, 0.012 * m]])
+          for m in (0.8, 1.0, 1.3)] + [Vehicle.from_preset("single-tilt").replace(body__mass=1.2)]
+    own = [ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact")) for v in vs]
+    a = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4])
+    b = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4], gains=own)
+    for j in range(len(vs)):
+        _same(a, b, j, j)
+    assert not np.array_equal(a.state[0], a.state[2])      # the gains (and bodies) do differ

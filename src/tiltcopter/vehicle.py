@@ -351,7 +351,9 @@ class Vehicle(_Frozen):
     def replace(self, **changes: Any) -> Vehicle:
         """A validated copy with fields changed; nested fields by ``__``: ``replace(body__mass=1.2)``.
 
-        ``arms__<field>=value`` changes that field on every arm.
+        ``arms__<field>=value`` changes that field on every arm.  The parts not named keep their
+        objects (``copy.arms is vehicle.arms`` after ``replace(body__mass=...)``), so that a batch
+        of such copies is grouped by identity when it is packed, not compared field by field.
         """
         d = self.model_dump()
         for key, value in changes.items():
@@ -370,9 +372,12 @@ class Vehicle(_Frozen):
                     raise DescriptionError(f"replace: {key!r} names no field ({parts[-1]!r} unknown)")
                 t[parts[-1]] = value
         try:
-            return Vehicle.model_validate(d)
+            new = Vehicle.model_validate(d)
         except ValidationError as e:
             raise DescriptionError(_one_line(f"{self.name} (replace)", e)) from None
+        touched = {key.split("__")[0] for key in changes}
+        kept = {f: getattr(self, f) for f in type(self).model_fields if f not in touched}
+        return new.model_copy(update=kept)
 
 
 class VehicleArrays:

@@ -145,6 +145,31 @@ def servo_lag(vehicle) -> float:
     return lag
 
 
+def mean_lever(vehicle) -> float:
+    """Mean distance of the rotors' pivots from the centre of mass, m (an arm's lever)."""
+    A = vehicle.arrays
+    return float(np.mean(np.linalg.norm(A.offset + np.einsum("nij,nj->ni", A.R_BA, A.L), axis=-1)))
+
+
+def default_pid_arrays(mass, J_diag, weight, lever: float, position_bandwidth: float = 2.0,
+                       attitude_bandwidth: float = 10.0) -> tuple[np.ndarray, ...]:
+    """``ControllerConfig.for_vehicle``'s PID gains for B bodies at once: ``(kp, ki, kd,
+    integral_limit)``, each (B, 6) (position x, y, z, then attitude), from masses (B,) kg,
+    principal inertias (B, 3) kg m^2, weights (B,) N and the arms' mean lever (m).  A triple
+    pole at each bandwidth (rad/s); the integrators limited to a quarter of the weight (position)
+    and a twentieth of the weight times the lever (attitude)."""
+    m = np.asarray(mass, dtype=float)[:, None]
+    J = np.asarray(J_diag, dtype=float)
+    w = np.asarray(weight, dtype=float)[:, None]
+    wp, wa = position_bandwidth, attitude_bandwidth
+    ones = np.ones((1, 3))
+    kp = np.concatenate([3 * m * wp**2 * ones, 3 * J * wa**2], axis=1)
+    ki = np.concatenate([m * wp**3 * ones, J * wa**3], axis=1)
+    kd = np.concatenate([3 * m * wp * ones, 3 * J * wa], axis=1)
+    lim = np.concatenate([0.25 * w * ones, 0.05 * w * max(lever, 1e-3) * ones], axis=1)
+    return kp, ki, kd, lim
+
+
 class ControllerConfig(_Frozen):
     """The six PIDs, the control rate and the allocator.
 
@@ -191,15 +216,13 @@ class ControllerConfig(_Frozen):
         if not (rate > 0 and math.isfinite(rate)):
             raise ValueError(f"rate must be a positive finite frequency in Hz, got {rate!r}")
         tau = 4.0 / rate if derivative_filter is None else derivative_filter
-        m = vehicle.mass
-        J = np.diag(vehicle.arrays.J)
-        wp, wa = position_bandwidth, attitude_bandwidth
-        arm = float(np.mean(np.linalg.norm(vehicle.arrays.offset + np.einsum(
-            "nij,nj->ni", vehicle.arrays.R_BA, vehicle.arrays.L), axis=-1)))
-        position = PIDGains(kp=(3 * m * wp**2,) * 3, ki=(m * wp**3,) * 3, kd=(3 * m * wp,) * 3, tau=tau,
-                            integral_limit=(0.25 * vehicle.weight,) * 3)
-        attitude = PIDGains(kp=tuple(3 * J * wa**2), ki=tuple(J * wa**3), kd=tuple(3 * J * wa), tau=tau,
-                            integral_limit=(0.05 * vehicle.weight * max(arm, 1e-3),) * 3)
+        kp, ki, kd, lim = default_pid_arrays(np.array([vehicle.mass]), np.diag(vehicle.arrays.J)[None],
+                                             np.array([vehicle.weight]), mean_lever(vehicle), position_bandwidth,
+                                             attitude_bandwidth)
+        position = PIDGains(kp=tuple(kp[0, :3].tolist()), ki=tuple(ki[0, :3].tolist()), kd=tuple(kd[0, :3].tolist()),
+                            tau=tau, integral_limit=tuple(lim[0, :3].tolist()))
+        attitude = PIDGains(kp=tuple(kp[0, 3:].tolist()), ki=tuple(ki[0, 3:].tolist()), kd=tuple(kd[0, 3:].tolist()),
+                            tau=tau, integral_limit=tuple(lim[0, 3:].tolist()))
         return cls(rate=rate, position=position, attitude=attitude,
                    allocation=allocation if allocation is not None else AllocationConfig(),
                    lead_time=servo_lag(vehicle) if lead_time is None else lead_time,

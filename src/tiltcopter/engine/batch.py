@@ -299,13 +299,15 @@ def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mass, J[which.ravel()], np.linalg.inv(J)[which.ravel()]
 
 
-def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=None, **kw) -> np.ndarray:
+def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=None, pids=None, **kw) -> np.ndarray:
     """The rows of :func:`vehicle_row` in chunks of ``chunk`` vehicles, ``(n_chunks, (NV + NR N)
     chunk)`` as ``to_chunks`` lays them out (``chunk=1``: the rows, ``(B, NV + NR N)``).  A row
     is packed once per group of vehicles equal but for their body (``groups``:
     ``group_vehicles``, found here if not given) and distinct config, and written straight
     into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle
-    (``bodies``: ``body_arrays(vehicles)``, found here if not given)."""
+    (``bodies``: ``body_arrays(vehicles)``, found here if not given), and with ``pids`` (kp, ki,
+    kd, i_max, each (B, 6)) the PID gains too (the default gains of vehicles that differ in their
+    body alone, packed from one config per group)."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
     if one_object(configs):
@@ -327,8 +329,11 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
         out = to_chunks(table[inverse.ravel()], C).reshape(nc, F, C)
     mass, J, J_inv = body_arrays(vehicles) if bodies is None else bodies
     gravity = table[inverse.ravel(), k.V_G]
-    for f, x in ((k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
-                 (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)):
+    fields = [(k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
+              (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)]
+    if pids is not None:
+        fields += list(zip((k.V_KP, k.V_KI, k.V_KD, k.V_IMAX), pids))
+    for f, x in fields:
         x = x.reshape(B, -1)
         out[:, f:f + x.shape[1], :] = to_chunks(x, C).reshape(nc, x.shape[1], C)
     return out.reshape(nc, F * C)

@@ -127,6 +127,37 @@ class SimulationResult:
         return _columns(self.motor.shape[-1] // 2)
 
 
+def _default_configs(vehicles, groups):
+    """Default gains of a batch: ``(configs, pids)``, the config of each group's first vehicle for
+    every vehicle of the group (what does not depend on the body: rate, filter, lead time, drag
+    feed-forward, estimator, allocation), and a function of ``body_arrays`` giving every vehicle's
+    own PID gains as ``gain_arrays`` lays them out: ``ControllerConfig.for_vehicle`` of each
+    vehicle, without a config object per vehicle (10,000 of them took seconds)."""
+    from ..control.config import default_pid_arrays, mean_lever
+
+    reps, group = groups
+    made = [_default_gains(r) for r in reps]
+    configs = [made[0]] * len(vehicles) if len(reps) == 1 else [made[g] for g in group]
+    lever = np.array([mean_lever(r) for r in reps])[group]
+    gravity = np.array([r.gravity for r in reps])[group]
+
+    def pids(bodies):
+        mass, J, _ = bodies
+        out = []
+        for g in range(len(reps)):
+            sel = group == g
+            kp, ki, kd, lim = default_pid_arrays(mass[sel], np.diagonal(J[sel], axis1=1, axis2=2), mass[sel] * gravity[sel],
+                                                 float(lever[sel][0]))
+            out.append((sel, kp, ki, kd, lim))
+        kp, ki, kd, lim = (np.empty((len(vehicles), 6)) for _ in range(4))
+        for sel, a, b_, c, d in out:
+            kp[sel], ki[sel], kd[sel], lim[sel] = a, b_, c, d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            i_max = np.where(ki > 0, lim / np.where(ki > 0, ki, 1.0), np.inf)
+        return kp, ki, kd, i_max
+    return configs, pids
+
+
 @identity_cached(256)
 @lru_cache(maxsize=256)
 def _default_gains(vehicle):
@@ -307,9 +338,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
 
     builtin = controller is None
     if builtin:
-        if gains is None:   # one config per distinct vehicle object
-            made: dict = {}
-            cfgs = [made[id(v)] if id(v) in made else made.setdefault(id(v), _default_gains(v)) for v in vs]
+        pids = None
+        if gains is None:
+            cfgs, pids = _default_configs(vs, groups)
         else:
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
@@ -372,7 +403,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     tag = tag_of(C, N)
     tables = TablePack()
     bodies = body_arrays(vs)
-    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, gyroscopic=gyroscopic, sensors=use_sensors,
+    if builtin and pids is not None:
+        pids = pids(bodies)
+    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=pids, gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
     z0, held = initial_states(vs, X0, groups, bodies[0])
