@@ -1,9 +1,11 @@
 """Speed of the engine: the full closed loop (RK4 at 1 kHz, double-tilt preset with servos, DC
 motors and E block, linear drag, IMU and pose sensors with noise, PIDs at 250 Hz, exact allocation).
 
-Prints every figure with the NumPy reference on the same work; the last line is one JSON
-object with the keys single_steps_per_s, batch_vehicle_steps_per_s, compile_s, cold_start_s,
-python_controller_updates_per_s and reference_steps_per_s.
+Prints every figure with the NumPy reference on the same work (a fixed gauge measured in the same
+run: the machines' speed swings by up to 2x between minutes, so compare the ratios); the last line
+is one JSON object with the keys single_steps_per_s, batch_vehicle_steps_per_s, compile_s,
+cold_start_s, first_flight_s, help_s, batch_default_setup_s, python_controller_updates_per_s and
+reference_steps_per_s.
 Run: ``.venv/bin/python benchmarks/engine.py`` (it measures compile time in a fresh cache).
 """
 
@@ -28,6 +30,22 @@ def fresh(code, env=None):
     return time.perf_counter() - t, out.stdout.strip()
 
 
+def wait_for_helpers(limit: float = 600.0) -> None:
+    """Wait until no compile helper (``tiltcopter.engine.compiling``) runs: a first flight leaves
+    one compiling the other chunk width, which would load the machine during the next timing."""
+    t = time.perf_counter()
+    while time.perf_counter() - t < limit:
+        if subprocess.run(["pgrep", "-f", "tiltcopter.engine.compiling"], capture_output=True).returncode != 0:
+            return
+        time.sleep(0.5)
+
+
+def _help_time() -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "tiltcopter", "--help"], capture_output=True, check=True)
+    return time.perf_counter() - t
+
+
 def best_of(n, run):
     """The shortest of ``n`` timed calls of ``run``, s."""
     best = float("inf")
@@ -43,11 +61,22 @@ def main():
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         t_first, _ = fresh(COLD + "; tc.simulate([tc.Vehicle.from_preset('double-tilt')] * 64, 0.01)", env)
+        wait_for_helpers()
         t_cold, _ = fresh(COLD, env)
         t_cold = min(t_cold, fresh(COLD, env)[0])
     compile_s = t_first - t_cold
-    print(f"compile (single + batch kernels, empty cache): {compile_s:.2f} s")
+    print(f"compile (single + batch kernels, empty cache): {compile_s:.2f} s   [target <= 60 s]")
     print(f"cold start, warm cache (fresh process, 10 s of one vehicle): {t_cold:.2f} s   [target <= 2 s]")
+    # the user's first command: `python -m tiltcopter` with an empty cache, in a scratch folder
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as work:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "tiltcopter"], cwd=work, env=env, check=True, capture_output=True)
+        first_flight = time.perf_counter() - t
+        wait_for_helpers()
+    print(f"first flight (python -m tiltcopter, empty cache): {first_flight:.1f} s   [target <= 30 s]")
+    help_s = min(_help_time() for _ in range(3))
+    print(f"tiltcopter --help: {help_s:.2f} s   [target <= 0.3 s]")
 
     import tiltcopter as tc
     from tiltcopter.control.config import AllocationConfig, ControllerConfig
@@ -89,8 +118,16 @@ def main():
     t = time.perf_counter()
     tc.simulate(vr[:200], 0.001, reference=ref)
     t_gain = time.perf_counter() - t
-    print(f"  set-up per vehicle: {t_rep:.3f} ms built by Vehicle.replace (compared, not shared); "
-          f"{t_gain / 200 * 1e3:.2f} ms with default gains (ControllerConfig.for_vehicle each)")
+    print(f"  set-up per vehicle: {t_rep:.3f} ms built by Vehicle.replace; "
+          f"{t_gain / 200 * 1e3:.2f} ms with default gains (200 vehicles)")
+    # the default path: 10,000 vehicles made by Vehicle.replace, flown with default gains
+    vd = [v.replace(body__mass=m) for m in np.linspace(0.9, 1.1, B)]
+    tc.simulate(vd[:16], 0.001, reference=ref)
+    default_setup = best_of(3, lambda: tc.simulate(vd, 0.001, reference=ref))
+    flight_default = best_of(2, lambda: tc.simulate(vd, TB, reference=ref, log_rate=10))
+    print(f"  default path (Vehicle.replace, default gains), batch of {B}: set-up and one step "
+          f"{default_setup:.3f} s, a {TB:g} s flight {flight_default:.2f} s: set-up "
+          f"{default_setup / flight_default * 100:.1f} % of it   [target <= 10 %]")
 
     N = v.n_arms
     w0 = np.sqrt(v.weight / (N * v.arrays.k[0]))
@@ -111,7 +148,8 @@ def main():
     print(f"NumPy reference, same loop, one vehicle: {reference / 1e3:.2f} k steps/s; "
           f"engine/reference: single {single / reference:.0f}x, batch {batch / reference:.0f}x")
     print(json.dumps({"single_steps_per_s": single, "batch_vehicle_steps_per_s": batch, "compile_s": compile_s,
-                      "cold_start_s": t_cold, "python_controller_updates_per_s": py,
+                      "cold_start_s": t_cold, "first_flight_s": first_flight, "help_s": help_s,
+                      "batch_default_setup_s": default_setup, "python_controller_updates_per_s": py,
                       "reference_steps_per_s": reference}))
 
 

@@ -4,6 +4,8 @@ The public names load on first use (``tiltcopter.simulate`` imports the engine t
 the command line answers ``--help`` without importing NumPy, SciPy or Numba.
 """
 
+import sys
+import types
 from importlib import import_module
 
 _EXPORTS = {
@@ -29,3 +31,16 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted(list(globals()) + __all__)
+
+
+class _Package(types.ModuleType):
+    """``tiltcopter.integrate`` is the function: importing the submodule of that name (which
+    sets the package's attribute to the module) leaves the name to the function."""
+
+    def __setattr__(self, name, value):
+        if name == "integrate" and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

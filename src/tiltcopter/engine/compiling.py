@@ -123,11 +123,15 @@ def compile_notice(what: str = "the engine's kernels"):
         yield notice
 
 
+_WARMING: list = []      # non-empty while warm() runs: it compiles everything itself, no helper
+
+
 def warm(chunks=(1, 8)) -> float:
     """Compile (or load from the cache) every kernel the public API uses, for each chunk width in
     ``chunks``: the built-in controller with both allocators, sensors on and off, wind, an
-    aerodynamic table, a Python controller.  Returns the seconds it took.  Concurrent calls on
-    one machine (workers of a cluster) take turns, so that one compiles and the others load."""
+    aerodynamic table, a Python controller on one thread and on several.  Returns the seconds it
+    took.  Concurrent calls on one machine (workers of a cluster) take turns on a file lock in the
+    cache folder, so that one compiles and the others load."""
     import numpy as np
 
     from ..control.config import AllocationConfig, ControllerConfig
@@ -136,31 +140,31 @@ def warm(chunks=(1, 8)) -> float:
     from .simulate import simulate
 
     t0 = time.perf_counter()
-    folder = cache_dir() or os.environ.get("NUMBA_CACHE_DIR") or PACKAGE
-    os.makedirs(folder, exist_ok=True)
-    with open(os.path.join(folder, ".warm.lock"), "a") as lock:
-        try:
+    os.makedirs(_folder(), exist_ok=True)
+    v = Vehicle.from_preset("double-tilt")
+    table = v.replace(aero__model="table", aero__table="rotor-hull-drag.csv")
+    paper = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="paper"))
+    hover = np.r_[np.full(2 * v.n_arms, np.pi / 2), np.full(v.n_arms, 500.0)]
+    ref = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    with open(os.path.join(_folder(), ".warm.lock"), "a") as lock:
+        with contextlib.suppress(ImportError):      # not POSIX: no turns, each compiles or loads
             import fcntl
             fcntl.flock(lock, fcntl.LOCK_EX)
-        except ImportError:      # not POSIX: no turns, each compiles or loads
-            pass
-        v = Vehicle.from_preset("double-tilt")
-        table = v.replace(aero__model="table", aero__table="rotor-hull-drag.csv")
-        paper = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="paper"))
-        ref = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-        N = v.n_arms
-        hover = np.r_[np.full(2 * N, np.pi / 2), np.full(N, 500.0)]
-        with compile_notice():
-            for C in chunks:
-                vs = [v] * C
-                simulate(vs, 0.01, reference=ref)
-                simulate(vs, 0.01, reference=ref, sensors=False,
-                         wind=Wind(mean_W=(1.0, 0.0, 0.0), turbulence="dryden", w20=5.0))
-                simulate(vs, 0.01, reference=ref, gains=paper)
-                simulate([table] * C, 0.01, reference=ref)
-                simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
-                # on threads, a Python controller's commands are held by py_command (two chunks at least)
-                simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
+        _WARMING.append(True)
+        try:
+            with compile_notice():
+                for C in chunks:
+                    vs = [v] * C
+                    simulate(vs, 0.01, reference=ref)
+                    simulate(vs, 0.01, reference=ref, sensors=False,
+                             wind=Wind(mean_W=(1.0, 0.0, 0.0), turbulence="dryden", w20=5.0))
+                    simulate(vs, 0.01, reference=ref, gains=paper)
+                    simulate([table] * C, 0.01, reference=ref)
+                    simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
+                    # on threads, a Python controller's commands are held by py_command (two chunks at least)
+                    simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
+        finally:
+            _WARMING.pop()
     return time.perf_counter() - t0
 
 
@@ -198,7 +202,7 @@ def start_helper(C: int, N: int) -> bool:
 
     from .batch import rotor_slots
 
-    if os.environ.get("TILTCOPTER_HELPER") or os.path.exists(_marker(C, rotor_slots(N))):
+    if _WARMING or os.environ.get("TILTCOPTER_HELPER") or os.path.exists(_marker(C, rotor_slots(N))):
         return False
     try:
         subprocess.Popen([sys.executable, "-m", "tiltcopter.engine.compiling", str(C), str(N)],

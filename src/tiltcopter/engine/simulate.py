@@ -337,8 +337,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         return n
 
     builtin = controller is None
+    pids = None
     if builtin:
-        pids = None
         if gains is None:
             cfgs, pids = _default_configs(vs, groups)
         else:
