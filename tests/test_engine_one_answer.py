@@ -152,3 +152,28 @@ def test_default_gains_of_a_batch_are_each_vehicles_own():
     for j in range(len(vs)):
         _same(a, b, j, j)
     assert not np.array_equal(a.state[0], a.state[2])      # the gains (and bodies) do differ
+
+
+def test_a_compile_longer_than_a_second_is_announced_on_one_line(capsys):
+    """While the engine compiles for more than a second, stderr carries one line saying what is
+    compiled, that it happens once per machine, and how far it is (functions, seconds); nothing
+    when nothing compiles."""
+    import time
+
+    import numba as nb
+
+    from tiltcopter.engine.compiling import compile_notice
+
+    def twice(x):
+        return 2.0 * x
+    twice.__module__ = "tiltcopter.engine.test_notice"       # counted as one of the engine's
+    with compile_notice():
+        assert nb.njit(twice)(1.5) == 3.0
+        time.sleep(1.6)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines and all("tiltcopter: compil" in ln for ln in lines)
+    assert "once" in lines[-1] and "1 functions" in lines[-1] and lines[-1].startswith("tiltcopter: compiled")
+    with compile_notice():
+        time.sleep(1.2)
+    assert capsys.readouterr().err == ""

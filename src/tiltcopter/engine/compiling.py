@@ -96,12 +96,13 @@ class _Notice(event.Listener):
                 f"{self.done} functions, {time.perf_counter() - self.t0:4.0f} s  [{self.current}]\033[K")
 
     def _tick(self):
+        tty = sys.stderr.isatty()
         while not self._stop.wait(0.5):
-            if self.done or self.depth:
-                if time.perf_counter() - self.t0 >= 1.0:
-                    sys.stderr.write(self._line())
-                    sys.stderr.flush()
-                    self.shown = True
+            if (self.done or self.depth) and time.perf_counter() - self.t0 >= 1.0 and (tty or not self.shown):
+                # on a terminal the line is rewritten in place; in a log, written once (and once done)
+                sys.stderr.write(self._line() if tty else self._line().lstrip("\r").replace("\033[K", "") + "\n")
+                sys.stderr.flush()
+                self.shown = True
 
     def __enter__(self):
         self._thread.start()
@@ -111,7 +112,8 @@ class _Notice(event.Listener):
         self._stop.set()
         self._thread.join()
         if self.shown:
-            sys.stderr.write(self._line().replace("compiling", "compiled") + "\n")
+            line = self._line().replace("compiling", "compiled")
+            sys.stderr.write((line if sys.stderr.isatty() else line.lstrip("\r").replace("\033[K", "")) + "\n")
             sys.stderr.flush()
 
 
