@@ -33,7 +33,9 @@ import llvmlite.binding as ll
 import numba as nb
 import numpy as np
 from numba.core import config as nb_config
-from numba.core import types
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import register_pass
 from numba.core.lowering import Lower
@@ -106,6 +108,29 @@ class _Compiler(CompilerBase):
             return super()._compile_core()
         finally:
             nb_config.SLP_VECTORIZE = old
+
+
+@intrinsic
+def _at(typingctx, arr, off):
+    """``arr[off:]`` of a 1-D array for an ``off`` known non-negative, read only, without Numba's
+    wraparound of negative starts: an in-bounds pointer offset, so that LLVM sees affine
+    addresses (a slice's select made one vehicle's loads across rotors gathers).  The view takes
+    no reference: for kernels compiled without reference counting.  Stores through such views
+    were lost in the chunk kernels (not understood yet): arrays a kernel writes are sliced."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 1 and isinstance(off, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        a, o = args
+        aryty = signature.args[0]
+        src = make_array(aryty)(context, builder, a)
+        out = make_array(aryty)(context, builder)
+        o = context.cast(builder, o, signature.args[1], types.intp)
+        n = builder.sub(builder.extract_value(src.shape, 0), o)
+        populate_array(out, data=builder.gep(src.data, [o], inbounds=True), shape=cgutils.pack_array(builder, [n]),
+                       strides=src.strides, itemsize=src.itemsize, meminfo=src.meminfo, parent=src.parent)
+        return out._getvalue()
+    return arr(arr, off), codegen
 
 
 # IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
@@ -373,7 +398,7 @@ def table_add(tag, b, Z, P, U, TAB, WR, S):
         sx = 0.0
         sy = 0.0
         for i in range(NA):
-            Zi, Pi = Z[i * C:], P[i * C:]  # views at the rotor's slot (``_rotor``)
+            Zi, Pi = _at(Z, i * C), _at(P, i * C)  # views at the rotor's slot (``_rotor``)
             def p(f):
                 return Pi[(NV + f * N) * C + b]
             sa, ca = sincos(Zi[(13) * C + b])
@@ -426,7 +451,7 @@ def _fr_stage(N, C):
 def _trig(C, N, NA, Z, FR, o):
     """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
     for i in range(NA):
-        Zi, FRo = Z[i * C:], FR[o + i * C:]  # views at the rotor's slot (``_rotor``)
+        Zi, FRo = _at(Z, i * C), FR[o + i * C:]  # views at the rotor's slot (``_rotor``)
         for b in range(C):
             sa, ca = sincos(Zi[(13) * C + b])
             sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
@@ -473,8 +498,8 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     # views at the rotor's slot: the indices below are constants plus ``b`` (which LLVM proves
     # non-negative), so Numba's wraparound of negative indices folds away and the loop across
     # vehicles vectorises (with ``i`` in an index, its stores were not provably independent)
-    Zi, Z0i, Ki, Ui, Pi = Z[i * C:], Z0[i * C:], K[i * C:], U[i * C:], P[i * C:]
-    FRi, FRo, FWi = FR[i * C:], FR[o + i * C:], FW[i * C:]
+    Zi, Z0i, Ki, Ui, Pi = _at(Z, i * C), _at(Z0, i * C), K[i * C:], U[i * C:], _at(P, i * C)
+    FRi, FRo, FWi = _at(FR, i * C), _at(FR, o + i * C), FW[i * C:]
     def p(f):
         return Pi[(NV + f * N) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
@@ -631,7 +656,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         FR[j] = 0.0
     if mode & MODE_COULOMB:
         for i in range(NA):
-            Zi, Pi, FRi = Z[i * C:], P[i * C:], FR[i * C:]  # views at the rotor's slot (``_rotor``)
+            Zi, Pi, FRi = _at(Z, i * C), _at(P, i * C), FR[i * C:]  # views at the rotor's slot (``_rotor``)
             for b in range(C):
                 tc = Pi[(NV + M_TC * N) * C + b]
                 if tc != 0.0:
@@ -705,7 +730,7 @@ def project(tag, Z, P, U):
         Z[5 * C + b] = qz * iq
         Z[6 * C + b] = qw * iq
     for i in range(NA):
-        Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
+        Zi, Pi, Ui = Z[i * C:], _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
         for b in range(C):
             def p(f):
                 return Pi[(NV + f * N) * C + b]
@@ -1301,7 +1326,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         n_fast += 1 if ok > 0.5 else 0
     if n_fast > 0:
         for i in range(NA):
-            Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
+            Zi, Pi, Ui = _at(Z, i * C), _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
             for b in range(C):
                 def p(f):
                     return Pi[(NV + f * N) * C + b]
@@ -1397,7 +1422,7 @@ def esc(tag, Z, P, U):
 def _esc(i, b, C, N, Z, P, U, coulomb):
     """``esc`` for rotor ``i`` of vehicle ``b``; ``coulomb`` (a constant): some motor of the
     chunk has Coulomb friction."""
-    Zi, Pi, Ui = Z[i * C:], P[i * C:], U[i * C:]  # views at the rotor's slot (``_rotor``)
+    Zi, Pi, Ui = _at(Z, i * C), _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
     def p(f):
         return Pi[(NV + f * N) * C + b]
     wr = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
