@@ -13,8 +13,13 @@ import numpy as np
 
 __all__ = ["cluster_roll_sweep", "WarmKernels"]
 
+try:
+    from distributed import WorkerPlugin as _WorkerPlugin
+except ImportError:         # without the cluster extra the plugin cannot be registered anyway
+    _WorkerPlugin = object
 
-class WarmKernels:
+
+class WarmKernels(_WorkerPlugin):
     """A dask worker plugin that compiles (or loads) the engine's kernels when a worker starts:
     ``client.register_plugin(WarmKernels())``.  Workers of one machine take turns (a file lock in
     the cache folder), so the first compiles and the others load what it cached; with
