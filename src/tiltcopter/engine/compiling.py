@@ -132,8 +132,34 @@ def warm(chunks=(1, 8)) -> float:
     """Compile (or load from the cache) every kernel the public API uses, for each chunk width in
     ``chunks``: the built-in controller with both allocators, sensors on and off, wind, an
     aerodynamic table, a Python controller on one thread and on several.  Returns the seconds it
-    took.  Concurrent calls on one machine (workers of a cluster) take turns on a file lock in the
-    cache folder, so that one compiles and the others load."""
+    took.  The widths after the first compile in parallel processes (one each).  Concurrent calls
+    on one machine (workers of a cluster) take turns on a file lock in the cache folder, so that
+    one compiles and the others load."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    os.makedirs(_folder(), exist_ok=True)
+    with open(os.path.join(_folder(), ".warm.lock"), "a") as lock:
+        with contextlib.suppress(ImportError):      # not POSIX: no turns, each compiles or loads
+            import fcntl
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        others = [subprocess.Popen([sys.executable, "-m", "tiltcopter.engine.compiling", "warm", str(C)],
+                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   env=dict(os.environ, TILTCOPTER_HELPER="1")) for C in chunks[1:]]
+        _WARMING.append(True)
+        try:
+            with compile_notice():
+                for C in chunks[:1]:
+                    _warm_width(C)
+                for p in others:
+                    p.wait()
+        finally:
+            _WARMING.pop()
+    return time.perf_counter() - t0
+
+
+def _warm_width(C: int) -> None:
+    """``warm``'s flights for chunk width ``C``."""
     import numpy as np
 
     from ..control.config import AllocationConfig, ControllerConfig
@@ -141,33 +167,19 @@ def warm(chunks=(1, 8)) -> float:
     from ..vehicle import Vehicle
     from .simulate import simulate
 
-    t0 = time.perf_counter()
-    os.makedirs(_folder(), exist_ok=True)
     v = Vehicle.from_preset("double-tilt")
     table = v.replace(aero__model="table", aero__table="rotor-hull-drag.csv")
     paper = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="paper"))
     hover = np.r_[np.full(2 * v.n_arms, np.pi / 2), np.full(v.n_arms, 500.0)]
     ref = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-    with open(os.path.join(_folder(), ".warm.lock"), "a") as lock:
-        with contextlib.suppress(ImportError):      # not POSIX: no turns, each compiles or loads
-            import fcntl
-            fcntl.flock(lock, fcntl.LOCK_EX)
-        _WARMING.append(True)
-        try:
-            with compile_notice():
-                for C in chunks:
-                    vs = [v] * C
-                    simulate(vs, 0.01, reference=ref)
-                    simulate(vs, 0.01, reference=ref, sensors=False,
-                             wind=Wind(mean_W=(1.0, 0.0, 0.0), turbulence="dryden", w20=5.0))
-                    simulate(vs, 0.01, reference=ref, gains=paper)
-                    simulate([table] * C, 0.01, reference=ref)
-                    simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
-                    # on threads, a Python controller's commands are held by py_command (two chunks at least)
-                    simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
-        finally:
-            _WARMING.pop()
-    return time.perf_counter() - t0
+    vs = [v] * C
+    simulate(vs, 0.01, reference=ref)
+    simulate(vs, 0.01, reference=ref, sensors=False, wind=Wind(mean_W=(1.0, 0.0, 0.0), turbulence="dryden", w20=5.0))
+    simulate(vs, 0.01, reference=ref, gains=paper)
+    simulate([table] * C, 0.01, reference=ref)
+    simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
+    # on threads, a Python controller's commands are held by py_command (two chunks at least)
+    simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
 
 
 def _folder() -> str:
@@ -246,8 +258,13 @@ def _helper(C: int, N: int) -> None:
     """The helper process: chunk width ``C``'s leaf kernels from the last, then the other width's set."""
     for disp, sig in reversed(leaf_kernels(C, N)):
         disp.compile(sig)
-    warm(chunks=(8 if C == 1 else 1,))
+    _WARMING.append(True)
+    _warm_width(8 if C == 1 else 1)
 
 
 if __name__ == "__main__":
-    _helper(int(sys.argv[1]), int(sys.argv[2]))
+    if sys.argv[1] == "warm":       # one chunk width of warm(), in its own process (no lock: the caller holds it)
+        _WARMING.append(True)
+        _warm_width(int(sys.argv[2]))
+    else:
+        _helper(int(sys.argv[1]), int(sys.argv[2]))
