@@ -112,7 +112,7 @@ def test_no_compile_after_the_first_calls():
 
 def test_importing_and_flying_leave_numba_and_the_environment_alone():
     """No process-wide side effects: importing tiltcopter and flying leaves ``os.environ``'s
-    Numba variables and Numba's vectoriser settings as they were; the engine's own functions
+    Numba variables and Numba's vectoriser settings as they were; the engine's chunk kernels
     carry LLVM's 512-bit vector preference on AVX-512 hosts (a function attribute)."""
     import os
     import subprocess
@@ -129,11 +129,13 @@ def test_importing_and_flying_leave_numba_and_the_environment_alone():
     import numba as nb
     wide = "+avx512f" in ll.get_host_cpu_features().flatten().split(",")
     f = nb.njit(error_model="numpy", pipeline_class=k._Compiler)(_sum)     # not cached: its IR is inspectable
-    assert f(np.arange(4.0)) == 6.0
-    assert ('"prefer-vector-width"="512"' in f.inspect_llvm(f.signatures[0])) == wide
+    for C in (1, 8):
+        assert f(((0,) * C, (0,) * 8, 4), np.arange(4.0)) == 6.0
+        # a chunk's kernels prefer 512-bit vectors on AVX-512 hosts, one vehicle's keep LLVM's choice
+        assert ('"prefer-vector-width"="512"' in f.inspect_llvm(f.signatures[-1])) == (wide and C > 1)
 
 
-def _sum(x):
+def _sum(tag, x):
     s = 0.0
     for i in range(x.shape[0]):
         s += x[i]

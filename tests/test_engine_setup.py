@@ -159,12 +159,13 @@ def test_chunk_kernels_are_slp_vectorised_and_one_vehicle_kernels_are_not():
     import numba as nb
     from numba.core import config as nb_config
     from tiltcopter.engine import kernels as k
+    from tiltcopter.engine.batch import tag_of
     before = nb_config.SLP_VECTORIZE
     f = nb.njit(error_model="numpy", pipeline_class=k._Compiler)(_normalise_pairs)
     ir = {}
     for C in (1, 8):
         Z = np.arange(1.0, 2 * C + 1)
-        f(((0,) * C, (0,) * 4), Z)
+        f(tag_of(C, 4), Z)      # the shape tag simulate passes
         assert np.allclose(Z[:C] ** 2 + Z[C:] ** 2, 1.0)
         ir[C] = f.inspect_llvm(f.signatures[-1])
     assert "x double> @llvm.sqrt" in ir[8]

@@ -47,7 +47,7 @@ from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 def _chunk_width(args) -> int:
     """``C`` of a kernel whose first argument is the ``tag``, else 1."""
     t = args[0] if args else None
-    if isinstance(t, types.BaseTuple) and len(t) == 2 and isinstance(t[0], types.BaseTuple):
+    if isinstance(t, types.BaseTuple) and len(t) in (2, 3) and isinstance(t[0], types.BaseTuple):
         return len(t[0])
     return 1
 
@@ -65,12 +65,17 @@ def _wide() -> bool:
     return _WIDE[0]
 
 
+_COMPILING: list = []    # the chunk width of each kernel being compiled (callees on top)
+
+
 class _Lower(Lower):
-    """Numba's lowering, with the engine's function attributes."""
+    """Numba's lowering, with the engine's function attributes: a chunk's kernels prefer 512-bit
+    vectors (a vector of 8 vehicles); one vehicle's keep LLVM's choice (256 bits), with which its
+    loops across a few rotors run 10 % faster (paired runs) than with 8-wide masked vectors."""
 
     def pre_lower(self):
         super().pre_lower()
-        if _wide():
+        if _wide() and _COMPILING and _COMPILING[-1] > 1:
             # llvmlite knows no string attributes; LLVM's IR parser reads them in this place
             set.add(self.builder.function.attributes, '"prefer-vector-width"="512"')
 
@@ -103,10 +108,13 @@ class _Compiler(CompilerBase):
 
     def _compile_core(self):
         old = nb_config.SLP_VECTORIZE
-        nb_config.SLP_VECTORIZE = 1 if _chunk_width(self.state.args) > 1 else 0
+        C = _chunk_width(self.state.args)
+        nb_config.SLP_VECTORIZE = 1 if C > 1 else 0
+        _COMPILING.append(C)
         try:
             return super()._compile_core()
         finally:
+            _COMPILING.pop()
             nb_config.SLP_VECTORIZE = old
 
 
