@@ -151,11 +151,11 @@ def mean_lever(vehicle) -> float:
     return float(np.mean(np.linalg.norm(A.offset + np.einsum("nij,nj->ni", A.R_BA, A.L), axis=-1)))
 
 
-def default_pid_arrays(mass, J_diag, weight, lever: float, position_bandwidth: float = 2.0,
+def default_pid_arrays(mass, J_diag, weight, lever, position_bandwidth: float = 2.0,
                        attitude_bandwidth: float = 10.0) -> tuple[np.ndarray, ...]:
     """``ControllerConfig.for_vehicle``'s PID gains for B bodies at once: ``(kp, ki, kd,
     integral_limit)``, each (B, 6) (position x, y, z, then attitude), from masses (B,) kg,
-    principal inertias (B, 3) kg m^2, weights (B,) N and the arms' mean lever (m).  A triple
+    principal inertias (B, 3) kg m^2, weights (B,) N and the arms' mean levers (B,) m.  A triple
     pole at each bandwidth (rad/s); the integrators limited to a quarter of the weight (position)
     and a twentieth of the weight times the lever (attitude)."""
     m = np.asarray(mass, dtype=float)[:, None]
@@ -166,7 +166,8 @@ def default_pid_arrays(mass, J_diag, weight, lever: float, position_bandwidth: f
     kp = np.concatenate([3 * m * wp**2 * ones, 3 * J * wa**2], axis=1)
     ki = np.concatenate([m * wp**3 * ones, J * wa**3], axis=1)
     kd = np.concatenate([3 * m * wp * ones, 3 * J * wa], axis=1)
-    lim = np.concatenate([0.25 * w * ones, 0.05 * w * max(lever, 1e-3) * ones], axis=1)
+    arm = np.maximum(np.asarray(lever, dtype=float), 1e-3)[:, None]
+    lim = np.concatenate([0.25 * w * ones, 0.05 * w * arm * ones], axis=1)
     return kp, ki, kd, lim
 
 
@@ -217,7 +218,7 @@ class ControllerConfig(_Frozen):
             raise ValueError(f"rate must be a positive finite frequency in Hz, got {rate!r}")
         tau = 4.0 / rate if derivative_filter is None else derivative_filter
         kp, ki, kd, lim = default_pid_arrays(np.array([vehicle.mass]), np.diag(vehicle.arrays.J)[None],
-                                             np.array([vehicle.weight]), mean_lever(vehicle), position_bandwidth,
+                                             np.array([vehicle.weight]), np.array([mean_lever(vehicle)]), position_bandwidth,
                                              attitude_bandwidth)
         position = PIDGains(kp=tuple(kp[0, :3].tolist()), ki=tuple(ki[0, :3].tolist()), kd=tuple(kd[0, :3].tolist()),
                             tau=tau, integral_limit=tuple(lim[0, :3].tolist()))

@@ -41,9 +41,13 @@ def gain_arrays(config) -> tuple[np.ndarray, ...]:
     kd = np.array(pos.kd + att.kd, dtype=float)
     tau = np.array([pos.tau] * 3 + [att.tau] * 3, dtype=float)
     lim = np.array(pos.integral_limit + att.integral_limit, dtype=float)
+    return kp, ki, kd, tau, integral_bound(ki, lim)
+
+
+def integral_bound(ki: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """``i_max = integral_limit / ki``, the bound of the integral state (inf where ``ki = 0``)."""
     with np.errstate(divide="ignore"):
-        i_max = np.where(ki > 0, lim / np.where(ki > 0, ki, 1.0), np.inf)
-    return kp, ki, kd, tau, i_max
+        return np.where(ki > 0, limit / np.where(ki > 0, ki, 1.0), np.inf)
 
 
 def initial_state(e0) -> np.ndarray:

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from functools import lru_cache
 from enum import IntEnum
-from functools import wraps
+from functools import lru_cache, wraps
 from typing import Callable
 
 import numpy as np
@@ -131,9 +130,10 @@ def _default_configs(vehicles, groups):
     """Default gains of a batch: ``(configs, pids)``, the config of each group's first vehicle for
     every vehicle of the group (what does not depend on the body: rate, filter, lead time, drag
     feed-forward, estimator, allocation), and a function of ``body_arrays`` giving every vehicle's
-    own PID gains as ``gain_arrays`` lays them out: ``ControllerConfig.for_vehicle`` of each
+    own PID gains (kp, ki, kd, i_max, (B, 6) each): ``ControllerConfig.for_vehicle`` of each
     vehicle, without a config object per vehicle (10,000 of them took seconds)."""
     from ..control.config import default_pid_arrays, mean_lever
+    from ..control.pid import integral_bound
 
     reps, group = groups
     made = [_default_gains(r) for r in reps]
@@ -143,18 +143,8 @@ def _default_configs(vehicles, groups):
 
     def pids(bodies):
         mass, J, _ = bodies
-        out = []
-        for g in range(len(reps)):
-            sel = group == g
-            kp, ki, kd, lim = default_pid_arrays(mass[sel], np.diagonal(J[sel], axis1=1, axis2=2), mass[sel] * gravity[sel],
-                                                 float(lever[sel][0]))
-            out.append((sel, kp, ki, kd, lim))
-        kp, ki, kd, lim = (np.empty((len(vehicles), 6)) for _ in range(4))
-        for sel, a, b_, c, d in out:
-            kp[sel], ki[sel], kd[sel], lim[sel] = a, b_, c, d
-        with np.errstate(divide="ignore", invalid="ignore"):
-            i_max = np.where(ki > 0, lim / np.where(ki > 0, ki, 1.0), np.inf)
-        return kp, ki, kd, i_max
+        kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever)
+        return kp, ki, kd, integral_bound(ki, lim)
     return configs, pids
 
 
@@ -403,9 +393,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     tag = tag_of(C, N)
     tables = TablePack()
     bodies = body_arrays(vs)
-    if builtin and pids is not None:
-        pids = pids(bodies)
-    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=pids, gyroscopic=gyroscopic, sensors=use_sensors,
+    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=None if pids is None else pids(bodies),
+                        gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
     z0, held = initial_states(vs, X0, groups, bodies[0])
