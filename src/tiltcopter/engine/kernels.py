@@ -124,7 +124,7 @@ def _at(typingctx, arr, off):
     wraparound of negative starts: an in-bounds pointer offset, so that LLVM sees affine
     addresses (a slice's select made one vehicle's loads across rotors gathers).  The view takes
     no reference: for kernels compiled without reference counting.  Stores through such views
-    were lost in the chunk kernels (not understood yet): arrays a kernel writes are sliced."""
+    were lost in the chunk kernels (not understood): stores at a rotor's slot go through ``_st``."""
     if not (isinstance(arr, types.Array) and arr.ndim == 1 and isinstance(off, types.Integer)):
         return None
 
@@ -139,6 +139,24 @@ def _at(typingctx, arr, off):
                        strides=src.strides, itemsize=src.itemsize, meminfo=src.meminfo, parent=src.parent)
         return out._getvalue()
     return arr(arr, off), codegen
+
+
+@intrinsic
+def _st(typingctx, arr, idx, val):
+    """``arr[idx] = val`` for an ``idx`` known in bounds and non-negative: a store at an in-bounds
+    pointer offset, without the wraparound of negative indices (whose select made the addresses
+    of one vehicle's stores across rotors non-affine, so that the loop stayed scalar)."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 1 and isinstance(idx, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        a, i, v = args
+        src = make_array(signature.args[0])(context, builder, a)
+        i = context.cast(builder, i, signature.args[1], types.intp)
+        v = context.cast(builder, v, signature.args[2], signature.args[0].dtype)
+        builder.store(v, builder.gep(src.data, [i], inbounds=True))
+        return context.get_dummy_value()
+    return types.none(arr, idx, val), codegen
 
 
 # IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
@@ -459,12 +477,14 @@ def _fr_stage(N, C):
 def _trig(C, N, NA, Z, FR, o):
     """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
     for i in range(NA):
-        Zi, FRo = _at(Z, i * C), FR[o + i * C:]  # views at the rotor's slot (``_rotor``)
+        Zi, f0 = _at(Z, i * C), o + i * C  # the rotor's slot (``_rotor``)
         for b in range(C):
             sa, ca = sincos(Zi[(13) * C + b])
             sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
-            FRo[b], FRo[(N) * C + b] = sa, ca
-            FRo[(2 * N) * C + b], FRo[(3 * N) * C + b] = sb, cb
+            _st(FR, f0 + b, sa)
+            _st(FR, f0 + (N) * C + b, ca)
+            _st(FR, f0 + (2 * N) * C + b, sb)
+            _st(FR, f0 + (3 * N) * C + b, cb)
 
 
 
@@ -506,8 +526,9 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     # views at the rotor's slot: the indices below are constants plus ``b`` (which LLVM proves
     # non-negative), so Numba's wraparound of negative indices folds away and the loop across
     # vehicles vectorises (with ``i`` in an index, its stores were not provably independent)
-    Zi, Z0i, Ki, Ui, Pi = _at(Z, i * C), _at(Z0, i * C), K[i * C:], U[i * C:], _at(P, i * C)
-    FRi, FRo, FWi = _at(FR, i * C), _at(FR, o + i * C), FW[i * C:]
+    Zi, Z0i, Ui, Pi = _at(Z, i * C), _at(Z0, i * C), _at(U, i * C), _at(P, i * C)
+    i0 = i * C
+    FRi, FRo = _at(FR, i * C), _at(FR, o + i * C)
     def p(f):
         return Pi[(NV + f * N) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
@@ -534,8 +555,8 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
             acc = 0.0
         else:
             dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
-        Ki[(13 + 2 * s * N) * C + b] = dth
-        Ki[(13 + (2 * s + 1) * N) * C + b] = acc if kind == 2.0 else 0.0
+        _st(K, i0 + (13 + 2 * s * N) * C + b, dth)
+        _st(K, i0 + (13 + (2 * s + 1) * N) * C + b, acc if kind == 2.0 else 0.0)
         if react_on:
             # servo_acceleration: first order -w_c v while the rate is not saturated
             v1 = p(base + 1) * (c - th)
@@ -564,8 +585,8 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
         dw = dw_dc if mk == 1.0 else ((wc - w) * itau if mk == 2.0 else 0.0)
         di = di if (mk == 1.0 and dyn) else 0.0
-    Ki[(13 + 4 * N) * C + b] = dw
-    Ki[(13 + 5 * N) * C + b] = di
+    _st(K, i0 + (13 + 4 * N) * C + b, dw)
+    _st(K, i0 + (13 + 5 * N) * C + b, di)
     # rotor wrench (Eqs. 7-17) at the servo angles and motor speed
     a = Zi[(13) * C + b]
     be = Zi[(13 + 2 * N) * C + b]
@@ -614,12 +635,12 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
-        FWi[b] = Fx
-        FWi[(N) * C + b] = Fy
-        FWi[(2 * N) * C + b] = Fz
-        FWi[(3 * N) * C + b] = Mx
-        FWi[(4 * N) * C + b] = My
-        FWi[(5 * N) * C + b] = Mz
+        _st(FW, i0 + b, Fx)
+        _st(FW, i0 + (N) * C + b, Fy)
+        _st(FW, i0 + (2 * N) * C + b, Fz)
+        _st(FW, i0 + (3 * N) * C + b, Mx)
+        _st(FW, i0 + (4 * N) * C + b, My)
+        _st(FW, i0 + (5 * N) * C + b, Mz)
     else:
         # summed here, rotor after rotor across the chunk (the same order): summed after the
         # loop, the rotors' terms get gathered (32 gathers a stage)
@@ -664,11 +685,11 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         FR[j] = 0.0
     if mode & MODE_COULOMB:
         for i in range(NA):
-            Zi, Pi, FRi = _at(Z, i * C), _at(P, i * C), FR[i * C:]  # views at the rotor's slot (``_rotor``)
+            Zi, Pi = _at(Z, i * C), _at(P, i * C)  # views at the rotor's slot (``_rotor``)
             for b in range(C):
                 tc = Pi[(NV + M_TC * N) * C + b]
                 if tc != 0.0:
-                    FRi[b] = tc * math.tanh(Zi[(13 + 4 * N) * C + b] / Pi[(NV + M_WS * N) * C + b])
+                    _st(FR, i * C + b, tc * math.tanh(Zi[(13 + 4 * N) * C + b] / Pi[(NV + M_WS * N) * C + b]))
     if C > 1:
         for j in range(NWR * C):
             WR[j] = 0.0
@@ -738,7 +759,7 @@ def project(tag, Z, P, U):
         Z[5 * C + b] = qz * iq
         Z[6 * C + b] = qw * iq
     for i in range(NA):
-        Zi, Pi, Ui = Z[i * C:], _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
+        Zi, Pi, Ui, i0 = _at(Z, i * C), _at(P, i * C), _at(U, i * C), i * C  # the rotor's slot (``_rotor``)
         for b in range(C):
             def p(f):
                 return Pi[(NV + f * N) * C + b]
@@ -754,8 +775,8 @@ def project(tag, Z, P, U):
                 if (th >= hi and td2 > 0) or (th <= lo and td2 < 0):
                     td2 = 0.0
                 td1 = _clip(p(base + 1) * (c - th), -r, r)
-                Zi[(13 + 2 * s * N) * C + b] = th
-                Zi[(13 + (2 * s + 1) * N) * C + b] = td1 if kind == 1.0 else (td2 if kind == 2.0 else 0.0)
+                _st(Z, i0 + (13 + 2 * s * N) * C + b, th)
+                _st(Z, i0 + (13 + (2 * s + 1) * N) * C + b, td1 if kind == 1.0 else (td2 if kind == 2.0 else 0.0))
             mk = p(M_KIND)
             w = Zi[(13 + 4 * N) * C + b]
             if mk == 0.0:
@@ -763,8 +784,8 @@ def project(tag, Z, P, U):
             volt = Ui[(3 * N) * C + b]
             iq = (volt - p(M_KE) * w) / p(M_R)
             cur = Zi[(13 + 5 * N) * C + b]
-            Zi[(13 + 4 * N) * C + b] = w
-            Zi[(13 + 5 * N) * C + b] = (cur if p(M_DYN) > 0.5 else iq) if mk == 1.0 else 0.0
+            _st(Z, i0 + (13 + 4 * N) * C + b, w)
+            _st(Z, i0 + (13 + 5 * N) * C + b, (cur if p(M_DYN) > 0.5 else iq) if mk == 1.0 else 0.0)
 
 
 @nb.njit(**_LEAF)
@@ -1334,7 +1355,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         n_fast += 1 if ok > 0.5 else 0
     if n_fast > 0:
         for i in range(NA):
-            Zi, Pi, Ui = _at(Z, i * C), _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
+            Zi, Pi, Ui, i0 = _at(Z, i * C), _at(P, i * C), _at(U, i * C), i * C  # the rotor's slot (``_rotor``)
             for b in range(C):
                 def p(f):
                     return Pi[(NV + f * N) * C + b]
@@ -1349,9 +1370,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                                          p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
                 omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
                 run = (status[b] == RUNNING) & (FAST[b] > 0.5)
-                Ui[b] = a if run else Ui[b]
-                Ui[(N) * C + b] = bb if run else Ui[(N) * C + b]
-                Ui[(2 * N) * C + b] = omega if run else Ui[(2 * N) * C + b]
+                _st(U, i0 + b, a if run else Ui[b])
+                _st(U, i0 + (N) * C + b, bb if run else Ui[(N) * C + b])
+                _st(U, i0 + (2 * N) * C + b, omega if run else Ui[(2 * N) * C + b])
     if n_fast < C:
         for b in range(C):
             if status[b] != RUNNING or FAST[b] > 0.5:
@@ -1430,7 +1451,7 @@ def esc(tag, Z, P, U):
 def _esc(i, b, C, N, Z, P, U, coulomb):
     """``esc`` for rotor ``i`` of vehicle ``b``; ``coulomb`` (a constant): some motor of the
     chunk has Coulomb friction."""
-    Zi, Pi, Ui = _at(Z, i * C), _at(P, i * C), U[i * C:]  # views at the rotor's slot (``_rotor``)
+    Zi, Pi, Ui = _at(Z, i * C), _at(P, i * C), _at(U, i * C)  # views at the rotor's slot (``_rotor``)
     def p(f):
         return Pi[(NV + f * N) * C + b]
     wr = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
@@ -1440,7 +1461,7 @@ def _esc(i, b, C, N, Z, P, U, coulomb):
     vss = p(M_KE) * wr + p(M_R) * (fric + p(R_B) * wr * abs(wr)) / p(M_KT)
     v = vss + p(M_KP) * (wr - Zi[(13 + 4 * N) * C + b])
     v = min(max(v, p(M_VMIN)), p(M_VS))
-    Ui[(3 * N) * C + b] = v if p(M_KIND) == 1.0 else 0.0
+    _st(U, i * C + (3 * N) * C + b, v if p(M_KIND) == 1.0 else 0.0)
 
 
 # ---- sensors and wind ------------------------------------------------------------------
