@@ -523,12 +523,11 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     (``_sincos_small``, a third of the instructions of the full ones) from those of ``Z0``'s in
     ``FR`` from ``o`` (``_trig``), whose angles are within ``SMALL_TURN`` of ``Z``'s (``Z0 = Z``
     adds sin 0 = 0 and cos 0 = 1: the kept values exactly)."""
-    # views at the rotor's slot: the indices below are constants plus ``b`` (which LLVM proves
-    # non-negative), so Numba's wraparound of negative indices folds away and the loop across
-    # vehicles vectorises (with ``i`` in an index, its stores were not provably independent)
+    # loads from views at the rotor's slot, stores at ``i0`` plus a constant plus ``b`` through
+    # ``_st``: every address affine, without Numba's wraparound of negative indices, so that both
+    # the loop across a chunk's vehicles and one vehicle's loop across rotors vectorise
     Zi, Z0i, Ui, Pi = _at(Z, i * C), _at(Z0, i * C), _at(U, i * C), _at(P, i * C)
-    i0 = i * C
-    FRi, FRo = _at(FR, i * C), _at(FR, o + i * C)
+    FRi, FRo, i0 = _at(FR, i * C), _at(FR, o + i * C), i * C
     def p(f):
         return Pi[(NV + f * N) * C + b]
     # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
