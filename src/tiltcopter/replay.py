@@ -3,7 +3,9 @@
 The page embeds the flight as JSON (time, body pose, rotor centres and thrust directions in
 the world, the reference path) and draws it on a canvas with a small perspective projection:
 the body box, the arms, each rotor's disk and thrust axis, the path flown and the reference.
-A slider and a play button step through the samples; the mouse turns the view.
+A slider, a play button and a speed choice step through the samples in flight time whatever
+the display's frame rate; the canvas fills the window and is scaled so that the path, the
+reference and the vehicle at every sample stay in view; dragging turns the view.
 """
 
 from __future__ import annotations
@@ -57,36 +59,69 @@ def write_replay(path, data: dict, title: str = "tiltcopter replay") -> Path:
 
 _PAGE = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>__TITLE__</title>
-<style>body{font-family:sans-serif;margin:0;background:#fafafa}#bar{padding:6px 10px;display:flex;gap:10px;
-align-items:center}canvas{display:block;background:#fff;border-top:1px solid #ddd}#t{width:50%}</style></head>
-<body><div id="bar"><b>__TITLE__</b><button id="play">play</button><input id="t" type="range" min="0" value="0">
-<span id="label"></span></div><canvas id="c" width="960" height="640"></canvas>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<style>html,body{height:100%;margin:0}body{font-family:sans-serif;background:#fafafa;display:flex;flex-direction:column}
+#bar{padding:6px 10px;display:flex;gap:10px;align-items:center;flex-wrap:wrap}#t{flex:1;min-width:120px}
+#view{flex:1;min-height:0;position:relative}canvas{position:absolute;inset:0;width:100%;height:100%;background:#fff;
+border-top:1px solid #ddd}</style></head>
+<body><div id="bar"><b>__TITLE__</b><button id="play">play</button>
+<select id="speed" title="playback speed"><option>0.1</option><option>0.25</option><option>0.5</option>
+<option selected>1</option><option>2</option><option>4</option></select>
+<input id="t" type="range" min="0" value="0"><span id="label"></span></div>
+<div id="view"><canvas id="c"></canvas></div>
 <script id="flight" type="application/json">__DATA__</script>
 <script>
 const D = JSON.parse(document.getElementById('flight').textContent);
 const cv = document.getElementById('c'), g = cv.getContext('2d');
 const slider = document.getElementById('t'), label = document.getElementById('label');
-slider.max = D.t.length - 1;
-let az = -0.9, el = 0.45, k = 0, playing = false, drag = null;
-const all = D.path.concat(D.reference || []);
+const button = document.getElementById('play'), speed = document.getElementById('speed');
+const n = D.t.length;
+slider.max = n - 1;
+// k: the sample shown; clock: the flight time played (s), kept apart from the samples so that
+// frames shorter than a sample's spacing add up instead of being dropped
+let az = -0.9, el = 0.45, k = 0, clock = D.t[0], playing = false, drag = null, scale = 1, cx = 0, cy = 0, last = null;
+const all = D.path.concat(D.reference || [], D.p);
 const lo = [0, 1, 2].map(i => Math.min(...all.map(p => p[i]))), hi = [0, 1, 2].map(i => Math.max(...all.map(p => p[i])));
 const mid = lo.map((l, i) => (l + hi[i]) / 2);
-const span = Math.max(0.6, ...hi.map((h, i) => h - lo[i]));
-function proj(p) {
+const reach = Math.max(...D.rotor.flatMap((rs, j) => rs.map((r, i) => Math.hypot(r[0] - D.p[j][0], r[1] - D.p[j][1],
+  r[2] - D.p[j][2]) + Math.max(D.radius[i], 0.15))), Math.hypot(...D.box) / 2);
+const span = Math.max(0.6, ...hi.map((h, i) => h - lo[i] + 2 * reach));
+function view(p) {     // [across, up, perspective factor] before the pixel scale
   const x = p[0] - mid[0], y = p[1] - mid[1], z = p[2] - mid[2];
   const ca = Math.cos(az), sa = Math.sin(az), ce = Math.cos(el), se = Math.sin(el);
   const xr = ca * x - sa * y, yr = sa * x + ca * y;
-  const depth = ce * yr + se * z, up = -se * yr + ce * z;
-  const f = 2.2 * span, s = 520 / span * f / (f + depth);
-  return [cv.width / 2 + s * xr, cv.height / 2 - s * up];
+  const depth = ce * yr + se * z, up = -se * yr + ce * z, f = 3 * span;
+  return [xr, up, f / (f + depth)];
+}
+function proj(p) {
+  const v = view(p);
+  return [cv.width / 2 + scale * (v[2] * v[0] - cx), cv.height / 2 - scale * (v[2] * v[1] - cy)];
+}
+function fit() {      // the largest scale, and the centre, at which the path, the reference and the vehicle at every sample fit
+  const m = 12 * (window.devicePixelRatio || 1);
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+  const bound = (p, r) => { const v = view(p);
+    x0 = Math.min(x0, v[2] * (v[0] - r)); x1 = Math.max(x1, v[2] * (v[0] + r));
+    y0 = Math.min(y0, v[2] * (v[1] - r)); y1 = Math.max(y1, v[2] * (v[1] + r)); };
+  D.path.forEach(p => bound(p, 0)); (D.reference || []).forEach(p => bound(p, 0));
+  D.p.forEach((p, j) => { bound(p, Math.hypot(...D.box) / 2);
+    D.rotor[j].forEach((r, i) => bound(r, Math.max(D.radius[i], 0.15))); });
+  cx = (x0 + x1) / 2; cy = (y0 + y1) / 2;
+  scale = Math.max(1e-9, Math.min((cv.width - 2 * m) / Math.max(x1 - x0, 1e-9), (cv.height - 2 * m) / Math.max(y1 - y0, 1e-9)));
+}
+function resize() {
+  const dpr = window.devicePixelRatio || 1;
+  cv.width = Math.max(1, Math.round(cv.clientWidth * dpr));
+  cv.height = Math.max(1, Math.round(cv.clientHeight * dpr));
+  fit(); draw();
 }
 function line(pts, color, w) {
-  g.strokeStyle = color; g.lineWidth = w || 1; g.beginPath();
+  g.strokeStyle = color; g.lineWidth = (w || 1) * (window.devicePixelRatio || 1); g.beginPath();
   pts.forEach((p, i) => { const q = proj(p); i ? g.lineTo(q[0], q[1]) : g.moveTo(q[0], q[1]); }); g.stroke();
 }
 function add(a, b, s) { return [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]; }
 function cross(a, b) { return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]; }
-function unit(a) { const n = Math.hypot(...a) || 1; return a.map(v => v / n); }
+function unit(a) { const m = Math.hypot(...a) || 1; return a.map(v => v / m); }
 function draw() {
   g.clearRect(0, 0, cv.width, cv.height);
   const floor = lo[2] - 0.2;
@@ -116,22 +151,28 @@ function draw() {
   label.textContent = `t = ${D.t[k].toFixed(2)} s   p = (${p.map(v => v.toFixed(3)).join(', ')}) m   ${D.name}`;
   slider.value = k;
 }
-slider.oninput = () => { k = +slider.value; draw(); };
-document.getElementById('play').onclick = () => { playing = !playing; if (playing && k >= D.t.length - 1) k = 0; };
-cv.onmousedown = e => drag = [e.clientX, e.clientY, az, el];
-window.onmouseup = () => drag = null;
-cv.onmousemove = e => { if (!drag) return; az = drag[2] + (e.clientX - drag[0]) / 200;
-  el = Math.max(-1.5, Math.min(1.5, drag[3] + (e.clientY - drag[1]) / 200)); draw(); };
-let last = null;
+function setPlaying(on) { playing = on; button.textContent = on ? 'pause' : 'play'; last = null; }
+slider.oninput = () => { k = +slider.value; clock = D.t[k]; draw(); };
+button.onclick = () => {
+  if (!playing && k >= n - 1) { k = 0; clock = D.t[0]; }
+  setPlaying(!playing);
+};
+cv.onpointerdown = e => { drag = [e.clientX, e.clientY, az, el]; cv.setPointerCapture(e.pointerId); };
+cv.onpointerup = () => drag = null;
+cv.onpointermove = e => { if (!drag) return; az = drag[2] + (e.clientX - drag[0]) / 200;
+  el = Math.max(-1.5, Math.min(1.5, drag[3] + (e.clientY - drag[1]) / 200)); fit(); draw(); };
 function tick(ts) {
-  if (playing && last !== null) {
-    const dt = (ts - last) / 1000; let tt = D.t[k] + dt;
-    while (k < D.t.length - 1 && D.t[k + 1] <= tt) k++;
-    if (k >= D.t.length - 1) playing = false;
+  if (playing) {
+    // a long pause (a hidden tab) resumes where it was instead of jumping ahead
+    if (last !== null) clock += Math.min(ts - last, 250) / 1000 * +speed.value;
+    while (k < n - 1 && D.t[k + 1] <= clock) k++;
+    if (k >= n - 1) setPlaying(false);
     draw();
   }
-  last = ts; requestAnimationFrame(tick);
+  if (playing) last = ts;
+  requestAnimationFrame(tick);
 }
-draw(); requestAnimationFrame(tick);
+window.addEventListener('resize', resize);
+resize(); requestAnimationFrame(tick);
 </script></body></html>
 """
