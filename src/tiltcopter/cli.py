@@ -64,6 +64,8 @@ def _cmd_efficiency(args) -> int:
     from .efficiency import hover_cost
     from .vehicle import Vehicle
 
+    if not args.roll_step_deg > 0 or args.roll_max_deg < args.roll_min_deg:
+        raise ValueError("--roll-step-deg must be positive and --roll-max-deg at least --roll-min-deg")
     vs = [Vehicle.from_preset(n) for n in args.presets]
     rolls = np.arange(args.roll_min_deg, args.roll_max_deg + 1e-9, args.roll_step_deg)
     rows = hover_cost(vs, rolls)
@@ -71,7 +73,37 @@ def _cmd_efficiency(args) -> int:
     for r in rows:
         print(f"{r['vehicle']:14s} {r['roll_deg']:8.1f} {str(r['feasible']):>8s} "
               f"{r['thrust_to_weight']:8.4f} {r['power_W']:9.2f}")
+    if args.out:
+        from pathlib import Path
+        from .figures import efficiency_figures
+
+        if not args.map_step_deg > 0:
+            raise ValueError("--map-step-deg must be positive")
+        out = Path(args.out)
+        grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
+        figs = efficiency_figures(out, vs, grid, grid)
+        (out / "efficiency.json").write_text(json.dumps(_jsonable({"hover_cost": rows, **figs["data"]}), indent=1, allow_nan=False))
+        print(f"run folder: {out} (efficiency.json, fig5.png, hover-maps.png)")
     return 0
+
+
+def _jsonable(x):
+    """Arrays to lists and non-finite floats to None (strict JSON)."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
 
 
 def _cmd_passage(args) -> int:
@@ -85,6 +117,16 @@ def _cmd_passage(args) -> int:
     res = tunnel_clearance(v, t.alpha, t.beta, args.width, args.height, roll=att[0], pitch=att[1], yaw=att[2])
     res = {"vehicle": v.name, "hover_feasible": t.feasible, **res}
     print(json.dumps(res, indent=2))
+    if args.out:
+        from pathlib import Path
+        from .figures import passage_figures
+        from .vehicle import Vehicle
+
+        out = Path(args.out)
+        vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
+        figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0)
+        (out / "passage.json").write_text(json.dumps(_jsonable({"fit": res, **figs["data"]}), indent=1, allow_nan=False))
+        print(f"run folder: {out} (passage.json, fig8-tunnel-section.png, fig11-window.png)")
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -218,6 +260,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--roll-min-deg", type=float, default=0.0)
     sp.add_argument("--roll-max-deg", type=float, default=60.0)
     sp.add_argument("--roll-step-deg", type=float, default=15.0)
+    sp.add_argument("--out", help="run folder for Fig. 5, the roll x pitch hover maps and efficiency.json")
+    sp.add_argument("--map-max-deg", type=float, default=60.0, help="hover maps over +-this roll and pitch, deg")
+    sp.add_argument("--map-step-deg", type=float, default=5.0, help="grid step of the hover maps, deg")
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
@@ -226,6 +271,10 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--height", type=float, required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
         sp.add_argument(f"--{a}-deg", type=float, default=d)
+    sp.add_argument("--out", help="run folder for Figs. 8 (against tunnel roll; the cross-sections at --roll-deg, "
+                                  "else 45) and 11, and passage.json")
+    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
+                    help="presets drawn beside the vehicle in Fig. 8")
     sp.set_defaults(func=_cmd_passage)
     return p
 

@@ -1,4 +1,4 @@
-"""Figures of the paper's Sec. 5 (Figs. 13-16) and an allocator comparison, as PNG files."""
+"""Figures of the paper's analyses (Figs. 5, 8, 11), of Sec. 5 (Figs. 13-16) and an allocator comparison, as PNG files."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison"]
+__all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison",
+           "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures"]
 
 
 def _pyplot():
@@ -112,6 +113,164 @@ def plot_allocator_comparison(path, records: Sequence[Mapping], title="") -> Pat
     if title:
         fig.suptitle(title)
     return _save(fig, path)
+
+
+def plot_fig5(path, data: Mapping, title="") -> Path:
+    """Fig. 5: ``|F_H|`` and ``F_T`` (N) of Eq. (25) against roll, one black line per tilt, the
+    double-tilt line in red, and the single-tilt vehicle's exact least-power trim (``data`` from
+    ``efficiency.fig5_data``)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.9))
+    x = data["roll_deg"]
+    for k, b in enumerate(data["tilt_deg"]):
+        for ax, y in ((axes[0], np.abs(data["F_H"][k])), (axes[1], data["F_T"][k])):
+            ax.plot(x, y, "k-", lw=0.9)
+            ax.annotate(f"{b:g}", (x[-1], y[-1]), fontsize=7, xytext=(2, 0), textcoords="offset points")
+    axes[0].plot(x, data["double_F_H"], "r-", lw=1.6, label="double tilt")
+    axes[1].plot(x, data["double_F_T"], "r-", lw=1.6, label="double tilt")
+    axes[0].plot(x, data["trim_F_H"], "b--", lw=1.2, label=f"{data['vehicle']}: least-power trim")
+    axes[1].plot(x, data["trim_F_T"], "b--", lw=1.2, label=f"{data['vehicle']}: least-power trim")
+    axes[2].plot(x, data["eq25_best_power_W"], "k-", label="Eq. (25), best tilt (at 0 deg only the fixed pair lifts)")
+    axes[2].plot(x, data["trim_power_W"], "b--", label="exact trim")
+    axes[0].set_ylabel("|F_H| [N]")
+    axes[1].set_ylabel("F_T [N]")
+    axes[2].set_ylabel("hover power [W] (momentum theory)")
+    axes[1].set_ylim(0, min(4 * data["weight_N"], float(np.nanmax(data["F_T"])) * 1.05))
+    axes[0].set_ylim(0, min(3 * data["weight_N"], float(np.nanmax(np.abs(data["F_H"]))) * 1.05))
+    for ax in axes:
+        ax.set_xlabel("roll phi [deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(title or f"Fig. 5: single tilt (black, labels: tilt beta [deg]) vs double tilt (red), "
+                          f"{data['mass']:g} kg")
+    return _save(fig, path)
+
+
+def plot_hover_maps(path, maps: Sequence[Mapping], title="") -> Path:
+    """Least hover thrust (per weight) and power over roll x pitch, one column per vehicle
+    (``maps`` from ``efficiency.hover_map``); blank where the vehicle cannot hover."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, len(maps), figsize=(4.2 * len(maps), 7), squeeze=False)
+    tw_max = max([1.0] + [float(np.nanmax(m["thrust_to_weight"])) for m in maps])
+    pw = [m["power_W"][np.isfinite(m["power_W"])] for m in maps]
+    p_lo, p_hi = min(float(p.min()) for p in pw), max(float(p.max()) for p in pw)
+    for j, m in enumerate(maps):
+        ext = (m["pitch_deg"][0], m["pitch_deg"][-1], m["roll_deg"][0], m["roll_deg"][-1])
+        for i, (key, lo, hi, lab) in enumerate((("thrust_to_weight", 1.0, tw_max, "thrust / weight"),
+                                               ("power_W", p_lo, p_hi, "power [W]"))):
+            ax = axes[i, j]
+            im = ax.imshow(m[key], origin="lower", extent=ext, aspect="auto", vmin=lo, vmax=max(hi, lo + 1e-9))
+            fig.colorbar(im, ax=ax, label=lab)
+            if m["feasible"].sum() <= 2:
+                r, q = np.nonzero(m["feasible"])
+                ax.plot(m["pitch_deg"][q], m["roll_deg"][r], "ko", ms=5, label="hovers only here")
+                ax.legend(fontsize=7)
+            ax.set_xlabel("pitch [deg]")
+            ax.set_ylabel("roll [deg]")
+            ax.set_title(f"{m['vehicle']}: {lab}", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+_ARCH_COLOUR = {"double-tilt": "tab:red", "single-tilt": "tab:blue", "traditional": "tab:gray", "mixed": "tab:green"}
+
+
+def plot_tunnel_section(path, sections: Sequence[Mapping], outlines: Sequence[tuple] = (), title="") -> Path:
+    """Fig. 8: the occupied width and height (m) across a tunnel against its roll about its axis,
+    one colour per vehicle (``sections`` from ``passage.tunnel_section``; dashed where the
+    vehicle cannot hold the parallel attitude and hovers level), and the cross-sections
+    ``outlines``: ``(label, tunnel_roll_deg, polygons from passage.section_outline)``, drawn in
+    the tunnel's (side, up) axes with the least square tunnel around them."""
+    plt = _pyplot()
+    ncol = 2 + len(outlines)
+    fig, axes = plt.subplots(1, ncol, figsize=(4.2 * ncol, 4.0))
+    for s in sections:
+        col = _ARCH_COLOUR.get(s["architecture"], None)
+        for ax, key in ((axes[0], "width"), (axes[1], "height")):
+            x, y, par = s["tunnel_roll_deg"], s[key], s["parallel"]
+            ax.plot(x, np.where(par, y, np.nan), "-", color=col, label=f"{s['vehicle']} (parallel)")
+            ax.plot(x, np.where(par, np.nan, y), "--", color=col, label=f"{s['vehicle']} (level)")
+    for ax, key in ((axes[0], "width"), (axes[1], "height")):
+        ax.set_xlabel("tunnel roll about its axis [deg]")
+        ax.set_ylabel(f"occupied {key} [m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    for ax, (label, roll_deg, polys) in zip(axes[2:], outlines):
+        for k, poly in enumerate(polys):
+            ax.fill(poly[:, 0], poly[:, 1], alpha=0.35, color="0.4" if k == 0 else "tab:orange", lw=0.8, ec="k")
+        allp = np.vstack(polys)
+        lo, hi = allp.min(0), allp.max(0)
+        ax.add_patch(plt.Rectangle(lo, *(hi - lo), fill=False, ec="k", lw=1.2))
+        ax.set_aspect("equal")
+        ax.set_title(f"{label}: tunnel rolled {roll_deg:g} deg\n{hi[0] - lo[0]:.3f} x {hi[1] - lo[1]:.3f} m", fontsize=9)
+        ax.set_xlabel("across the tunnel [m]")
+        ax.set_ylabel("tunnel up [m]")
+    fig.suptitle(title or "Fig. 8: cross-section occupied while hovering in a rolled tunnel")
+    return _save(fig, path)
+
+
+def plot_window(path, data: Mapping, title="") -> Path:
+    """Fig. 11: a rotor cone's extent against the angle of the window's narrow direction from its
+    axis, with Eq. (32)'s least extent, and the top view of the vehicle with the folded rotor
+    crossing a window as wide as Eq. (33), Eq. (31)'s bound dashed (``data`` from
+    ``passage.window_figure_data``)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+    ax = axes[0]
+    ax.plot(np.degrees(data["angle"]), data["profile"], "k-", label="cone extent (exact)")
+    ax.axhline(data["eq32"], color="r", ls="--", label="Eq. (32)")
+    ax.plot(np.degrees(data["lowest_angle"]), data["lowest_extent"], "ro")
+    ax.set_xlabel("angle from the cone axis [deg]")
+    ax.set_ylabel("extent [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    for k, poly in enumerate(data["top_view"]):
+        ax.fill(poly[:, 0], poly[:, 1], alpha=0.35, color="0.4" if k == 0 else "tab:orange", ec="k", lw=0.8)
+    for seg in data["arms"]:
+        ax.plot(seg[:, 0], seg[:, 1], "k-", lw=2)
+    for w, style, lab in ((data["eq33"], "-", "Eq. (33)"), (data["eq31"], "--", "Eq. (31)")):
+        for sgn in (-1, 1):
+            ax.axhline(data["window_centre"] + sgn * w / 2, color="k", ls=style, lw=1.2, label=lab if sgn > 0 else None)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x_W [m] (direction of flight)")
+    ax.set_ylabel("y_W [m]")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(f"rotor {data['rotor']} folded and off: window {data['eq33']:.3f} m (Eq. 33) vs {data['eq31']:.3f} m "
+                 "(Eq. 31)", fontsize=9)
+    fig.suptitle(title or "Fig. 11: rotor by rotor through a narrow window")
+    return _save(fig, path)
+
+
+def efficiency_figures(out, vehicles, roll_deg, pitch_deg) -> dict[str, Path]:
+    """Fig. 5 and the hover maps of ``vehicles`` over ``roll_deg`` x ``pitch_deg`` into folder
+    ``out``: ``fig5.png`` and ``hover-maps.png``; returns the paths and the data."""
+    from .efficiency import fig5_data, hover_map
+
+    out = Path(out)
+    d5 = fig5_data()
+    maps = [hover_map(v, roll_deg, pitch_deg) for v in vehicles]
+    return {"fig5.png": plot_fig5(out / "fig5.png", d5), "hover-maps.png": plot_hover_maps(out / "hover-maps.png", maps),
+            "data": {"fig5": d5, "maps": maps}}
+
+
+def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outline_roll_deg: float = 45.0) -> dict:
+    """Figs. 8 and 11 into folder ``out`` (``fig8-tunnel-section.png``, ``fig11-window.png``) for
+    ``vehicles`` (Fig. 11 for the first); returns the paths and the data."""
+    from .passage import section_outline, tunnel_section, window_figure_data
+
+    out = Path(out)
+    secs = [tunnel_section(v, tunnel_roll_deg, yaw_deg) for v in vehicles]
+    g = np.radians(outline_roll_deg)
+    side, up = np.array([0.0, np.cos(g), np.sin(g)]), np.array([0.0, -np.sin(g), np.cos(g)])
+    outlines = []
+    for v in vehicles:
+        s = tunnel_section(v, [outline_roll_deg], yaw_deg)
+        outlines.append((v.name, outline_roll_deg, section_outline(v, s["alpha"][0], s["beta"][0], s["rpy"][0], side, up)))
+    w = window_figure_data(vehicles[0])
+    return {"fig8-tunnel-section.png": plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines),
+            "fig11-window.png": plot_window(out / "fig11-window.png", w), "data": {"sections": secs, "window": w}}
 
 
 def _save(fig, path) -> Path:

@@ -16,10 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model.kinematics import rotor_position, thrust_direction
-from .model.rotations import euler_to_quat, quat_to_rot
+from .model.rotations import R_X, euler_to_quat, quat_mul, quat_to_euler, quat_to_rot
 
 __all__ = ["Cones", "rotor_cones", "cone_support", "extent", "tunnel_clearance", "paper_width_bound",
-           "paper_window_width", "paper_min_cone_height", "cone_slant"]
+           "paper_window_width", "paper_min_cone_height", "cone_slant", "tunnel_attitude", "tunnel_section",
+           "section_outline", "cone_profile", "lowest_profile", "window_figure_data"]
 
 
 @dataclass(frozen=True)
@@ -133,3 +134,130 @@ def paper_window_width(L_x: float, L_b: float, l_x: float, d: float, lam: float)
     """Eq. (33): ``sqrt(L_x^2 + L_b^2) + d lambda / |h_c|``, m."""
     hc = np.hypot(l_x + lam, d / 2)
     return float(np.hypot(L_x, L_b) + d * lam / hc)
+
+
+def tunnel_attitude(tunnel_roll: float, yaw: float = np.pi / 4) -> np.ndarray:
+    """Euler angles (roll, pitch, yaw; rad) of the body parallel to the walls of a tunnel along
+    x_W rolled by ``tunnel_roll`` about its axis, turned by ``yaw`` about its own z_B (Sec. 3.1's
+    45 deg): ``R_WB = R_X(tunnel_roll) R_Z(yaw)``."""
+    return quat_to_euler(quat_mul(euler_to_quat(tunnel_roll, 0.0, 0.0), euler_to_quat(0.0, 0.0, yaw)))
+
+
+def tunnel_section(vehicle, tunnel_roll_deg, yaw_deg: float = 45.0) -> dict:
+    """Fig. 8's data: the cross-section the hovering vehicle occupies in a tunnel along x_W
+    rolled by each ``tunnel_roll_deg`` about its axis.
+
+    The vehicle hovers parallel to the walls (``tunnel_attitude``) where its least-power trim
+    can hold that attitude, else level at ``yaw_deg`` (a traditional quadrotor: Sec. 3.1).  Per
+    roll: ``parallel`` (bool), the attitude ``rpy`` (rad, (K, 3)), the joint angles, and the
+    ``width`` and ``height`` occupied across the tunnel's side and up axes (m).
+    """
+    from .control.trim import trim
+
+    g = np.radians(np.atleast_1d(np.asarray(tunnel_roll_deg, dtype=float)))
+    if g.ndim != 1 or not np.all(np.isfinite(g)):
+        raise ValueError("tunnel_roll_deg must be finite angles in deg")
+    yaw = float(np.radians(yaw_deg))
+    K, N = g.size, vehicle.n_arms
+    out = {"vehicle": vehicle.name, "architecture": vehicle.architecture, "tunnel_roll_deg": np.degrees(g),
+           "parallel": np.zeros(K, dtype=bool), "rpy": np.zeros((K, 3)), "alpha": np.zeros((K, N)),
+           "beta": np.zeros((K, N)), "width": np.zeros(K), "height": np.zeros(K)}
+    for j, gj in enumerate(g):
+        rpy = tunnel_attitude(gj, yaw)
+        t = trim(vehicle, *rpy)
+        if not t.feasible:
+            rpy = np.array([0.0, 0.0, yaw])
+            t = trim(vehicle, *rpy)
+        side, up = np.array([0.0, np.cos(gj), np.sin(gj)]), np.array([0.0, -np.sin(gj), np.cos(gj)])
+        kw = dict(roll=rpy[0], pitch=rpy[1], yaw=rpy[2])
+        out["parallel"][j] = not np.allclose(rpy, [0.0, 0.0, yaw]) or abs(gj) < 1e-12
+        out["rpy"][j], out["alpha"][j], out["beta"][j] = rpy, t.alpha, t.beta
+        out["width"][j] = np.ptp(extent(vehicle, t.alpha, t.beta, side, **kw))
+        out["height"][j] = np.ptp(extent(vehicle, t.alpha, t.beta, up, **kw))
+    return out
+
+
+def section_outline(vehicle, alpha, beta, rpy, side_W, up_W, n: int = 64) -> list[np.ndarray]:
+    """The vehicle's pieces (hull, then each rotor cone) projected on the plane spanned by
+    ``side_W`` and ``up_W`` (unit, orthogonal; m from the centre of mass): one closed polygon
+    (K, 2) per piece, the boundary of its convex projection, for drawing Figs. 8 and 11."""
+    R_WB = quat_to_rot(euler_to_quat(*rpy))
+    P = np.stack([np.asarray(side_W, dtype=float), np.asarray(up_W, dtype=float)]) @ R_WB  # world plane in body axes
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    half = 0.5 * np.asarray(vehicle.body.size, dtype=float)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    pieces = [_hull2(corners @ P.T)]
+    c = rotor_cones(vehicle, alpha, beta)
+    for i in range(vehicle.n_arms):
+        a = c.axis_B[i]
+        u = np.cross(a, [0.3, 0.5, 0.8])
+        u /= np.linalg.norm(u)
+        w = np.cross(a, u)
+        rim = c.base_B[i] + c.radius[i] * (np.outer(np.cos(th), u) + np.outer(np.sin(th), w))
+        pieces.append(_hull2(np.vstack([rim, c.apex_B[i]]) @ P.T))
+    return pieces
+
+
+def _hull2(pts) -> np.ndarray:
+    """Convex hull of 2-D points (monotone chain), counter-clockwise."""
+    pts = np.unique(np.round(np.asarray(pts, dtype=float), 12), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def half(points):
+        h = []
+        for q in points:
+            while len(h) >= 2 and _cross2(h[-1] - h[-2], q - h[-2]) <= 0:
+                h.pop()
+            h.append(q)
+        return h
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _cross2(a, b) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def cone_profile(vehicle, angle, rotor: int = 0) -> np.ndarray:
+    """Fig. 11's curve: rotor ``rotor``'s cone extent (m) along a direction at ``angle`` (rad,
+    array) from its axis, exactly from the support function: ``support(n) + support(-n)`` with ``n`` in a plane through the
+    axis (a cone is symmetric about its axis, so one plane covers every direction)."""
+    radius, height = _cone_sizes(vehicle)
+    r, h = float(radius[rotor]), float(height[rotor])
+    angle = np.asarray(angle, dtype=float)
+    c = Cones(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.array([r]), np.array([h]))
+    n = np.stack([np.sin(angle), np.zeros_like(angle), np.cos(angle)], -1)
+    return cone_support(c, n)[..., 0] + cone_support(c, -n)[..., 0]
+
+
+def lowest_profile(vehicle, rotor: int = 0) -> tuple[float, float]:
+    """``(angle, extent)``: the angle (rad, from the cone's axis) of the direction along which
+    rotor ``rotor``'s cone is thinnest, and that extent (m): Eq. (32)'s bound, attained (Sec. 3.2's
+    lowest-profile orientation turns this direction across the window)."""
+    th = np.linspace(0.0, np.pi / 2, 20001)
+    prof = cone_profile(vehicle, th, rotor)
+    j = int(np.argmin(prof))
+    return float(th[j]), float(prof[j])
+
+
+def window_figure_data(vehicle, rotor: int = 0) -> dict:
+    """Fig. 11's data: rotor ``rotor``'s cone profile (``angle`` rad, ``profile`` m), its lowest
+    profile beside Eq. (32), and the level vehicle seen from above flying along x_W with that
+    rotor folded so its axis lies across the window (its thinnest direction, ``lowest_profile``),
+    with Eqs. (31) and (33)'s window widths (m) from the vehicle's own sizes."""
+    r = vehicle.arms[rotor]
+    lx, d, lam, Lx, Lb = r.l[0], r.rotor.diameter, r.rotor.clearance, float(np.linalg.norm(r.L)), vehicle.body.size[1]
+    angle = np.linspace(0.0, np.pi, 361)
+    low_a, low_e = lowest_profile(vehicle, rotor)
+    A = vehicle.arrays
+    alpha, beta = A.alpha_fixed.copy(), A.beta_fixed.copy()
+    # the rotor's axis turned to the body's y axis of its arm (alpha = 0, beta = 90 deg): across the window
+    alpha[rotor], beta[rotor] = 0.0, np.pi / 2
+    top = section_outline(vehicle, alpha, beta, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    joints = A.offset + np.einsum("nij,nj->ni", A.R_BA, np.einsum("nij,nj->ni", R_X(alpha - np.pi / 2), A.L))
+    arms = [np.stack([A.offset[i, :2], joints[i, :2]]) for i in range(vehicle.n_arms)]
+    return {"rotor": rotor, "angle": angle, "profile": cone_profile(vehicle, angle, rotor), "eq32":
+            paper_min_cone_height(lx, d, lam), "lowest_angle": low_a, "lowest_extent": low_e, "top_view": top,
+            "arms": arms, "eq31": paper_width_bound(Lx, lx, d, lam), "eq33": paper_window_width(Lx, Lb, lx, d, lam),
+            "window_centre": 0.0, "alpha": alpha, "beta": beta}
