@@ -34,6 +34,9 @@ class ExitStatus(IntEnum):
     """``p_W z`` fell below ``ground_z``."""
     LEFT_BOUNDS = k.LEFT_BOUNDS
     """Moved farther than ``bound`` (any axis, m) from the initial position."""
+    CONTACT = 16
+    """Touched an obstacle of the scenario (``tiltcopter.obstacles.check_flight``: the exact
+    geometry checked along the logged flight; obstacles exert no force, so the log is cut there)."""
 
 
 def _columns(N: int) -> dict[str, str]:
