@@ -487,8 +487,9 @@ class Contact:
     """The obstacle's name and index in the scene."""
 
 
-def check_flight(result, vehicles, scene: Scene):
-    """Check a ``SimulationResult``'s logged flights against ``scene``: ``(result', contacts,
+def check_flight(result, vehicles, scene):
+    """Check a ``SimulationResult``'s logged flights against ``scene`` (one ``Scene`` or obstacle
+    sequence for all, or a list of one ``Scene`` per vehicle): ``(result', contacts,
     least_clearance)``.  A vehicle that touched gets exit status ``CONTACT`` at the first logged
     sample with zero clearance, its later samples NaN; ``contacts`` lists a ``Contact`` or None
     per vehicle, ``least_clearance`` (B,) m over each flight (0 on contact).  Contacts are found
@@ -496,16 +497,19 @@ def check_flight(result, vehicles, scene: Scene):
     from .engine.simulate import ExitStatus
     from .vehicle import Vehicle
 
-    if not isinstance(scene, Scene):
-        scene = Scene(tuple(scene))
-    vs = [vehicles] * result.n_vehicles if isinstance(vehicles, Vehicle) else list(vehicles)
-    if len(vs) != result.n_vehicles:
-        raise ValueError(f"give one vehicle or {result.n_vehicles}, got {len(vs)}")
+    B = result.n_vehicles
+    if isinstance(scene, (list, tuple)) and scene and all(isinstance(s, Scene) for s in scene):
+        scenes = list(scene)
+    else:
+        scenes = [scene if isinstance(scene, Scene) else Scene(tuple(scene))] * B
+    vs = [vehicles] * B if isinstance(vehicles, Vehicle) else list(vehicles)
+    if len(vs) != B or len(scenes) != B:
+        raise ValueError(f"give one vehicle and one scene, or {B} of each; got {len(vs)} and {len(scenes)}")
     status, exit_time = result.status.copy(), result.exit_time.copy()
     arrays = {k: getattr(result, k).copy() for k in ("state", "servo", "motor", "commands", "measurement", "reference",
                                                     "wrench")}
     contacts, least = [], np.full(result.n_vehicles, np.inf)
-    for b, v in enumerate(vs):
+    for b, (v, scene) in enumerate(zip(vs, scenes)):
         N = v.n_arms
         st, sv = result.state[b], result.servo[b]
         ok = np.all(np.isfinite(st), axis=1) & np.all(np.isfinite(sv), axis=1)

@@ -199,7 +199,10 @@ def _full_rows(rows: np.ndarray) -> np.ndarray:
 
 def _scenario_rows(r) -> tuple[np.ndarray, np.ndarray]:
     t = np.asarray(r.t, dtype=float)
-    dw = np.gradient(np.asarray(r.omega_B, dtype=float), t, axis=0) if t.size > 1 else np.zeros((t.size, 3))
+    if getattr(r, "domega_B", None) is not None:
+        dw = np.asarray(r.domega_B, dtype=float)
+    else:
+        dw = np.gradient(np.asarray(r.omega_B, dtype=float), t, axis=0) if t.size > 1 else np.zeros((t.size, 3))
     return t, np.concatenate([r.p_W, r.v_W, r.a_W, r.q_WB, r.omega_B, dw], axis=1)
 
 
@@ -261,7 +264,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         * rows (19,), (B, 19) or (B, K, 19): ``p_W (m), v_W (m/s), a_W (m/s^2), q_WB,
           omega_B (rad/s), domega_B (rad/s^2)``;
         * a ``tiltcopter.scenario.Reference`` (e.g. ``PaperManoeuvre(roll).sample(dt)``) or a
-          list of B of them on one time grid (angular acceleration by ``np.gradient``).
+          list of B of them on one time grid (angular acceleration its ``domega_B``, else by ``np.gradient``).
         Rows are held (zero-order) from ``reference_times[j]`` (s, (K,), increasing, first 0)
         on.  Default: hold ``x0``'s pose.  The built-in controller applies every feed-forward
         term (``control.controller``): velocity and rate errors in the derivatives,
