@@ -49,3 +49,18 @@ def test_sweep_writes_records(tmp_path):
     assert main(["sweep", "--setups", "paper", "--step-deg", "30", "--max-deg", "30", "--out", str(out)]) == 0
     recs = json.loads(out.read_text())
     assert [r["roll_deg"] for r in recs] == [-30.0, 0.0, 30.0] and all(r["allocator"] == "paper" for r in recs)
+
+
+def test_tunnel_run_folder(tmp_path, capsys):
+    import json
+
+    assert main(["tunnel", "--presets", "double-tilt", "traditional", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "tunnel.json").read_text())
+    rows = {(r["vehicle"], r["attitude"]): r for r in data["flights"]}
+    assert rows[("double-tilt", "parallel")]["passed"] and rows[("double-tilt", "parallel")]["least_clearance_m"] > 0.015
+    assert not rows[("traditional", "parallel")]["geometry"]["hover_feasible"]
+    assert not rows[("traditional", "parallel")]["passed"]
+    assert rows[("traditional", "level")]["status"] == "CONTACT"
+    assert (tmp_path / "tunnel-clearance.png").read_bytes()[:4] == b"\x89PNG"
+    assert "rotor" in capsys.readouterr().out
+    assert main(["tunnel", "--width", "0"]) == 2

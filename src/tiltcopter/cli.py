@@ -130,6 +130,87 @@ def _cmd_passage(args) -> int:
     return 0 if res["fits"] and t.feasible else 1
 
 
+def _cmd_tunnel(args) -> int:
+    import numpy as np
+    from pathlib import Path
+
+    from . import figures
+    from .flight import fly, tunnel_geometry, tunnel_sweep
+    from .obstacles import Scene, clearance
+    from .scenario import RolledTunnel
+    from .vehicle import Vehicle
+
+    if not (args.width > 0 and args.height > 0):
+        raise ValueError("--width and --height must be positive, m")
+    out = Path(args.out) if args.out else None
+    vs = [Vehicle.from_preset(n) for n in args.presets]
+    kw = dict(tunnel_roll=float(np.radians(args.roll_deg)), yaw=float(np.radians(args.yaw_deg)))
+    base = RolledTunnel(args.width, args.height, **kw)
+    # every vehicle parallel to the walls on the built-in controller (one batch), and the
+    # traditional ones also level on the cascade controller: the attitude they can hold
+    tun = [base.centred_for(v) for v in vs]
+    flights = fly(vs, [t.scenario() for t in tun], seeds=args.seed)
+    rows = []
+    for b, v in enumerate(vs):
+        rows.append({"vehicle": v.name, "attitude": "parallel", "controller": "built-in",
+                     "geometry": tunnel_geometry(v, tun[b]), **flights.summary(b)})
+    trad = [v for v in vs if v.architecture == "traditional"]
+    level = [RolledTunnel(args.width, args.height, attitude="level", **kw).centred_for(v) for v in trad]
+    lv = fly(trad, [t.scenario() for t in level], controller="cascade", seeds=args.seed) if trad else None
+    for b, v in enumerate(trad):
+        rows.append({"vehicle": v.name, "attitude": "level", "controller": "cascade",
+                     "geometry": tunnel_geometry(v, level[b]), **lv.summary(b)})
+    print(f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
+    print(f"{'vehicle':14s} {'attitude':9s} {'hover':>5s} {'occupied w x h [m]':>19s} {'status':>11s} {'passed':>6s} "
+          f"{'clearance mm':>12s}  contact")
+    for r in rows:
+        g, c = r["geometry"], r["contact"]
+        print(f"{r['vehicle']:14s} {r['attitude']:9s} {str(g['hover_feasible']):>5s} {g['width']:9.3f} x {g['height']:.3f} "
+              f"{r['status']:>11s} {str(r['passed']):>6s} {1e3 * r['least_clearance_m']:12.1f}  "
+              + ("" if c is None else f"{c['part']} on {c['obstacle']} at {c['time_s']:.2f} s"))
+    sweeps = []
+    if args.sweep:
+        step = args.sweep_step_mm / 1e3
+        if not step > 0:
+            raise ValueError("--sweep-step-mm must be positive")
+        for v in vs:
+            att, ctl = ("level", "cascade") if v.architecture == "traditional" else ("parallel", None)
+            for dim, other in (("height", args.sweep_other), ("width", args.sweep_other)):
+                g = tunnel_geometry(v, RolledTunnel(other, other, attitude=att, **kw))[dim]
+                sizes = np.round(g, 3) + step * np.arange(-3, 10)
+                sw = tunnel_sweep(v, sizes, dimension=dim, other=other, attitude=att, controller=ctl, **kw)
+                sweeps.append(sw)
+                print(f"sweep {v.name:14s} {att:8s} {dim:6s}: narrowest {sw['narrowest']} m, exact geometry "
+                      f"{sw['geometry'][dim]:.4f} m")
+    if out:
+        out.mkdir(parents=True, exist_ok=True)
+        every = [(flights, b, vs[b], tun[b], f"{vs[b].name} parallel") for b in range(len(vs))]
+        every += [(lv, b, trad[b], level[b], f"{trad[b].name} level (cascade)") for b in range(len(trad))]
+        cs, xs, labels = [], [], []
+        for o, b, v, t, lab in every:
+            st, sv = o.result.state[b], o.result.servo[b]
+            c = np.full(len(st), np.nan)
+            ok = np.all(np.isfinite(st), axis=1)
+            N = v.n_arms
+            if ok.any():
+                c[ok] = clearance(v, Scene(t.obstacles()), st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
+            cs.append(c)
+            xs.append(st[:, 0])
+            labels.append(lab)
+        figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
+                               title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
+        files = ["tunnel.json", "tunnel-clearance.png"]
+        if sweeps:
+            figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
+            files.append("tunnel-sweep.png")
+        (out / "tunnel.json").write_text(json.dumps(_jsonable({"width": args.width, "height": args.height,
+                                                              "roll_deg": args.roll_deg, "yaw_deg": args.yaw_deg,
+                                                              "flights": rows, "sweeps": sweeps}),
+                                                    indent=1, allow_nan=False))
+        print(f"run folder: {out} ({', '.join(files)})")
+    return 0
+
+
 def _setup(name: str, allocator: str):
     from .sweep import paper_level_setup, paper_setup, tuned_setup
 
@@ -276,6 +357,19 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
                     help="presets drawn beside the vehicle in Fig. 8")
     sp.set_defaults(func=_cmd_passage)
+
+    sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
+    sp.add_argument("--width", type=float, default=0.5, help="tunnel width, m (default 0.5)")
+    sp.add_argument("--height", type=float, default=0.2, help="tunnel height, m (default 0.2)")
+    sp.add_argument("--roll-deg", type=float, default=45.0, help="tunnel roll about its axis, deg (default 45)")
+    sp.add_argument("--yaw-deg", type=float, default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--sweep", action="store_true", help="also find the narrowest height and width each passes")
+    sp.add_argument("--sweep-step-mm", type=float, default=5.0, help="size step of the sweep, mm (default 5)")
+    sp.add_argument("--sweep-other", type=float, default=0.6, help="the dimension not swept, m (default 0.6)")
+    sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
+    sp.set_defaults(func=_cmd_tunnel)
     return p
 
 

@@ -8,7 +8,8 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 __all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison",
-           "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures"]
+           "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures",
+           "plot_clearance", "plot_tunnel_sweep"]
 
 
 def _pyplot():
@@ -271,6 +272,53 @@ def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outli
     w = window_figure_data(vehicles[0])
     return {"fig8-tunnel-section.png": plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines),
             "fig11-window.png": plot_window(out / "fig11-window.png", w), "data": {"sections": secs, "window": w}}
+
+
+def plot_clearance(path, t, clearances: Sequence, labels: Sequence[str], x=None, title="") -> Path:
+    """Clearance to the obstacles (mm) against time (s), one line per flight (NaN after its exit);
+    with ``x`` (one array per flight, m) a second panel against the position along the tunnel."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2 if x is not None else 1, figsize=(11 if x is not None else 6, 3.8), squeeze=False)
+    for k, (c, lab) in enumerate(zip(clearances, labels)):
+        axes[0, 0].plot(t, 1e3 * np.minimum(c, 0.5), lw=1.0, label=lab)
+        if x is not None:
+            axes[0, 1].plot(x[k], 1e3 * np.minimum(c, 0.5), lw=1.0, label=lab)
+    axes[0, 0].set_xlabel("t [s]")
+    if x is not None:
+        axes[0, 1].set_xlabel("x along the tunnel [m]")
+    for ax in axes[0]:
+        ax.set_ylabel("least clearance [mm] (capped at 500)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_tunnel_sweep(path, sweeps: Sequence[Mapping], title="") -> Path:
+    """Which tunnel sizes each vehicle passed (``flight.tunnel_sweep`` records), with the exact
+    hover cross-section as a vertical line; one panel per swept dimension."""
+    plt = _pyplot()
+    dims = sorted({s["dimension"] for s in sweeps})
+    fig, axes = plt.subplots(1, len(dims), figsize=(6 * len(dims), 3.6), squeeze=False)
+    names = sorted({s["vehicle"] for s in sweeps})
+    for s in sweeps:
+        ax = axes[0, dims.index(s["dimension"])]
+        y = names.index(s["vehicle"])
+        sz = np.asarray(s["sizes"])
+        ok = np.asarray(s["passed"], dtype=bool)
+        ax.plot(sz[ok], np.full(ok.sum(), y), "o", color="tab:green", ms=4)
+        ax.plot(sz[~ok], np.full((~ok).sum(), y), "x", color="tab:red", ms=4)
+        ax.plot([s["geometry"][s["dimension"]]] * 2, [y - 0.3, y + 0.3], "k-", lw=2)
+    for ax, d in zip(axes[0], dims):
+        ax.set_yticks(range(len(names)), names)
+        ax.set_xlabel(f"tunnel {d} [m]")
+        ax.set_ylim(-0.6, len(names) - 0.4)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"o passed, x did not; bar: exact hover {d}", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
 
 
 def _save(fig, path) -> Path:

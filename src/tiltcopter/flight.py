@@ -164,4 +164,4 @@ def tunnel_sweep(vehicle, sizes, *, dimension: str = "height", other: float = 0.
     return {"vehicle": vehicle.name, "dimension": dimension, "other": other, "attitude": attitude,
             "sizes": sizes, "passed": passed, "least_clearance": out.least_clearance,
             "status": [out.status(b)[0].name for b in range(len(sizes))],
-            "narrowest": float(sizes[k]) if k < sizes.size else None, "geometry": tunnel_geometry(vehicle, base)}
+            "narrowest": float(np.round(sizes[k], 9)) if k < sizes.size else None, "geometry": tunnel_geometry(vehicle, base)}
