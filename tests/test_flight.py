@@ -111,3 +111,24 @@ def test_narrowest_height_brackets_the_exact_geometry():
     r = tunnel_sweep(DT, [geo - 0.006, geo + 0.012], dimension="height", other=0.6)
     assert r["passed"].tolist() == [False, True] and r["narrowest"] == pytest.approx(geo + 0.012)
     assert r["status"][0] == "CONTACT"
+
+
+def test_rotor_by_rotor_window_in_exact_geometry():
+    from tiltcopter.flight import folded_angles, narrowest_window, window_passage
+    from tiltcopter.model.kinematics import thrust_direction
+
+    # a folded rotor's axis lies across the window (y_W), within the joints' travel
+    for i in range(4):
+        a, b = folded_angles(DT, i, np.radians(40))
+        al, be = np.full(4, np.pi / 2), np.full(4, np.pi / 2)
+        al[i], be[i] = a, b
+        d = quat_to_rot(euler_to_quat(0, 0, np.radians(40))) @ thrust_direction(DT, al, be)[i]
+        assert abs(abs(d[1]) - 1) < 1e-12 and 0 <= a <= np.pi and 0 <= b <= np.pi
+    # unfolded, the narrowest window at 45 deg yaw is Sec. 3.1's sqrt(2) L + d
+    r = narrowest_window(DT, 0.5, [np.pi / 4], fold=False, lo=0.40, hi=0.46, step=0.005)
+    assert r["width"] == pytest.approx(np.sqrt(2) * 0.17 + 0.2, abs=1e-3)
+    # rotor by rotor (each folded and off in turn, the other three hovering), a narrower one passes
+    w = window_passage(DT, 0.43, 0.5, np.radians(40), step=0.005)
+    assert w["passes"] and all(w["hover_on_three"]) and set(np.unique(w["folded"])) == {-1, 0, 1, 2, 3}
+    assert not window_passage(DT, 0.43, 0.5, np.radians(40), fold=False, step=0.005)["passes"]
+    assert np.all(w["clearance"] > 0) and w["clearance"].min() < 0.01

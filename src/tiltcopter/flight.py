@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FlightOutcome", "fly", "CascadeController"]
+__all__ = ["FlightOutcome", "fly", "CascadeController", "tunnel_geometry", "tunnel_sweep", "folded_angles",
+           "window_passage", "narrowest_window"]
 
 
 @dataclass(frozen=True)
@@ -165,3 +166,103 @@ def tunnel_sweep(vehicle, sizes, *, dimension: str = "height", other: float = 0.
             "sizes": sizes, "passed": passed, "least_clearance": out.least_clearance,
             "status": [out.status(b)[0].name for b in range(len(sizes))],
             "narrowest": float(np.round(sizes[k], 9)) if k < sizes.size else None, "geometry": tunnel_geometry(vehicle, base)}
+
+
+def folded_angles(vehicle, rotor: int, yaw: float, across_W=(0.0, 1.0, 0.0)) -> tuple[float, float]:
+    """Joint angles (rad) turning rotor ``rotor`` of the level vehicle at ``yaw`` so its axis lies
+    along ``across_W`` (horizontal; either sense): its cone is then thinnest across a window
+    whose width runs along ``across_W`` (``passage.lowest_profile``: along the axis).  Raises
+    ``ValueError`` if the rotor's joints cannot reach it."""
+    from .model.kinematics import thrust_direction
+
+    A = vehicle.arrays
+    target = np.arctan2(across_W[1], across_W[0])
+    theta = float(np.arctan2(A.R_BA[rotor][1, 0], A.R_BA[rotor][0, 0]))
+    for a in (0.0, np.pi):
+        for tgt in (target, target + np.pi):
+            # alpha = 0: d = (-cos b, sin b, 0), at angle pi - b; alpha = pi: (-cos b, -sin b, 0), at pi + b
+            b = (yaw + theta + np.pi - tgt) if a == 0.0 else (tgt - yaw - theta - np.pi)
+            b = float(np.mod(b, 2 * np.pi))
+            if A.alpha_min[rotor] - 1e-12 <= a <= A.alpha_max[rotor] + 1e-12 and A.beta_min[rotor] - 1e-12 <= b \
+                    <= A.beta_max[rotor] + 1e-12:
+                al, be = A.alpha_fixed.copy(), A.beta_fixed.copy()
+                al[rotor], be[rotor] = a, b
+                R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+                d = R @ thrust_direction(vehicle, al, be)[rotor]
+                if abs(abs(d @ np.asarray(across_W, float)) - np.linalg.norm(across_W)) < 1e-9:
+                    return a, b
+    raise ValueError(f"rotor {rotor}: its joints cannot turn its axis across the window")
+
+
+def window_passage(vehicle, width: float, height: float, yaw: float, *, thickness: float = 0.02,
+                   travel: float = 0.5, step: float = 0.0025, fold: bool = True, offsets=(0.0,)) -> dict:
+    """Sec. 3.2's rotor-by-rotor window, in exact geometry (kinematic: poses, not a flight).
+
+    The level vehicle at ``yaw`` moves along x_W through a window (``obstacles.Window``, hole
+    ``width`` along y_W by ``height`` along z_W, in a wall ``thickness`` thick at x = 0) from
+    ``-travel`` to ``+travel`` m in steps of ``step``; at each pose at most one rotor is folded
+    across the window (``folded_angles``) and off, and the vehicle is shifted sideways by one of
+    ``offsets`` (m along y_W), chosen together for the largest clearance (the other three rotors
+    must hold the vehicle: ``hover_on_three``, from the trim with that rotor inactive).
+    Returns the poses ``x``, the ``folded`` rotor (-1: none) and ``offset`` per pose, the
+    ``clearance`` (m), ``passes`` (clearance > 0 throughout) and ``largest_shift`` (m, the
+    largest change of offset between neighbouring poses: the plan is kinematic, and a flight
+    must make these shifts smoothly)."""
+    from .control.config import TrimConfig
+    from .control.trim import trim
+    from .model.rotations import euler_to_quat
+    from .obstacles import Scene, Window, clearance
+
+    N = vehicle.n_arms
+    A = vehicle.arrays
+    scene = Scene((Window((0.0, 0.0, 0.0), width, height, thickness=thickness,
+                          frame=max(2.0, 2 * max(width, height) + 0.1)),))
+    xs = np.arange(-travel, travel + 1e-12, step)
+    options = [(-1, A.alpha_fixed.copy(), A.beta_fixed.copy())]
+    if fold:
+        for i in range(N):
+            a, b = folded_angles(vehicle, i, yaw)
+            al, be = A.alpha_fixed.copy(), A.beta_fixed.copy()
+            al[i], be[i] = a, b
+            options.append((i, al, be))
+    offs = np.asarray(offsets, dtype=float)
+    combos = [(o, y) for o in options for y in offs]
+    K = len(combos)
+    p = np.zeros((K * xs.size, 3))
+    p[:, 0] = np.tile(xs, K)
+    p[:, 1] = np.repeat([y for _, y in combos], xs.size)
+    q = np.tile(euler_to_quat(0.0, 0.0, yaw), (K * xs.size, 1))
+    al = np.repeat(np.array([o[1] for o, _ in combos]), xs.size, axis=0)
+    be = np.repeat(np.array([o[2] for o, _ in combos]), xs.size, axis=0)
+    c = clearance(vehicle, scene, p, q, al, be).distance.reshape(K, xs.size)
+    # prefer, among equal clearances, no fold and the least offset
+    rank = c - 1e-9 * np.array([(o[0] >= 0) + abs(y) for o, y in combos])[:, None]
+    best = np.argmax(rank, axis=0)
+    cl = c[best, np.arange(xs.size)]
+    shift = np.array([combos[k][1] for k in best])
+    three = [trim(vehicle, 0.0, 0.0, yaw, config=TrimConfig(active=tuple(j != i for j in range(N)))).feasible
+             for i in range(N)]
+    return {"x": xs, "folded": np.array([combos[k][0][0] for k in best]), "offset": shift, "clearance": cl,
+            "passes": bool(np.all(cl > 0)), "hover_on_three": three, "width": width, "height": height, "yaw": yaw,
+            "largest_shift": float(np.max(np.abs(np.diff(shift)))) if xs.size > 1 else 0.0}
+
+
+def narrowest_window(vehicle, height: float, yaws, *, fold: bool = True, lo: float = 0.05, hi: float = 1.0,
+                     tol: float = 5e-4, **kwargs) -> dict:
+    """The narrowest window width (m) ``window_passage`` passes, by bisection, at the best of
+    ``yaws`` (rad): ``{"width", "yaw", "per_yaw"}``."""
+    per = []
+    for yaw in np.atleast_1d(yaws):
+        a, b = lo, hi
+        if not window_passage(vehicle, b, height, float(yaw), fold=fold, **kwargs)["passes"]:
+            per.append(np.inf)
+            continue
+        while b - a > tol:
+            m = 0.5 * (a + b)
+            if window_passage(vehicle, m, height, float(yaw), fold=fold, **kwargs)["passes"]:
+                b = m
+            else:
+                a = m
+        per.append(b)
+    k = int(np.argmin(per))
+    return {"width": float(per[k]), "yaw": float(np.atleast_1d(yaws)[k]), "per_yaw": np.array(per)}
