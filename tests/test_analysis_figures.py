@@ -133,8 +133,11 @@ def test_cli_writes_the_analysis_run_folders(tmp_path):
     assert maps["traditional"]["power_W"][0][0] is None and maps["double-tilt"]["feasible"][0][0]
     assert main(["passage", "--width", "0.5", "--height", "0.3", "--out", str(tmp_path / "pas")]) == 0
     assert _png(tmp_path / "pas" / "fig8-tunnel-section.png") and _png(tmp_path / "pas" / "fig11-window.png")
+    assert _png(tmp_path / "pas" / "fig11-window-plan.png")
     pas = json.loads((tmp_path / "pas" / "passage.json").read_text())
     assert pas["fit"]["fits"] and len(pas["sections"]) == 3
+    plan = pas["window_plan"]
+    assert plan["passes"] and plan["width"] == 0.43 and min(plan["clearance"]) > 0 and max(plan["folded"]) == 3
     assert main(["efficiency", "--out", str(tmp_path / "x"), "--map-step-deg", "0"]) == 2
 
 

@@ -129,6 +129,31 @@ def test_rotor_by_rotor_window_in_exact_geometry():
     assert r["width"] == pytest.approx(np.sqrt(2) * 0.17 + 0.2, abs=1e-3)
     # rotor by rotor (each folded and off in turn, the other three hovering), a narrower one passes
     w = window_passage(DT, 0.43, 0.5, np.radians(40), step=0.005)
-    assert w["passes"] and all(w["hover_on_three"]) and set(np.unique(w["folded"])) == {-1, 0, 1, 2, 3}
+    assert w["passes"] and all(w["hover_on_three"])
+    # two opposite rotors fold, one at a time, with an unfolded stretch between them
+    runs = [int(f) for k, f in enumerate(w["folded"]) if k == 0 or f != w["folded"][k - 1]]
+    assert runs == [-1, 3, -1, 1, -1]
     assert not window_passage(DT, 0.43, 0.5, np.radians(40), fold=False, step=0.005)["passes"]
     assert np.all(w["clearance"] > 0) and w["clearance"].min() < 0.01
+
+
+def test_rotor_by_rotor_window_flown():
+    """Sec. 3.2 flown: through a 0.42 m window, narrower than the 0.440 m the unfolded vehicle
+    needs at any yaw, rotors 3 and 1 switched off, folded and back on in turn."""
+    from tiltcopter.flight import fold_intervals, window_flight
+
+    r = window_flight(DT, 0.42, np.radians(37.5))
+    out, plan = r["outcome"], r["plan"]
+    assert out.passed[0] and out.contacts[0] is None and out.status(0)[0] == ExitStatus.FINISHED
+    assert 0.002 < out.least_clearance[0] < 0.02          # a tight passage, and no touch
+    res = out.result
+    from tiltcopter.metrics import tracking_errors
+
+    err = tracking_errors(res.state[0, :, :3], res.state[0, :, 3:7], r["reference"].every(10))
+    assert err["attitude"].max() < 0.05 and err["position"].max() < 0.03
+    assert [s[0] for s in fold_intervals(plan)] == [3, 1]
+    for i, t_off, _, t_unfold, _, _ in r["events"]:
+        during = (res.t > t_off + 0.3) & (res.t < t_unfold)
+        assert np.all(np.abs(res.motor[0, during, i]) < 5.0)              # off while folded
+        assert np.all(res.motor[0, during, (i + 2) % 4] > 100.0)          # the opposite one carries
+    assert np.all(np.abs(res.motor[0, -50:, :4] - 536) < 20)               # all four back on at the end

@@ -124,9 +124,12 @@ def _cmd_passage(args) -> int:
 
         out = Path(args.out)
         vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
-        figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0)
+        if not args.window_width > 0:
+            raise ValueError("--window-width must be positive, m")
+        figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
+                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
         (out / "passage.json").write_text(json.dumps(_jsonable({"fit": res, **figs["data"]}), indent=1, allow_nan=False))
-        print(f"run folder: {out} (passage.json, fig8-tunnel-section.png, fig11-window.png)")
+        print(f"run folder: {out} (passage.json, fig8-tunnel-section.png, fig11-window.png, fig11-window-plan.png)")
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -356,6 +359,9 @@ def _parser() -> argparse.ArgumentParser:
                                   "else 45) and 11, and passage.json")
     sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
                     help="presets drawn beside the vehicle in Fig. 8")
+    sp.add_argument("--window-width", type=float, default=0.43,
+                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m (default 0.43)")
+    sp.add_argument("--window-yaw-deg", type=float, default=40.0, help="yaw of that plan, deg (default 40)")
     sp.set_defaults(func=_cmd_passage)
 
     sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")

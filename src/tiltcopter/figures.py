@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison",
            "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures",
-           "plot_clearance", "plot_tunnel_sweep"]
+           "plot_clearance", "plot_tunnel_sweep", "plot_window_passage"]
 
 
 def _pyplot():
@@ -256,9 +256,12 @@ def efficiency_figures(out, vehicles, roll_deg, pitch_deg) -> dict[str, Path]:
             "data": {"fig5": d5, "maps": maps}}
 
 
-def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outline_roll_deg: float = 45.0) -> dict:
+def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outline_roll_deg: float = 45.0,
+                    window_width: float | None = None, window_yaw_deg: float = 40.0) -> dict:
     """Figs. 8 and 11 into folder ``out`` (``fig8-tunnel-section.png``, ``fig11-window.png``) for
-    ``vehicles`` (Fig. 11 for the first); returns the paths and the data."""
+    ``vehicles`` (Fig. 11 for the first), and with ``window_width`` (m) the rotor-by-rotor plan
+    through such a window (0.5 m tall) at ``window_yaw_deg`` (``fig11-window-plan.png``);
+    returns the paths and the data."""
     from .passage import section_outline, tunnel_section, window_figure_data
 
     out = Path(out)
@@ -270,8 +273,15 @@ def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outli
         s = tunnel_section(v, [outline_roll_deg], yaw_deg)
         outlines.append((v.name, outline_roll_deg, section_outline(v, s["alpha"][0], s["beta"][0], s["rpy"][0], side, up)))
     w = window_figure_data(vehicles[0])
-    return {"fig8-tunnel-section.png": plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines),
-            "fig11-window.png": plot_window(out / "fig11-window.png", w), "data": {"sections": secs, "window": w}}
+    out_d = {"fig8-tunnel-section.png": plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines),
+             "fig11-window.png": plot_window(out / "fig11-window.png", w), "data": {"sections": secs, "window": w}}
+    if window_width is not None:
+        from .flight import window_passage
+
+        plan = window_passage(vehicles[0], window_width, 0.5, np.radians(window_yaw_deg), step=0.005)
+        out_d["fig11-window-plan.png"] = plot_window_passage(out / "fig11-window-plan.png", plan)
+        out_d["data"]["window_plan"] = plan
+    return out_d
 
 
 def plot_clearance(path, t, clearances: Sequence, labels: Sequence[str], x=None, title="") -> Path:
@@ -318,6 +328,26 @@ def plot_tunnel_sweep(path, sweeps: Sequence[Mapping], title="") -> Path:
         ax.set_title(f"o passed, x did not; bar: exact hover {d}", fontsize=9)
     if title:
         fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_window_passage(path, plan: Mapping, title="") -> Path:
+    """Sec. 3.2's rotor-by-rotor plan (``flight.window_passage``): the clearance (mm) and the
+    folded rotor against the position through the window (m)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    x = np.asarray(plan["x"])
+    axes[0].plot(x, 1e3 * np.minimum(plan["clearance"], 0.5), "k-")
+    axes[0].set_ylabel("least clearance [mm]")
+    axes[0].grid(alpha=0.3)
+    f = np.asarray(plan["folded"])
+    axes[1].step(x, np.where(f < 0, np.nan, f), where="mid", color="tab:orange")
+    axes[1].set_yticks(range(len(plan["hover_on_three"])))
+    axes[1].set_ylabel("folded rotor (off)")
+    axes[1].set_xlabel("x_W of the centre of mass, window plane at 0 [m]")
+    axes[1].grid(alpha=0.3)
+    fig.suptitle(title or f"rotor by rotor through a {plan['width']:.3f} m window at "
+                          f"{np.degrees(plan['yaw']):.0f} deg yaw: {'passes' if plan['passes'] else 'does not pass'}")
     return _save(fig, path)
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["FlightOutcome", "fly", "CascadeController", "tunnel_geometry", "tunnel_sweep", "folded_angles",
-           "window_passage", "narrowest_window"]
+           "window_passage", "narrowest_window", "fold_intervals", "FoldController", "window_flight"]
 
 
 @dataclass(frozen=True)
@@ -201,9 +201,10 @@ def window_passage(vehicle, width: float, height: float, yaw: float, *, thicknes
     The level vehicle at ``yaw`` moves along x_W through a window (``obstacles.Window``, hole
     ``width`` along y_W by ``height`` along z_W, in a wall ``thickness`` thick at x = 0) from
     ``-travel`` to ``+travel`` m in steps of ``step``; at each pose at most one rotor is folded
-    across the window (``folded_angles``) and off, and the vehicle is shifted sideways by one of
-    ``offsets`` (m along y_W), chosen together for the largest clearance (the other three rotors
-    must hold the vehicle: ``hover_on_three``, from the trim with that rotor inactive).
+    across the window (``folded_angles``) and off, only where the unfolded vehicle would touch,
+    and the vehicle is shifted sideways by one of ``offsets`` (m along y_W), chosen together for
+    the largest clearance (the other three rotors must hold the vehicle: ``hover_on_three``,
+    from the trim with that rotor inactive).
     Returns the poses ``x``, the ``folded`` rotor (-1: none) and ``offset`` per pose, the
     ``clearance`` (m), ``passes`` (clearance > 0 throughout) and ``largest_shift`` (m, the
     largest change of offset between neighbouring poses: the plan is kinematic, and a flight
@@ -235,8 +236,10 @@ def window_passage(vehicle, width: float, height: float, yaw: float, *, thicknes
     al = np.repeat(np.array([o[1] for o, _ in combos]), xs.size, axis=0)
     be = np.repeat(np.array([o[2] for o, _ in combos]), xs.size, axis=0)
     c = clearance(vehicle, scene, p, q, al, be).distance.reshape(K, xs.size)
-    # prefer, among equal clearances, no fold and the least offset
-    rank = c - 1e-9 * np.array([(o[0] >= 0) + abs(y) for o, y in combos])[:, None]
+    # fold only where the unfolded vehicle would touch: unfolded (least offset first) if it
+    # clears, else the folded option with the largest clearance
+    unfolded = np.array([o[0] < 0 for o, _ in combos])
+    rank = np.where(unfolded[:, None] & (c > 0), 1.0 + c, c) - 1e-9 * np.array([abs(y) for _, y in combos])[:, None]
     best = np.argmax(rank, axis=0)
     cl = c[best, np.arange(xs.size)]
     shift = np.array([combos[k][1] for k in best])
@@ -266,3 +269,135 @@ def narrowest_window(vehicle, height: float, yaws, *, fold: bool = True, lo: flo
         per.append(b)
     k = int(np.argmin(per))
     return {"width": float(per[k]), "yaw": float(np.atleast_1d(yaws)[k]), "per_yaw": np.array(per)}
+
+
+def fold_intervals(plan: dict) -> list[tuple[int, float, float]]:
+    """``(rotor, x_start, x_end)`` (m) of each stretch of a ``window_passage`` plan over which a
+    rotor must be folded, in order along the path."""
+    x, f = np.asarray(plan["x"]), np.asarray(plan["folded"])
+    out, k = [], 0
+    while k < f.size:
+        j = k
+        while j + 1 < f.size and f[j + 1] == f[k]:
+            j += 1
+        if f[k] >= 0:
+            out.append((int(f[k]), float(x[k]), float(x[j])))
+        k = j + 1
+    return out
+
+
+class FoldController:
+    """The built-in controller's NumPy twin (``control.Controller``, exact allocation) for one
+    vehicle, with rotors switched off and on during the flight through the allocator's rotor
+    subsets: in ``[t_off, t_on)`` rotor ``i`` is out of the allocation and commanded to speed 0,
+    its joints to ``fold`` angles from ``t_fold`` and back to rest from ``t_unfold``; over the
+    ``ramp`` s before ``t_off`` and after ``t_on`` its weight in the allocation moves between 1
+    and 1e4, handing its share to the others gradually.
+
+    ``events``: ``(rotor, t_off, t_fold, t_unfold, t_on, (alpha, beta))`` per switch; ``ref`` the
+    sampled ``scenario.Reference`` at ``dt``.  For ``simulate(controller=...)`` at the config's
+    rate (Python path: the compiled loop has no rotor schedule yet)."""
+
+    def __init__(self, vehicle, ref, dt: float, events, config=None, ramp: float = 1.0):
+        from .control.config import AllocationConfig, AllocationMethod, ControllerConfig
+        from .control.controller import Controller
+
+        self.config = config if config is not None else ControllerConfig.for_vehicle(
+            vehicle, allocation=AllocationConfig(method=AllocationMethod.EXACT))
+        self.ctl = Controller(vehicle, self.config)
+        self.v, self.ref, self.dt, self.events, self.ramp = vehicle, ref, dt, list(events), ramp
+        hover = np.sqrt(vehicle.weight / vehicle.n_arms / vehicle.arrays.k)
+        self.state = self.ctl.initial_state(np.r_[ref.p_W[0], ref.q_WB[0], np.zeros(6)], self._ref(0), omega=hover)
+
+    def _ref(self, j):
+        from .control.controller import Reference
+
+        r = self.ref
+        return Reference(r.p_W[j], r.q_WB[j], r.v_W[j], r.a_W[j], r.omega_B[j], r.domega_B[j])
+
+    def __call__(self, t, y):
+        from dataclasses import replace
+
+        A = self.v.arrays
+        j = min(int(round(t / self.dt)), len(self.ref.t) - 1)
+        active = np.ones(self.v.n_arms, dtype=bool)
+        angles = {}
+        weights = np.ones(self.v.n_arms)
+        for i, t_off, t_fold, t_unfold, t_on, fold in self.events:
+            # the rotor's share handed to the others (and back) over ``ramp`` s through its weight in
+            # the minimum-norm allocation, so the servos can follow the new directions
+            if t_off - self.ramp <= t < t_off:
+                weights[i] = 10.0 ** (4.0 * (t - t_off + self.ramp) / self.ramp)
+            elif t_on <= t < t_on + self.ramp:
+                weights[i] = 10.0 ** (4.0 * (1.0 - (t - t_on) / self.ramp))
+            if t_off <= t < t_on:
+                active[i] = False
+                angles[i] = fold if t_fold <= t < t_unfold else (A.alpha_fixed[i], A.beta_fixed[i])
+        self.ctl.active = active
+        if np.any(weights != self.ctl.allocator.rotor_weights):
+            self.ctl.allocator.rotor_weights = weights
+            self.ctl.allocator._cache.clear()        # its solvers are cached per rotor subset
+        st = self.state
+        if np.all(np.isfinite(y[0])):
+            _, st = self.ctl.step(st, y[0], self._ref(j))
+        a, b, w = st.alpha.copy(), st.beta.copy(), st.omega.copy()
+        for i, (ai, bi) in angles.items():
+            a[i], b[i], w[i] = ai, bi, 0.0
+        # an inactive rotor's allocator start is its commanded pose, so it re-enters from rest
+        self.state = replace(st, alpha=a, beta=b, omega=w)
+        return np.concatenate([a, b, w])[None]
+
+
+def window_flight(vehicle, width: float, yaw: float, *, height: float = 0.5, z: float = 1.0, margin: float = 0.03,
+                  move_time: float = 4.0, ramp: float = 1.0, servo_time: float = 0.8, **simulate_kwargs) -> dict:
+    """Sec. 3.2 flown: the level vehicle at ``yaw`` (rad) through a window ``width`` x ``height``
+    m (wall at x = 0, centre at height ``z``), rotor by rotor as ``window_passage`` plans it.
+
+    It stops ``margin`` m before each stretch that needs a rotor folded; hands that rotor's share
+    to the other three over ``ramp`` s (``FoldController``), switches it off (speed 0) and turns
+    its joints to ``folded_angles`` (``servo_time`` s); moves through at minimum jerk in
+    ``move_time`` s; stops where the plan needs no fold, turns the joints back, switches the
+    rotor on and hands its share back (``servo_time + ramp`` s); and so on; then leaves to
+    ``x = 0.5`` m.  Returns the ``plan``, the ``events``, the ``outcome`` (``FlightOutcome``:
+    status, contact, least clearance) and the ``reference``."""
+    from .engine.simulate import ExitStatus, simulate
+    from .model.rotations import euler_to_quat
+    from .obstacles import Scene, Window, check_flight
+    from .scenario import Waypoint, WaypointScenario
+
+    plan = window_passage(vehicle, width, height, yaw, step=0.005)
+    if not plan["passes"]:
+        raise ValueError(f"no rotor-by-rotor passage through a {width} m window at yaw {np.degrees(yaw):g} deg "
+                         "in exact geometry; widen it or change the yaw")
+    stretches = fold_intervals(plan)
+    win = Window((0.0, 0.0, z), width, height, thickness=0.02, frame=max(2.0, 2 * max(width, height) + 0.1))
+    q = tuple(euler_to_quat(0.0, 0.0, yaw))
+    stops = [stretches[0][1] - margin] if stretches else [-0.5]
+    for (_, _, e), nxt in zip(stretches, stretches[1:] + [None]):
+        stops.append(0.5 * (e + nxt[1]) if nxt is not None else e + margin)
+    wps = [Waypoint((stops[0], 0.0, z), q_WB=q), Waypoint((stops[0], 0.0, z), q_WB=q, duration=0.5, phase="hold")]
+    events, t = [], 0.5
+    for k, (i, _, _) in enumerate(stretches):
+        fold = folded_angles(vehicle, i, yaw)
+        wps.append(Waypoint((stops[k], 0.0, z), q_WB=q, duration=ramp + servo_time, phase=f"fold {i}"))
+        wps.append(Waypoint((stops[k + 1], 0.0, z), q_WB=q, duration=move_time, phase=f"cross {i}"))
+        wps.append(Waypoint((stops[k + 1], 0.0, z), q_WB=q, duration=servo_time + ramp, phase=f"unfold {i}"))
+        t_off = t + ramp
+        t_unfold = t_off + servo_time + move_time
+        # off, then the joints turn once the rotor has slowed (0.1 s); on once they are back
+        events.append((i, t_off, t_off + 0.1, t_unfold, t_unfold + servo_time, fold))
+        t = t_unfold + servo_time + ramp
+    wps.append(Waypoint((0.5, 0.0, z), q_WB=q, duration=3.0, phase="leave"))
+    wps.append(Waypoint((0.5, 0.0, z), q_WB=q, duration=1.0, phase="settle"))
+    sc = WaypointScenario(tuple(wps), obstacles=(win,))
+    dt = simulate_kwargs.pop("dt", 1e-3)
+    ref = sc.sample(dt)
+    ctl = FoldController(vehicle, ref, dt, events, ramp=ramp)
+    res = simulate(vehicle, float(ref.t[-1]), dt=dt, x0=sc.initial_state, reference=ref, controller=ctl,
+                   control_rate=ctl.config.rate, bound=10.0, **simulate_kwargs)
+    res, contacts, least = check_flight(res, vehicle, Scene((win,)))
+    last = res.state[0, -1, 0:3]
+    err = np.array([np.linalg.norm(last - [0.5, 0.0, z]) if np.all(np.isfinite(last)) else np.inf])
+    passed = np.array([res.status[0] == int(ExitStatus.FINISHED) and err[0] <= 0.05])
+    return {"plan": plan, "events": events, "reference": ref,
+            "outcome": FlightOutcome(res, [ref], contacts, least, err, passed)}
