@@ -64,3 +64,14 @@ def test_tunnel_run_folder(tmp_path, capsys):
     assert (tmp_path / "tunnel-clearance.png").read_bytes()[:4] == b"\x89PNG"
     assert "rotor" in capsys.readouterr().out
     assert main(["tunnel", "--width", "0"]) == 2
+
+
+def test_window_run_folder(tmp_path, capsys):
+    import json
+
+    assert main(["window", "--width", "0.43", "--yaw-deg", "40", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "window.json").read_text())
+    assert data["passed"] and not data["passes_unfolded"] and [f["rotor"] for f in data["folds"]] == [3, 1]
+    assert data["least_clearance_m"] > 0.002 and data["contact"] is None
+    assert (tmp_path / "window-flight.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["window", "--width", "0.3"]) == 2            # no rotor-by-rotor passage that narrow

@@ -157,3 +157,21 @@ def test_rotor_by_rotor_window_flown():
         assert np.all(np.abs(res.motor[0, during, i]) < 5.0)              # off while folded
         assert np.all(res.motor[0, during, (i + 2) % 4] > 100.0)          # the opposite one carries
     assert np.all(np.abs(res.motor[0, -50:, :4] - 536) < 20)               # all four back on at the end
+
+
+def test_changing_rotor_weights_equals_an_allocator_built_with_them():
+    from tiltcopter.control.allocation import ExactAllocator
+    from tiltcopter.control.config import AllocationConfig, AllocationMethod
+
+    F, M = np.array([0.5, -0.3, 10.0]), np.array([0.02, -0.01, 0.005])
+    rest = np.full(4, np.pi / 2)
+    alloc = ExactAllocator(DT)
+    alloc.allocate(F, M, rest, rest)                     # fills the solver cache with unit weights
+    w = (1.0, 1.0, 1.0, 1e3)
+    alloc.set_rotor_weights(w)
+    fresh = ExactAllocator(DT, AllocationConfig(method=AllocationMethod.EXACT, rotor_weights=w))
+    a, b = alloc.allocate(F, M, rest, rest), fresh.allocate(F, M, rest, rest)
+    np.testing.assert_array_equal(a.thrust, b.thrust)
+    assert abs(a.thrust[3]) < 0.01 * abs(a.thrust[0])
+    with pytest.raises(ValueError, match="positive"):
+        alloc.set_rotor_weights((1.0, 1.0, 0.0, 1.0))

@@ -214,6 +214,46 @@ def _cmd_tunnel(args) -> int:
     return 0
 
 
+def _cmd_window(args) -> int:
+    import numpy as np
+    from pathlib import Path
+
+    from . import figures
+    from .flight import fold_intervals, window_flight, window_passage
+    from .obstacles import Scene, Window, clearance
+
+    v = _vehicle(args)
+    if not (args.width > 0 and args.height > 0):
+        raise ValueError("--width and --height must be positive, m")
+    yaw = float(np.radians(args.yaw_deg))
+    unfolded = window_passage(v, args.width, args.height, yaw, fold=False, step=0.005)["passes"]
+    r = window_flight(v, args.width, yaw, height=args.height, seeds=args.seed)
+    o = r["outcome"]
+    summary = {"vehicle": v.name, "width": args.width, "height": args.height, "yaw_deg": args.yaw_deg,
+               "passes_unfolded": unfolded, "folds": [{"rotor": i, "x_from": a, "x_to": b}
+                                                    for i, a, b in fold_intervals(r["plan"])],
+               "hover_on_three": r["plan"]["hover_on_three"], **o.summary(0)}
+    print(json.dumps(_jsonable(summary), indent=2))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        res = o.result
+        st, sv = res.state[0], res.servo[0]
+        ok = np.all(np.isfinite(st), axis=1)
+        N = v.n_arms
+        c = np.full(len(st), np.nan)
+        win = Scene((Window((0.0, 0.0, 1.0), args.width, args.height, thickness=0.02,
+                           frame=max(2.0, 2 * max(args.width, args.height) + 0.1)),))
+        c[ok] = clearance(v, win, st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
+        figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N], r["events"],
+                                   title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
+                                         f"{args.yaw_deg:g} deg yaw")
+        figures.plot_window_passage(out / "window-plan.png", r["plan"])
+        (out / "window.json").write_text(json.dumps(_jsonable(summary), indent=1, allow_nan=False))
+        print(f"run folder: {out} (window.json, window-flight.png, window-plan.png)")
+    return 0 if o.passed[0] else 1
+
+
 def _setup(name: str, allocator: str):
     from .sweep import paper_level_setup, paper_setup, tuned_setup
 
@@ -376,6 +416,15 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--sweep-other", type=float, default=0.6, help="the dimension not swept, m (default 0.6)")
     sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
     sp.set_defaults(func=_cmd_tunnel)
+
+    sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
+    _add_vehicle(sp)
+    sp.add_argument("--width", type=float, default=0.42, help="window width, m (default 0.42)")
+    sp.add_argument("--height", type=float, default=0.5, help="window height, m (default 0.5)")
+    sp.add_argument("--yaw-deg", type=float, default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
+    sp.set_defaults(func=_cmd_window)
     return p
 
 

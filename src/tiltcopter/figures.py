@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison",
            "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures",
-           "plot_clearance", "plot_tunnel_sweep", "plot_window_passage"]
+           "plot_clearance", "plot_tunnel_sweep", "plot_window_passage", "plot_window_flight"]
 
 
 def _pyplot():
@@ -348,6 +348,32 @@ def plot_window_passage(path, plan: Mapping, title="") -> Path:
     axes[1].grid(alpha=0.3)
     fig.suptitle(title or f"rotor by rotor through a {plan['width']:.3f} m window at "
                           f"{np.degrees(plan['yaw']):.0f} deg yaw: {'passes' if plan['passes'] else 'does not pass'}")
+    return _save(fig, path)
+
+
+def plot_window_flight(path, t, x, clearance, omega, events, title="") -> Path:
+    """A rotor-by-rotor window flight (``flight.window_flight``): position along the path (m),
+    clearance (mm) and each rotor's speed (rad/s) against time (s), the rotors' off spans shaded."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
+    axes[0].plot(t, x, "k-")
+    axes[0].axhline(0.0, color="0.5", ls=":")
+    axes[0].set_ylabel("x_W [m] (window at 0)")
+    axes[1].plot(t, 1e3 * np.minimum(clearance, 0.3), "k-")
+    axes[1].set_ylabel("least clearance [mm]")
+    for i in range(omega.shape[1]):
+        axes[2].plot(t, omega[:, i], lw=1.0, label=f"rotor {i}")
+    axes[2].set_ylabel("rotor speed [rad/s]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(fontsize=7, ncol=4)
+    for i, t_off, _, _, t_on, _ in events:
+        for ax in axes:
+            ax.axvspan(t_off, t_on, color="tab:orange", alpha=0.12)
+        axes[0].annotate(f"rotor {i} off", (t_off, axes[0].get_ylim()[1]), fontsize=7, va="top")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
     return _save(fig, path)
 
 

@@ -335,8 +335,7 @@ class FoldController:
                 angles[i] = fold if t_fold <= t < t_unfold else (A.alpha_fixed[i], A.beta_fixed[i])
         self.ctl.active = active
         if np.any(weights != self.ctl.allocator.rotor_weights):
-            self.ctl.allocator.rotor_weights = weights
-            self.ctl.allocator._cache.clear()        # its solvers are cached per rotor subset
+            self.ctl.allocator.set_rotor_weights(weights)
         st = self.state
         if np.all(np.isfinite(y[0])):
             _, st = self.ctl.step(st, y[0], self._ref(j))

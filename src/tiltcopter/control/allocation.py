@@ -313,6 +313,15 @@ class _Allocator:
             raise ValueError(f"rotor_weights lists {len(w)} weights for a vehicle of {n} rotors; give one per rotor")
         self.rotor_weights = np.ones(n) if w is None else np.asarray(w, dtype=float)
 
+    def set_rotor_weights(self, weights) -> None:
+        """Change the per-rotor weights of the minimum-norm solutions (``AllocationConfig.rotor_weights``),
+        e.g. to hand one rotor's share to the others gradually before it is switched off."""
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (self.geo.n,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError(f"rotor weights must be {self.geo.n} positive finite numbers, got {weights!r}")
+        self.rotor_weights = w
+        getattr(self, "_cache", {}).clear()      # solvers cached per rotor subset hold the old weights
+
     def allocate(self, F_B, M_B, alpha, beta, omega=None, *, active=None, up_B=None) -> Allocation:
         """Rotor inputs for the desired wrench; see the module docstring for the arguments."""
         g = self.geo
