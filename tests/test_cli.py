@@ -49,3 +49,29 @@ def test_sweep_writes_records(tmp_path):
     assert main(["sweep", "--setups", "paper", "--step-deg", "30", "--max-deg", "30", "--out", str(out)]) == 0
     recs = json.loads(out.read_text())
     assert [r["roll_deg"] for r in recs] == [-30.0, 0.0, 30.0] and all(r["allocator"] == "paper" for r in recs)
+
+
+def test_tunnel_run_folder(tmp_path, capsys):
+    import json
+
+    assert main(["tunnel", "--presets", "double-tilt", "traditional", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "tunnel.json").read_text())
+    rows = {(r["vehicle"], r["attitude"]): r for r in data["flights"]}
+    assert rows[("double-tilt", "parallel")]["passed"] and rows[("double-tilt", "parallel")]["least_clearance_m"] > 0.015
+    assert not rows[("traditional", "parallel")]["geometry"]["hover_feasible"]
+    assert not rows[("traditional", "parallel")]["passed"]
+    assert rows[("traditional", "level")]["status"] == "CONTACT"
+    assert (tmp_path / "tunnel-clearance.png").read_bytes()[:4] == b"\x89PNG"
+    assert "rotor" in capsys.readouterr().out
+    assert main(["tunnel", "--width", "0"]) == 2
+
+
+def test_window_run_folder(tmp_path, capsys):
+    import json
+
+    assert main(["window", "--width", "0.43", "--yaw-deg", "40", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "window.json").read_text())
+    assert data["passed"] and not data["passes_unfolded"] and [f["rotor"] for f in data["folds"]] == [3, 1]
+    assert data["least_clearance_m"] > 0.002 and data["contact"] is None
+    assert (tmp_path / "window-flight.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["window", "--width", "0.3"]) == 2            # no rotor-by-rotor passage that narrow

@@ -64,6 +64,8 @@ def _cmd_efficiency(args) -> int:
     from .efficiency import hover_cost
     from .vehicle import Vehicle
 
+    if not args.roll_step_deg > 0 or args.roll_max_deg < args.roll_min_deg:
+        raise ValueError("--roll-step-deg must be positive and --roll-max-deg at least --roll-min-deg")
     vs = [Vehicle.from_preset(n) for n in args.presets]
     rolls = np.arange(args.roll_min_deg, args.roll_max_deg + 1e-9, args.roll_step_deg)
     rows = hover_cost(vs, rolls)
@@ -71,7 +73,37 @@ def _cmd_efficiency(args) -> int:
     for r in rows:
         print(f"{r['vehicle']:14s} {r['roll_deg']:8.1f} {str(r['feasible']):>8s} "
               f"{r['thrust_to_weight']:8.4f} {r['power_W']:9.2f}")
+    if args.out:
+        from pathlib import Path
+        from .figures import efficiency_figures
+
+        if not args.map_step_deg > 0:
+            raise ValueError("--map-step-deg must be positive")
+        out = Path(args.out)
+        grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
+        figs = efficiency_figures(out, vs, grid, grid)
+        (out / "efficiency.json").write_text(json.dumps(_jsonable({"hover_cost": rows, **figs["data"]}), indent=1, allow_nan=False))
+        print(f"run folder: {out} (efficiency.json, fig5.png, hover-maps.png)")
     return 0
+
+
+def _jsonable(x):
+    """Arrays to lists and non-finite floats to None (strict JSON)."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
 
 
 def _cmd_passage(args) -> int:
@@ -85,7 +117,141 @@ def _cmd_passage(args) -> int:
     res = tunnel_clearance(v, t.alpha, t.beta, args.width, args.height, roll=att[0], pitch=att[1], yaw=att[2])
     res = {"vehicle": v.name, "hover_feasible": t.feasible, **res}
     print(json.dumps(res, indent=2))
+    if args.out:
+        from pathlib import Path
+        from .figures import passage_figures
+        from .vehicle import Vehicle
+
+        out = Path(args.out)
+        vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
+        if not args.window_width > 0:
+            raise ValueError("--window-width must be positive, m")
+        figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
+                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
+        (out / "passage.json").write_text(json.dumps(_jsonable({"fit": res, **figs["data"]}), indent=1, allow_nan=False))
+        print(f"run folder: {out} (passage.json, fig8-tunnel-section.png, fig11-window.png, fig11-window-plan.png)")
     return 0 if res["fits"] and t.feasible else 1
+
+
+def _cmd_tunnel(args) -> int:
+    import numpy as np
+    from pathlib import Path
+
+    from . import figures
+    from .flight import fly, tunnel_geometry, tunnel_sweep
+    from .obstacles import Scene, clearance
+    from .scenario import RolledTunnel
+    from .vehicle import Vehicle
+
+    if not (args.width > 0 and args.height > 0):
+        raise ValueError("--width and --height must be positive, m")
+    out = Path(args.out) if args.out else None
+    vs = [Vehicle.from_preset(n) for n in args.presets]
+    kw = dict(tunnel_roll=float(np.radians(args.roll_deg)), yaw=float(np.radians(args.yaw_deg)))
+    base = RolledTunnel(args.width, args.height, **kw)
+    # every vehicle parallel to the walls on the built-in controller (one batch), and the
+    # traditional ones also level on the cascade controller: the attitude they can hold
+    tun = [base.centred_for(v) for v in vs]
+    flights = fly(vs, [t.scenario() for t in tun], seeds=args.seed)
+    rows = []
+    for b, v in enumerate(vs):
+        rows.append({"vehicle": v.name, "attitude": "parallel", "controller": "built-in",
+                     "geometry": tunnel_geometry(v, tun[b]), **flights.summary(b)})
+    trad = [v for v in vs if v.architecture == "traditional"]
+    level = [RolledTunnel(args.width, args.height, attitude="level", **kw).centred_for(v) for v in trad]
+    lv = fly(trad, [t.scenario() for t in level], controller="cascade", seeds=args.seed) if trad else None
+    for b, v in enumerate(trad):
+        rows.append({"vehicle": v.name, "attitude": "level", "controller": "cascade",
+                     "geometry": tunnel_geometry(v, level[b]), **lv.summary(b)})
+    print(f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
+    print(f"{'vehicle':14s} {'attitude':9s} {'hover':>5s} {'occupied w x h [m]':>19s} {'status':>11s} {'passed':>6s} "
+          f"{'clearance mm':>12s}  contact")
+    for r in rows:
+        g, c = r["geometry"], r["contact"]
+        print(f"{r['vehicle']:14s} {r['attitude']:9s} {str(g['hover_feasible']):>5s} {g['width']:9.3f} x {g['height']:.3f} "
+              f"{r['status']:>11s} {str(r['passed']):>6s} {1e3 * r['least_clearance_m']:12.1f}  "
+              + ("" if c is None else f"{c['part']} on {c['obstacle']} at {c['time_s']:.2f} s"))
+    sweeps = []
+    if args.sweep:
+        step = args.sweep_step_mm / 1e3
+        if not step > 0:
+            raise ValueError("--sweep-step-mm must be positive")
+        for v in vs:
+            att, ctl = ("level", "cascade") if v.architecture == "traditional" else ("parallel", None)
+            for dim, other in (("height", args.sweep_other), ("width", args.sweep_other)):
+                g = tunnel_geometry(v, RolledTunnel(other, other, attitude=att, **kw))[dim]
+                sizes = np.round(g, 3) + step * np.arange(-3, 10)
+                sw = tunnel_sweep(v, sizes, dimension=dim, other=other, attitude=att, controller=ctl, **kw)
+                sweeps.append(sw)
+                print(f"sweep {v.name:14s} {att:8s} {dim:6s}: narrowest {sw['narrowest']} m, exact geometry "
+                      f"{sw['geometry'][dim]:.4f} m")
+    if out:
+        out.mkdir(parents=True, exist_ok=True)
+        every = [(flights, b, vs[b], tun[b], f"{vs[b].name} parallel") for b in range(len(vs))]
+        every += [(lv, b, trad[b], level[b], f"{trad[b].name} level (cascade)") for b in range(len(trad))]
+        cs, xs, labels = [], [], []
+        for o, b, v, t, lab in every:
+            st, sv = o.result.state[b], o.result.servo[b]
+            c = np.full(len(st), np.nan)
+            ok = np.all(np.isfinite(st), axis=1)
+            N = v.n_arms
+            if ok.any():
+                c[ok] = clearance(v, Scene(t.obstacles()), st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
+            cs.append(c)
+            xs.append(st[:, 0])
+            labels.append(lab)
+        figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
+                               title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
+        files = ["tunnel.json", "tunnel-clearance.png"]
+        if sweeps:
+            figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
+            files.append("tunnel-sweep.png")
+        (out / "tunnel.json").write_text(json.dumps(_jsonable({"width": args.width, "height": args.height,
+                                                              "roll_deg": args.roll_deg, "yaw_deg": args.yaw_deg,
+                                                              "flights": rows, "sweeps": sweeps}),
+                                                    indent=1, allow_nan=False))
+        print(f"run folder: {out} ({', '.join(files)})")
+    return 0
+
+
+def _cmd_window(args) -> int:
+    import numpy as np
+    from pathlib import Path
+
+    from . import figures
+    from .flight import fold_intervals, window_flight, window_passage
+    from .obstacles import Scene, Window, clearance
+
+    v = _vehicle(args)
+    if not (args.width > 0 and args.height > 0):
+        raise ValueError("--width and --height must be positive, m")
+    yaw = float(np.radians(args.yaw_deg))
+    unfolded = window_passage(v, args.width, args.height, yaw, fold=False, step=0.005)["passes"]
+    r = window_flight(v, args.width, yaw, height=args.height, seeds=args.seed)
+    o = r["outcome"]
+    summary = {"vehicle": v.name, "width": args.width, "height": args.height, "yaw_deg": args.yaw_deg,
+               "passes_unfolded": unfolded, "folds": [{"rotor": i, "x_from": a, "x_to": b}
+                                                    for i, a, b in fold_intervals(r["plan"])],
+               "hover_on_three": r["plan"]["hover_on_three"], **o.summary(0)}
+    print(json.dumps(_jsonable(summary), indent=2))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        res = o.result
+        st, sv = res.state[0], res.servo[0]
+        ok = np.all(np.isfinite(st), axis=1)
+        N = v.n_arms
+        c = np.full(len(st), np.nan)
+        win = Scene((Window((0.0, 0.0, 1.0), args.width, args.height, thickness=0.02,
+                           frame=max(2.0, 2 * max(args.width, args.height) + 0.1)),))
+        c[ok] = clearance(v, win, st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
+        figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N], r["events"],
+                                   title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
+                                         f"{args.yaw_deg:g} deg yaw")
+        figures.plot_window_passage(out / "window-plan.png", r["plan"])
+        (out / "window.json").write_text(json.dumps(_jsonable(summary), indent=1, allow_nan=False))
+        print(f"run folder: {out} (window.json, window-flight.png, window-plan.png)")
+    return 0 if o.passed[0] else 1
 
 
 def _setup(name: str, allocator: str):
@@ -218,6 +384,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--roll-min-deg", type=float, default=0.0)
     sp.add_argument("--roll-max-deg", type=float, default=60.0)
     sp.add_argument("--roll-step-deg", type=float, default=15.0)
+    sp.add_argument("--out", help="run folder for Fig. 5, the roll x pitch hover maps and efficiency.json")
+    sp.add_argument("--map-max-deg", type=float, default=60.0, help="hover maps over +-this roll and pitch, deg")
+    sp.add_argument("--map-step-deg", type=float, default=5.0, help="grid step of the hover maps, deg")
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
@@ -226,7 +395,36 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--height", type=float, required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
         sp.add_argument(f"--{a}-deg", type=float, default=d)
+    sp.add_argument("--out", help="run folder for Figs. 8 (against tunnel roll; the cross-sections at --roll-deg, "
+                                  "else 45) and 11, and passage.json")
+    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
+                    help="presets drawn beside the vehicle in Fig. 8")
+    sp.add_argument("--window-width", type=float, default=0.43,
+                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m (default 0.43)")
+    sp.add_argument("--window-yaw-deg", type=float, default=40.0, help="yaw of that plan, deg (default 40)")
     sp.set_defaults(func=_cmd_passage)
+
+    sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
+    sp.add_argument("--width", type=float, default=0.5, help="tunnel width, m (default 0.5)")
+    sp.add_argument("--height", type=float, default=0.2, help="tunnel height, m (default 0.2)")
+    sp.add_argument("--roll-deg", type=float, default=45.0, help="tunnel roll about its axis, deg (default 45)")
+    sp.add_argument("--yaw-deg", type=float, default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--sweep", action="store_true", help="also find the narrowest height and width each passes")
+    sp.add_argument("--sweep-step-mm", type=float, default=5.0, help="size step of the sweep, mm (default 5)")
+    sp.add_argument("--sweep-other", type=float, default=0.6, help="the dimension not swept, m (default 0.6)")
+    sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
+    sp.set_defaults(func=_cmd_tunnel)
+
+    sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
+    _add_vehicle(sp)
+    sp.add_argument("--width", type=float, default=0.42, help="window width, m (default 0.42)")
+    sp.add_argument("--height", type=float, default=0.5, help="window height, m (default 0.5)")
+    sp.add_argument("--yaw-deg", type=float, default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
+    sp.set_defaults(func=_cmd_window)
     return p
 
 
