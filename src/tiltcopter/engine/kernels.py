@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 
 import llvmlite.binding as ll
+from llvmlite import ir
 import numba as nb
 import numpy as np
 from numba.core import config as nb_config
@@ -159,10 +160,27 @@ def _st(typingctx, arr, idx, val):
     return types.none(arr, idx, val), codegen
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``fma``): one instruction on FMA hardware and the same
+    bits in scalar code and in every vector lane, where contraction is LLVM's choice by context."""
+    if not all(isinstance(x, (types.Float, types.Integer)) for x in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        f8 = types.float64
+        v = [context.cast(builder, x, t, f8) for x, t in zip(args, signature.args)]
+        d = context.get_value_type(f8)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64")
+        return builder.call(fn, v)
+    return types.float64(a, b, c), codegen
+
+
 # IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
 # vectorised loop then computes exactly what the scalar code computes for the same vehicle, so a
 # vehicle's results are the same bits alone (C = 1) and in a chunk (C = 8), whatever LLVM's
-# vectorisers pack together.  Fused multiply-adds were 10-15 % of a step; the one answer is worth it.
+# vectorisers pack together.  Fused multiply-adds are written out (``_fma``) in the plant's hot
+# expressions, where they are deterministic: 7-9 % of a step.
 _OPT = dict(cache=True, error_model="numpy", boundscheck=False, pipeline_class=_Compiler)
 
 
@@ -284,10 +302,10 @@ def _sincos_small(d):
     """``(sin d, cos d)`` for ``|d| <= SMALL_TURN`` by Taylor series (truncation below 3e-18):
     the few multiply-adds of an RK4 stage's servo-angle increment."""
     z = d * d
-    s = d + d * z * (-1.0 / 6 + z * (1.0 / 120 + z * (-1.0 / 5040 + z * (1.0 / 362880 + z * (-1.0 / 39916800)))))
-    c = 1.0 + z * (-0.5 + z * (1.0 / 24 + z * (-1.0 / 720 + z * (1.0 / 40320 + z * (
-        -1.0 / 3628800 + z * (1.0 / 479001600))))))
-    return s, c
+    ps = _fma(z, _fma(z, _fma(z, _fma(z, -1.0 / 39916800, 1.0 / 362880), -1.0 / 5040), 1.0 / 120), -1.0 / 6)
+    pc = _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, 1.0 / 479001600, -1.0 / 3628800), 1.0 / 40320), -1.0 / 720),
+                      1.0 / 24), -0.5)
+    return _fma(d * z, ps, d), _fma(z, pc, 1.0)
 
 
 SMALL_TURN = 0.25
@@ -593,31 +611,31 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     sdb, cdb = _sincos_small(be - Z0i[(13 + 2 * N) * C + b])
     sa0, ca0 = FRo[b], FRo[(N) * C + b]
     sb0, cb0 = FRo[(2 * N) * C + b], FRo[(3 * N) * C + b]
-    sa, ca = sa0 * cda + ca0 * sda, ca0 * cda - sa0 * sda
-    sb, cb = sb0 * cdb + cb0 * sdb, cb0 * cdb - sb0 * sdb
+    sa, ca = _fma(sa0, cda, ca0 * sda), _fma(ca0, cda, -(sa0 * sda))
+    sb, cb = _fma(sb0, cdb, cb0 * sdb), _fma(cb0, cdb, -(sb0 * sdb))
     # R_BA's columns e0, e1, e2: thrust direction R_BA (-cb, ca sb, sa sb) = sb g - cb e0 and
     # position off + R_BA a = off + ax e0 + m2 g + m1 h with g = ca e1 + sa e2, h = sa e1 - ca e2
     # (the servo reaction's beta axis is h too): Eqs. 7-9 regrouped, a third fewer operations
     r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
     r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
     r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
-    gx, gy, gz = ca * r01 + sa * r02, ca * r11 + sa * r12, ca * r21 + sa * r22
-    hx, hy, hz = sa * r01 - ca * r02, sa * r11 - ca * r12, sa * r21 - ca * r22
-    Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
+    gx, gy, gz = _fma(ca, r01, sa * r02), _fma(ca, r11, sa * r12), _fma(ca, r21, sa * r22)
+    hx, hy, hz = _fma(sa, r01, -(ca * r02)), _fma(sa, r11, -(ca * r12)), _fma(sa, r21, -(ca * r22))
+    Dx, Dy, Dz = _fma(sb, gx, -(cb * r00)), _fma(sb, gy, -(cb * r10)), _fma(sb, gz, -(cb * r20))
     l0, l2 = p(R_LP), p(R_LP + 2)
-    ax = p(R_L) - (cb * l0 + sb * l2)
+    ax = p(R_L) - _fma(cb, l0, sb * l2)
     m1 = p(R_L + 1) + p(R_LP + 1)
-    m2 = p(R_L + 2) + (sb * l0 - cb * l2)
-    rx = p(R_OFF) + (ax * r00 + m2 * gx + m1 * hx)
-    ry = p(R_OFF + 1) + (ax * r10 + m2 * gy + m1 * hy)
-    rz = p(R_OFF + 2) + (ax * r20 + m2 * gz + m1 * hz)
+    m2 = p(R_L + 2) + _fma(sb, l0, -(cb * l2))
+    rx = p(R_OFF) + _fma(ax, r00, _fma(m2, gx, m1 * hx))
+    ry = p(R_OFF + 1) + _fma(ax, r10, _fma(m2, gy, m1 * hy))
+    rz = p(R_OFF + 2) + _fma(ax, r20, _fma(m2, gz, m1 * hz))
     ww = w * abs(w)
     T = p(R_K) * ww
     Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
     Q = p(R_SPIN) * (p(R_B) * ww + p(R_IP) * dw)
-    Mx = (ry * Fz - rz * Fy) + Dx * Q
-    My = (rz * Fx - rx * Fz) + Dy * Q
-    Mz = (rx * Fy - ry * Fx) + Dz * Q
+    Mx = _fma(Dx, Q, _fma(ry, Fz, -(rz * Fy)))
+    My = _fma(Dy, Q, _fma(rz, Fx, -(rx * Fz)))
+    Mz = _fma(Dz, Q, _fma(rx, Fy, -(ry * Fx)))
     if gyro_on:
         h = p(R_SPIN) * p(R_IP) * w
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
@@ -719,29 +737,29 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         WR[b] += -P[V_PDRAG * C + b] * (vx - (R00 * ux + R10 * uy + R20 * uz))
         WR[C + b] += -P[(V_PDRAG + 1) * C + b] * (vy - (R01 * ux + R11 * uy + R21 * uz))
         WR[2 * C + b] += -P[(V_PDRAG + 2) * C + b] * (vz - (R02 * ux + R12 * uy + R22 * uz))
-        K[b] = R00 * vx + R01 * vy + R02 * vz
-        K[C + b] = R10 * vx + R11 * vy + R12 * vz
-        K[2 * C + b] = R20 * vx + R21 * vy + R22 * vz
-        K[3 * C + b] = 0.5 * (qw * wx + qy * wz - qz * wy)
-        K[4 * C + b] = 0.5 * (qw * wy + qz * wx - qx * wz)
-        K[5 * C + b] = 0.5 * (qw * wz + qx * wy - qy * wx)
-        K[6 * C + b] = -0.5 * (qx * wx + qy * wy + qz * wz)
+        K[b] = _fma(R00, vx, _fma(R01, vy, R02 * vz))
+        K[C + b] = _fma(R10, vx, _fma(R11, vy, R12 * vz))
+        K[2 * C + b] = _fma(R20, vx, _fma(R21, vy, R22 * vz))
+        K[3 * C + b] = 0.5 * _fma(qw, wx, _fma(qy, wz, -(qz * wy)))
+        K[4 * C + b] = 0.5 * _fma(qw, wy, _fma(qz, wx, -(qx * wz)))
+        K[5 * C + b] = 0.5 * _fma(qw, wz, _fma(qx, wy, -(qy * wx)))
+        K[6 * C + b] = -0.5 * _fma(qx, wx, _fma(qy, wy, qz * wz))
         g = P[V_G * C + b]
         im = P[V_INVM * C + b]
-        K[7 * C + b] = -g * R20 + WR[b] * im - (wy * vz - wz * vy)
-        K[8 * C + b] = -g * R21 + WR[C + b] * im - (wz * vx - wx * vz)
-        K[9 * C + b] = -g * R22 + WR[2 * C + b] * im - (wx * vy - wy * vx)
+        K[7 * C + b] = _fma(-g, R20, WR[b] * im) - _fma(wy, vz, -(wz * vy))
+        K[8 * C + b] = _fma(-g, R21, WR[C + b] * im) - _fma(wz, vx, -(wx * vz))
+        K[9 * C + b] = _fma(-g, R22, WR[2 * C + b] * im) - _fma(wx, vy, -(wy * vx))
         J = V_J * C + b
-        Jwx = P[J] * wx + P[J + C] * wy + P[J + 2 * C] * wz
-        Jwy = P[J + 3 * C] * wx + P[J + 4 * C] * wy + P[J + 5 * C] * wz
-        Jwz = P[J + 6 * C] * wx + P[J + 7 * C] * wy + P[J + 8 * C] * wz
-        ex = WR[3 * C + b] - (wy * Jwz - wz * Jwy)
-        ey = WR[4 * C + b] - (wz * Jwx - wx * Jwz)
-        ez = WR[5 * C + b] - (wx * Jwy - wy * Jwx)
+        Jwx = _fma(P[J], wx, _fma(P[J + C], wy, P[J + 2 * C] * wz))
+        Jwy = _fma(P[J + 3 * C], wx, _fma(P[J + 4 * C], wy, P[J + 5 * C] * wz))
+        Jwz = _fma(P[J + 6 * C], wx, _fma(P[J + 7 * C], wy, P[J + 8 * C] * wz))
+        ex = WR[3 * C + b] - _fma(wy, Jwz, -(wz * Jwy))
+        ey = WR[4 * C + b] - _fma(wz, Jwx, -(wx * Jwz))
+        ez = WR[5 * C + b] - _fma(wx, Jwy, -(wy * Jwx))
         Ji = V_JINV * C + b
-        K[10 * C + b] = P[Ji] * ex + P[Ji + C] * ey + P[Ji + 2 * C] * ez
-        K[11 * C + b] = P[Ji + 3 * C] * ex + P[Ji + 4 * C] * ey + P[Ji + 5 * C] * ez
-        K[12 * C + b] = P[Ji + 6 * C] * ex + P[Ji + 7 * C] * ey + P[Ji + 8 * C] * ez
+        K[10 * C + b] = _fma(P[Ji], ex, _fma(P[Ji + C], ey, P[Ji + 2 * C] * ez))
+        K[11 * C + b] = _fma(P[Ji + 3 * C], ex, _fma(P[Ji + 4 * C], ey, P[Ji + 5 * C] * ez))
+        K[12 * C + b] = _fma(P[Ji + 6 * C], ex, _fma(P[Ji + 7 * C], ey, P[Ji + 8 * C] * ez))
 
 
 @nb.njit(**_LEAF)
@@ -807,7 +825,7 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
         Kn = K2 if st == 0 else (K3 if st == 1 else K4)
         c = h if st < 2 else dt
         for j in range(n):
-            ZS[j] = Z[j] + c * Kp[j]
+            ZS[j] = _fma(c, Kp[j], Z[j])
         far = 0     # a count (a max would not vectorise); NaN counts as near and stays NaN
         if not mode & MODE_NEAR:
             for j in range(13 * C, (13 + N) * C):
@@ -834,7 +852,7 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
         _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, ZB, os_)
     s = dt / 6
     for j in range(n):
-        Z[j] = Z[j] + s * (K1[j] + 2 * K2[j] + 2 * K3[j] + K4[j])
+        Z[j] = _fma(s, K1[j] + 2.0 * (K2[j] + K3[j]) + K4[j], Z[j])
     project(tag, Z, P, U)
 
 
