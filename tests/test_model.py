@@ -99,7 +99,7 @@ def test_moment_is_r_cross_f_plus_drag_for_general_offsets():
     M = kin.rotor_moments(v, a, b, w, wd)
     d = kin.thrust_direction(v, a, b)
     r = kin.rotor_position(v, a, b)
-    drag = A.spin * (A.b * w * np.abs(w) + A.inertia * wd)
+    drag = A.spin * (A.b * w * np.abs(w) + A.spin_inertia * wd)
     np.testing.assert_allclose(M, np.cross(r, F) + d * drag[..., None], rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(np.linalg.norm(F, axis=-1), A.k * w**2, rtol=1e-12)
 
@@ -192,7 +192,7 @@ def test_gyroscopic_torque():
     gyro = kin.rotor_moments(v, a, b, w, omega_B=omega_B, alpha_dot=ad, beta_dot=bd, gyroscopic=True) - base
 
     def h(t):  # rotor angular momenta in B when the joints move at constant rate
-        return -(A.spin * A.inertia * w)[:, None] * kin.thrust_direction(v, a + ad * t, b + bd * t)
+        return -(A.spin * A.spin_inertia * w)[:, None] * kin.thrust_direction(v, a + ad * t, b + bd * t)
 
     eps = 1e-6
     h_dot = (h(eps) - h(-eps)) / (2 * eps)

@@ -136,3 +136,22 @@ def test_n_arm_frames_place_arms_evenly():
     v = tc.Vehicle.from_dict(d)
     az = [np.arctan2(R[1, 0], R[0, 0]) for R in v.arrays.R_BA]
     np.testing.assert_allclose(np.unwrap(az), np.arange(6) * np.pi / 3, atol=1e-12)
+
+
+def test_spinning_inertia_is_propeller_plus_motor_rotor_everywhere():
+    """One value, ``I_p + I_m`` from the preset, in the motor's dynamics, the model's arrays
+    (reaction and gyroscopic torques) and the engine's parameters."""
+    from tiltcopter.engine import kernels as k
+    from tiltcopter.engine.batch import vehicle_row
+    from tiltcopter.plant.motor import motor_params
+    from tiltcopter.plant.wind import Wind, wind_filter
+
+    v = tc.Vehicle.from_preset("double-tilt")
+    I_s = 3.0e-05 + 6.912e-06                      # the preset's propeller and motor rotor
+    np.testing.assert_allclose(v.arrays.spin_inertia, I_s, rtol=1e-15)
+    np.testing.assert_allclose(motor_params(v).J, I_s, rtol=1e-15)
+    row = vehicle_row(v, None, gyroscopic=True, sensors=False, noise=False, wind_filter=wind_filter(Wind(), 1e-3))
+    np.testing.assert_allclose(row[k.NV:].reshape(k.NR, 4)[k.R_IP], I_s, rtol=1e-15)
+    # a lag motor has no rotor of its own to add
+    hb = tc.Vehicle.from_preset("hummingbird")
+    np.testing.assert_array_equal(hb.arrays.spin_inertia, [a.rotor.inertia for a in hb.arms])

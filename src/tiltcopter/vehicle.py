@@ -139,7 +139,7 @@ class Rotor(_Frozen):
     b: float = Field(gt=0)
     """Drag-torque constant, N m/(rad/s)^2: ``M_T = b w|w| + I_p dw/dt``."""
     inertia: float = Field(ge=0)
-    """Rotor and propeller inertia about the spin axis ``I_p``, kg m^2."""
+    """Propeller inertia about the spin axis ``I_p``, kg m^2 (the motor's own rotor is ``motor.rotor_inertia``)."""
     diameter: float = Field(gt=0)
     """Propeller diameter ``d``, m."""
     clearance: float = Field(ge=0)
@@ -151,6 +151,14 @@ class Rotor(_Frozen):
     max_speed: float = Field(gt=0)
     """Largest propeller speed magnitude, rad/s."""
     motor: Motor | None = None
+
+    @property
+    def spinning_inertia(self) -> float:
+        """``I_s = I_p + I_m``: the propeller and the motor's rotor about the spin axis, kg m^2.
+
+        The one value wherever the spinning part acts: the motor's dynamics, the reaction torque
+        ``spin I_s dw/dt`` and the gyroscopic torque of ``h = -spin I_s w x_P``."""
+        return self.inertia + getattr(self.motor, "rotor_inertia", 0.0)
 
 
 class Arm(_Frozen):
@@ -385,7 +393,7 @@ class VehicleArrays:
 
     __slots__ = (
         "R_BA", "offset", "L", "l", "alpha_tilt", "beta_tilt", "alpha_fixed", "beta_fixed",
-        "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "inertia", "spin",
+        "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "spin_inertia", "spin",
         "bidirectional", "max_speed", "mass", "J", "J_inv", "gravity",
     )
 
@@ -415,7 +423,7 @@ class VehicleArrays:
         self.beta_max = np.where(self.beta_tilt, f(lambda a: a.beta.max), self.beta_fixed)
         self.k = f(lambda a: a.rotor.k)
         self.b = f(lambda a: a.rotor.b)
-        self.inertia = f(lambda a: a.rotor.inertia)
+        self.spin_inertia = f(lambda a: a.rotor.spinning_inertia)   # I_p + I_m
         self.spin = f(lambda a: a.rotor.spin)
         self.bidirectional = np.array([a.rotor.bidirectional for a in v.arms])
         self.max_speed = f(lambda a: a.rotor.max_speed)

@@ -228,7 +228,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     rot[k.R_OFF:k.R_OFF + 3] = A.offset.T
     rot[k.R_L:k.R_L + 3] = A.L.T
     rot[k.R_LP:k.R_LP + 3] = A.l.T
-    rot[k.R_K], rot[k.R_B], rot[k.R_IP], rot[k.R_SPIN] = A.k, A.b, A.inertia, A.spin
+    rot[k.R_K], rot[k.R_B], rot[k.R_IP], rot[k.R_SPIN] = A.k, A.b, A.spin_inertia, A.spin
     sa, sb, mp = arm_parts(vehicle.arms)
     for base, s in ((k.R_SA, sa), (k.R_SB, sb)):
         for j, arr in enumerate((s.kind, s.omega_c, s.omega_n, s.zeta, s.rate_limit, s.theta_min, s.theta_max)):

@@ -7,7 +7,9 @@ and traditional vehicles are this same code with fixed joints (Eqs. 18-23).
 
 Spin: ``omega`` is the speed in the sense that gives thrust along +x_P (Eq. 13); rotor i
 spins about ``-spin_i x_P``, so its drag and acceleration react on the body as
-``spin_i (b w|w| + I_p dw/dt) x_P`` (Eqs. 16-17, the paper's sign for ``spin = +1``).
+``spin_i (b w|w| + I_s dw/dt) x_P`` (Eqs. 16-17, the paper's sign for ``spin = +1``).  The
+spinning part is the propeller and the motor's rotor: ``I_s = I_p + I_m``
+(``Rotor.spinning_inertia``), the inertia the motor spins up, in the paper's ``I_p``'s place.
 """
 
 from __future__ import annotations
@@ -79,10 +81,10 @@ def rotor_thrust(vehicle, omega) -> np.ndarray:
 
 
 def rotor_drag_torque(vehicle, omega, omega_dot=0.0) -> np.ndarray:
-    """``M_Ti = b w|w| + I_p dw/dt`` (Eq. 17), N m, before the spin sign."""
+    """``M_Ti = b w|w| + I_s dw/dt`` (Eq. 17 with ``I_s = I_p + I_m``), N m, before the spin sign."""
     A = vehicle.arrays
     w = np.asarray(omega, dtype=float)
-    return A.b * w * np.abs(w) + A.inertia * np.asarray(omega_dot, dtype=float)
+    return A.b * w * np.abs(w) + A.spin_inertia * np.asarray(omega_dot, dtype=float)
 
 
 def rotor_forces(vehicle, alpha, beta, omega) -> np.ndarray:
@@ -96,8 +98,9 @@ def rotor_moments(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
 
     ``M_Fi = r_Pi x F_i`` about the centre of mass (Eq. 15 for the paper's offsets).  With
     ``gyroscopic=True`` the torque of the spinning rotors' angular momentum
-    ``h_i = -spin_i I_p w_i x_Pi`` is added: ``-omega_B x h_i`` (needs ``omega_B``) and, when
-    joint rates are given, ``-dh_i/dt`` from the tilting axis.
+    ``h_i = -spin_i I_s w_i x_Pi`` is added: ``-omega_B x h_i`` (needs ``omega_B``) and, when
+    joint rates are given, ``-dh_i/dt`` from the tilting axis (the part of ``-dh_i/dt`` from
+    ``dw/dt`` is the reaction term of ``M_Ti``).
     """
     A = vehicle.arrays
     d = thrust_direction(vehicle, alpha, beta)
@@ -106,7 +109,7 @@ def rotor_moments(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
     M = np.cross(r, F) + d * (A.spin * rotor_drag_torque(vehicle, omega, omega_dot))[..., None]
     if gyroscopic:
         w = np.asarray(omega, dtype=float)
-        h_gain = (A.spin * A.inertia * w)[..., None]  # h_i = -h_gain * d_i
+        h_gain = (A.spin * A.spin_inertia * w)[..., None]  # h_i = -h_gain * d_i
         if omega_B is not None:
             M = M + h_gain * np.cross(np.asarray(omega_B, dtype=float)[..., None, :], d)
         if alpha_dot is not None or beta_dot is not None:

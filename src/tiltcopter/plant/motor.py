@@ -82,7 +82,7 @@ class MotorParams:
     w_s: np.ndarray
     """Coulomb regularisation speed, rad/s."""
     J: np.ndarray
-    """Spinning inertia ``I_p + I_m`` of a DC motor, kg m^2 (the body's reaction uses ``Rotor.inertia``)."""
+    """Spinning inertia ``I_p + I_m`` of a DC motor (``Rotor.spinning_inertia``, which the body's reaction and gyroscopic torques use too), kg m^2."""
     V_s: np.ndarray
     """Supply voltage, V."""
     V_min: np.ndarray
@@ -125,7 +125,7 @@ def motor_params(vehicle) -> MotorParams:
         cols["tau_c"].append(dc.friction_torque if dc else 0.0)
         cols["c_v"].append(dc.viscous_friction if dc else 0.0)
         cols["w_s"].append(dc.friction_speed if dc else 1.0)
-        cols["J"].append(r.inertia + dc.rotor_inertia if dc else 1.0)
+        cols["J"].append(r.spinning_inertia if dc else 1.0)
         v_s = dc.supply_voltage if dc else 1.0
         cols["V_s"].append(v_s)
         cols["V_min"].append(-v_s if r.bidirectional else 0.0)
