@@ -216,7 +216,7 @@ V_INVM = 144       # 1 / mass
 NV = 145
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
-R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21
+R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
 R_SA, R_SB = 22, 29    # servo: kind, w_c, w_n, zeta, rate, min, max
 M_KIND, M_R, M_L, M_KT, M_KE, M_TC, M_CV, M_WS, M_J, M_VS, M_VMIN, M_KP, M_DYN, M_TUP, M_TDN, M_WMAX, M_WMIN = range(36, 53)
 R_AK, R_ATILT, R_BTILT, R_AFIX, R_BFIX, R_AMIN, R_AMAX, R_BMIN, R_BMAX, R_BIDIR = range(53, 63)
@@ -510,9 +510,12 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     FRi, FRo, FWi = _at(FR, i * C), _at(FR, o + i * C), FW[i * C:]
     def p(f):
         return Pi[(NV + f * N) * C + b]
-    # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque
+    # servos, alpha then beta; dd_a, dd_b: joint accelerations for the reaction torque; rt_a,
+    # rt_b: joint rates for the gyroscopic tilt-rate part
     dd_a = 0.0
     dd_b = 0.0
+    rt_a = 0.0
+    rt_b = 0.0
     for s in range(2):
         base = R_SA if s == 0 else R_SB
         th = Zi[(13 + 2 * s * N) * C + b]
@@ -535,6 +538,10 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         else:
             dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
         Ki[(13 + 2 * s * N) * C + b] = dth
+        if s == 0:
+            rt_a = dth
+        else:
+            rt_b = dth
         Ki[(13 + (2 * s + 1) * N) * C + b] = acc if kind == 2.0 else 0.0
         if react_on:
             # servo_acceleration: first order -w_c v while the rate is not saturated
@@ -604,6 +611,11 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         Mx += h * (wy * Dz - wz * Dy)
         My += h * (wz * Dx - wx * Dz)
         Mz += h * (wx * Dy - wy * Dx)
+        # the tilt-rate part h dD/dt: dg/dt = -alpha_dot h_, so dD/dt = beta_dot (cb g + sb e0) - alpha_dot sb h_
+        ua, ub = rt_a * sb, rt_b
+        Mx += h * (ub * (cb * gx + sb * r00) - ua * hx)
+        My += h * (ub * (cb * gy + sb * r10) - ua * hy)
+        Mz += h * (ub * (cb * gz + sb * r20) - ua * hz)
     if react_on:
         # -I_a dd_a R_BA e_x - I_b dd_b R_BA (0, sin alpha, -cos alpha)
         ta = p(R_IA) * dd_a
@@ -611,6 +623,15 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         Mx -= ta * r00 + tb * hx
         My -= ta * r10 + tb * hy
         Mz -= ta * r20 + tb * hz
+        # the driven parts' momentum H = I_a rt_a e0 + I_b rt_b h_, its beta axis turned by alpha
+        # (dh_/dt = rt_a g) and all of it by the body: -I_b rt_a rt_b g - omega x H
+        tc = p(R_IB) * (rt_a * rt_b)
+        ha, hb = p(R_IA) * rt_a, p(R_IB) * rt_b
+        Hx, Hy, Hz = ha * r00 + hb * hx, ha * r10 + hb * hy, ha * r20 + hb * hz
+        ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        Mx -= tc * gx + (oy * Hz - oz * Hy)
+        My -= tc * gy + (oz * Hx - ox * Hz)
+        Mz -= tc * gz + (ox * Hy - oy * Hx)
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising

@@ -11,11 +11,12 @@ block ``plant.esc.speed_to_voltage`` at the control rate) and the wind ``v_wind_
 ``dz/dt``: servos ``plant.servo.servo_derivative``; motors ``speed_derivative`` (quasi-static
 current), ``motor_derivative`` (dynamic) or ``speed_lag_derivative``; the wrench
 ``model.kinematics.rotor_wrench`` at the servo angles and motor speeds with
-``omega_dot = domega/dt`` (propeller inertia reaction) plus ``plant.aero.aero_wrench`` of the
+``omega_dot = domega/dt`` (the spinning part's inertia reaction) and, with ``gyroscopic``, the
+body rate and the joints' rates ``dalpha/dt``, ``dbeta/dt`` of the stage, plus ``plant.aero.aero_wrench`` of the
 airspeed (a table with configuration axes at ``plant.aero.aero_configuration`` of the stage's
 servo angles); with ``servo_reaction``, plus the servos' reaction torque
 ``plant.servo.servo_reaction_torque`` of the joint accelerations ``servo_acceleration`` (at the
-stage's angles, rates and held commands); the rigid body ``model.rigid_body.state_derivative``.
+stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``.
 After each RK4 step: quaternion normalised, ``servo_project``,
 ``motor_project``.
 
@@ -158,13 +159,16 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         dw = np.where(is_dc, np.where(mp.dynamic, dw_dyn, speed_derivative(w, volt, load, mp)),
                       np.where(is_lag, speed_lag_derivative(w, wref, mp), 0.0))
         di = np.where(is_dc & mp.dynamic, di_dyn, 0.0)
-        F, M = rotor_wrench(vehicle, ta, tb, w, dw, omega_B=x[10:13], gyroscopic=opts.gyroscopic)
+        # the joints' rates at the stage (dtheta/dt) turn the rotors' momentum: the gyroscopic tilt-rate part
+        F, M = rotor_wrench(vehicle, ta, tb, w, dw, omega_B=x[10:13], alpha_dot=dta, beta_dot=dtb,
+                            gyroscopic=opts.gyroscopic)
         config = aero_configuration(vehicle, ta, tb)[picked] if picked else None
         Fa, Ma = aero_wrench(airspeed_B(x[7:10], x[3:7], wind_W), ap, config)
         F, M = F + Fa, M + Ma
         if opts.servo_reaction:
             M = M + servo_reaction_torque(A.R_BA, ta, servo_acceleration(ta, tda, u[:N], sa),
-                                          servo_acceleration(tb, tdb, u[N:2 * N], sb), sa.inertia, sb.inertia)
+                                          servo_acceleration(tb, tdb, u[N:2 * N], sb), sa.inertia, sb.inertia,
+                                          alpha_dot=dta, beta_dot=dtb, omega_B=x[10:13])
         dx = state_derivative(x, F, M, A.mass, A.J, A.J_inv, A.gravity)
         return np.concatenate([dx, dta, ddta, dtb, ddtb, dw, di]), np.concatenate([F, M])
 

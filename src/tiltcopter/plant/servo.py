@@ -24,8 +24,10 @@ stage's ``dtheta/dt`` lies in ``[-r, r]``, so ``|theta_{k+1} - theta_k| <= r dt`
 
 Reaction torque (the paper's analysis neglects it, its simulator has it): the servo drives
 the moving part (arm or motor) with ``I theta_ddot`` about the joint axis ``a_B`` and the
-body receives ``-I theta_ddot a_B`` (:func:`servo_reaction_torque`; the coupling with the
-body's own rotation and the shift of the moving part's centre of mass are neglected).
+body receives ``-I theta_ddot a_B`` and the rest of the rate of the driven parts' momentum
+``I theta_dot a_B`` (:func:`servo_reaction_torque`: the beta axis turned by alpha, the momentum
+turned by the body's rotation); the shift of the moving parts' centre of mass and the change of
+the body's inertia with the angles are neglected.
 """
 
 from __future__ import annotations
@@ -164,20 +166,35 @@ def servo_acceleration(theta, theta_dot, command, params: ServoParams) -> np.nda
     return np.where(p.kind == FIRST_ORDER, a1, np.where(p.kind == SECOND_ORDER, a2, 0.0))
 
 
-def servo_reaction_torque(R_BA, alpha, alpha_ddot, beta_ddot, inertia_alpha, inertia_beta) -> np.ndarray:
+def servo_reaction_torque(R_BA, alpha, alpha_ddot, beta_ddot, inertia_alpha, inertia_beta, *,
+                          alpha_dot=None, beta_dot=None, omega_B=None) -> np.ndarray:
     """Torque of the servos' reaction on the body, body axes, N m, shape ``(..., 3)``.
 
     ``M_B = -sum_i (I_alpha,i alpha_ddot_i a_i + I_beta,i beta_ddot_i b_i)`` with the joint
     axes in B: ``a_i = R_BA,i e_x`` (alpha turns about x of B'i, Eq. 1) and
     ``b_i = R_BA,i R_X(alpha_i - pi/2) e_y = R_BA,i (0, sin alpha_i, -cos alpha_i)`` (Eq. 4).
+    With the joint rates, the rest of ``-dH_i/dt`` for the driven parts' momentum
+    ``H_i = I_alpha,i alpha_dot_i a_i + I_beta,i beta_dot_i b_i``: the beta axis turned by
+    alpha (``db_i/dt = alpha_dot_i a_i x b_i``) and, with ``omega_B``, ``-omega_B x H_i``.
+    These are exact for driven parts whose inertia about their joint is the same about every
+    axis; otherwise a part's momentum has components off its axis (and its inertia in B changes
+    with the angles), which this model leaves out.
 
-    ``R_BA`` (N, 3, 3) is ``vehicle.arrays.R_BA``; angles and accelerations ``(..., N)``;
-    inertias ``(N,)`` in kg m^2 (``ServoParams.inertia``).
+    ``R_BA`` (N, 3, 3) is ``vehicle.arrays.R_BA``; angles, rates and accelerations ``(..., N)``;
+    inertias ``(N,)`` in kg m^2 (``ServoParams.inertia``); ``omega_B`` ``(..., 3)``, rad/s.
     """
     alpha = np.asarray(alpha, dtype=float)
     a_axis = R_BA[:, :, 0]
     b_local = np.stack([np.zeros_like(alpha), np.sin(alpha), -np.cos(alpha)], axis=-1)
     b_axis = np.einsum("nij,...nj->...ni", R_BA, b_local)
-    ta = (np.asarray(inertia_alpha, dtype=float) * np.asarray(alpha_ddot, dtype=float))[..., None]
-    tb = (np.asarray(inertia_beta, dtype=float) * np.asarray(beta_ddot, dtype=float))[..., None]
-    return -(ta * a_axis + tb * b_axis).sum(axis=-2)
+    I_a, I_b = np.asarray(inertia_alpha, dtype=float), np.asarray(inertia_beta, dtype=float)
+    ta = (I_a * np.asarray(alpha_ddot, dtype=float))[..., None]
+    tb = (I_b * np.asarray(beta_ddot, dtype=float))[..., None]
+    M = ta * a_axis + tb * b_axis
+    if alpha_dot is not None and beta_dot is not None:
+        ad, bd = np.asarray(alpha_dot, dtype=float), np.asarray(beta_dot, dtype=float)
+        M = M + (I_b * ad * bd)[..., None] * np.cross(a_axis, b_axis)
+        if omega_B is not None:
+            H = (I_a * ad)[..., None] * a_axis + (I_b * bd)[..., None] * b_axis
+            M = M + np.cross(np.asarray(omega_B, dtype=float)[..., None, :], H)
+    return -M.sum(axis=-2)
