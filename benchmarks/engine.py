@@ -139,7 +139,7 @@ def main():
     # the NumPy reference closed loop on the same work (tiltcopter.engine.reference)
     from tiltcopter.engine.reference import LoopOptions, reference_loop
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"))
-    opts = LoopOptions(1e-3, 4, 1, 10, 10, 100, True, True, False, (-np.inf, 100.0, 100.0, 100.0))
+    opts = LoopOptions(1e-3, 4, 1, 10, 10, 100, True, True, True, (-np.inf, 100.0, 100.0, 100.0))  # simulate's defaults
     n_ref = 300
     rows = np.zeros((n_ref + 1, 19))
     rows[:, 0:3], rows[:, 9:13] = ref[:3], ref[3:]

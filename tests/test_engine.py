@@ -36,15 +36,15 @@ def close(a, b):
 
 
 def compare(vehicle, t_final, ref, *, method="exact", sensors=True, noise=True, wind=None, seed=5, ctl_rate=250.0,
-            gyroscopic=False, x0=X0):
+            gyroscopic=True, servo_reaction=True, x0=X0):
     cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), rate=ctl_rate)
     r = simulate(vehicle, t_final, reference=ref, gains=cfg, sensors=sensors, noise=noise, wind=wind, seeds=seed,
-                 log_rate=1000, gyroscopic=gyroscopic, x0=x0)
+                 log_rate=1000, gyroscopic=gyroscopic, servo_reaction=servo_reaction, x0=x0)
     n = int(round(t_final / DT))
     s = vehicle.sensors
     opts = LoopOptions(DT, int(round(1 / (ctl_rate * DT))), int(round(1 / (s.imu.rate_hz * DT))),
                        int(round(1 / (s.pose.rate_hz * DT))), int(np.ceil(s.pose.latency / DT - 1e-9)), 1, sensors,
-                       noise, gyroscopic, (-np.inf, 100.0, 100.0, 100.0))
+                       noise, gyroscopic, (-np.inf, 100.0, 100.0, 100.0), servo_reaction)
     rt, rows = reference_rows(ref, None, 1, np.asarray(x0)[None])
     idx = np.searchsorted(rt, np.arange(n + 1) * DT + 1e-9 * DT, side="right") - 1
     out = reference_loop(vehicle, cfg, opts, n, x0, rows[0, idx], True, seed, wind)
@@ -107,9 +107,10 @@ def test_full_loop_equals_reference_step_by_step_with_sensors_and_noise():
     compare(V, 0.25, tilted_ref())
 
 
-def test_full_loop_equals_reference_with_turbulence_and_gyroscopic_term():
+def test_full_loop_equals_reference_with_turbulence_and_without_the_moving_parts_torques():
+    """The paper's plant (no gyroscopic torque, no servo reaction); the other tests fly the default."""
     wind = Wind(mean_W=(2.0, -1.0, 0.0), turbulence="dryden")
-    compare(V, 0.15, tilted_ref(0.2), wind=wind, gyroscopic=True, seed=3)
+    compare(V, 0.15, tilted_ref(0.2), wind=wind, gyroscopic=False, servo_reaction=False, seed=3)
 
 
 def test_paper_allocator_loop_equals_reference_along_the_manoeuvre():

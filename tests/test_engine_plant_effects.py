@@ -41,15 +41,15 @@ def close(a, b):
     np.testing.assert_allclose(a / scale, b / scale, rtol=0, atol=RTOL)
 
 
-def compare(vehicle, t_final, ref, *, wind=None, seed=5, servo_reaction=False, sensors=True):
+def compare(vehicle, t_final, ref, *, wind=None, seed=5, servo_reaction=True, sensors=True, gyroscopic=True):
     cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method="exact"))
     r = simulate(vehicle, t_final, reference=ref, gains=cfg, wind=wind, seeds=seed, log_rate=1000,
-                 servo_reaction=servo_reaction, sensors=sensors)
+                 servo_reaction=servo_reaction, sensors=sensors, gyroscopic=gyroscopic)
     n = int(round(t_final / DT))
     s = vehicle.sensors
     opts = LoopOptions(DT, int(round(1 / (cfg.rate * DT))), int(round(1 / (s.imu.rate_hz * DT))),
                        int(round(1 / (s.pose.rate_hz * DT))), int(np.ceil(s.pose.latency / DT - 1e-9)), 1, sensors,
-                       True, False, (-np.inf, 100.0, 100.0, 100.0), servo_reaction=servo_reaction)
+                       True, gyroscopic, (-np.inf, 100.0, 100.0, 100.0), servo_reaction=servo_reaction)
     rt, rows = reference_rows(ref, None, 1, X0[None])
     idx = np.searchsorted(rt, np.arange(n + 1) * DT + 1e-9 * DT, side="right") - 1
     out = reference_loop(vehicle, cfg, opts, n, X0, rows[0, idx], True, seed, wind)
@@ -113,7 +113,7 @@ def test_loop_with_configuration_table_equals_reference_in_turbulence():
 
 
 def test_loop_with_servo_reaction_equals_reference():
-    r, _ = compare(V, 0.2, tilted_ref(0.4), servo_reaction=True, seed=9)
+    r, _ = compare(V, 0.2, tilted_ref(0.4), servo_reaction=True, gyroscopic=True, seed=9)
     assert np.max(np.abs(r.servo[0, :, 4:8])) > 0.1     # the servos move, so the torque is exercised
 
 
@@ -154,7 +154,9 @@ def test_servo_step_gives_the_body_minus_I_theta_ddot_about_the_joint_axis(joint
     cmd[j] += step
 
     def run(on):
-        return simulate(V, 0.002, controller=lambda t, y: cmd, sensors=False, log_rate=1000, servo_reaction=on)
+        # the reaction alone: the rotors' gyroscopic torque off in both runs
+        return simulate(V, 0.002, controller=lambda t, y: cmd, sensors=False, log_rate=1000, servo_reaction=on,
+                        gyroscopic=False)
 
     on, off = run(True), run(False)
     sp = servo_params(V, joint)

@@ -75,6 +75,6 @@ def test_example_writes_the_json_records(tmp_path):
 def test_ours_holds_the_bounds_with_the_effects_the_paper_neglects():
     # servo reaction torque and rotor gyroscopic torque, both switched on (Sec. 2.2 neglects them)
     on, = roll_sweep(rolls_deg=[55.0], setups=[tuned_setup("exact")], servo_reaction=True, gyroscopic=True)
-    off, = roll_sweep(rolls_deg=[55.0], setups=[tuned_setup("exact")])
+    off, = roll_sweep(rolls_deg=[55.0], setups=[tuned_setup("exact")], servo_reaction=False, gyroscopic=False)
     assert on["stable"] and on["max_position_error_m"] <= 5e-3 and on["max_attitude_error_rad"] <= 15e-3
     assert on["max_attitude_error_rad"] != off["max_attitude_error_rad"]  # the effects did act

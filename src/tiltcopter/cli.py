@@ -184,8 +184,10 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
                     help="allocator of the tuned set-up (default exact)")
     sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
-    sp.add_argument("--servo-reaction", action="store_true", help="apply the servos' reaction torque on the body")
-    sp.add_argument("--gyroscopic", action="store_true", help="apply the spinning rotors' gyroscopic torque")
+    sp.add_argument("--servo-reaction", action=argparse.BooleanOptionalAction, default=True,
+                    help="the servos' reaction torque on the body (default on; off as the paper's analysis)")
+    sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
+                    help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="runs/paper-manoeuvre", help="run folder (default runs/paper-manoeuvre)")
     sp.set_defaults(func=_cmd_run)

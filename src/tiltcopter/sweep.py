@@ -199,8 +199,8 @@ class _PythonController:
 
 def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, setups: Sequence[SweepSetup] | None = None,
                *, sensors: bool = True, noise: bool = True, seed: int = 0, seeds=None, dt: float = 1e-3,
-               log_rate: float = 100.0, manoeuvre: dict | None = None, servo_reaction: bool = False,
-               gyroscopic: bool = False, return_results: bool = False):
+               log_rate: float = 100.0, manoeuvre: dict | None = None, servo_reaction: bool = True,
+               gyroscopic: bool = True, return_results: bool = False):
     """Fly the paper's manoeuvre for each roll set-point (deg) and set-up; one batch per set-up.
 
     Returns the records (one dict per set-up and set-point: ``setup``, ``allocator``,
@@ -210,7 +210,8 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     and rates (rad/s), thrust (N) and energy (J)), and with ``return_results`` also the
     ``SimulationResult`` per set-up.  Every vehicle gets seed ``seed + index`` (or ``seeds``, one
     per set-point) so a set-point's flight does not depend on the others in the sweep.
-    ``servo_reaction`` and ``gyroscopic`` switch on those plant effects (``simulate``).
+    ``servo_reaction`` and ``gyroscopic``: those plant effects (``simulate``; on by default, off
+    is the paper's analysis).
     """
     from .engine import simulate
     from .vehicle import Vehicle

@@ -88,8 +88,8 @@ class LoopOptions:
     gyroscopic: bool
     limits: tuple[float, float, float, float]
     """ground_z (m), bound (m), max_speed (m/s), max_rate (rad/s)."""
-    servo_reaction: bool = False
-    """Apply the servos' reaction torque on the body."""
+    servo_reaction: bool = True
+    """Apply the servos' reaction torque on the body (``simulate``'s default too)."""
 
 
 def quiet_imu(p: ImuParams) -> ImuParams:

@@ -235,9 +235,9 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
 def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=None, reference_times=None,
              controller: Callable | None = None, control_rate: float | None = None, gains=None,
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
-             gyroscopic: bool = False, ground_z: float | None = None, bound: float = 100.0,
+             gyroscopic: bool = True, ground_z: float | None = None, bound: float = 100.0,
              max_speed: float = 100.0, max_rate: float = 100.0, parallel: bool | None = None,
-             servo_reaction: bool = False) -> SimulationResult:
+             servo_reaction: bool = True) -> SimulationResult:
     """Fly one vehicle or a heterogeneous batch in closed loop; the whole plant compiled, RK4 at ``dt``.
 
     The loop is ``tiltcopter.engine.reference``'s (its docstring gives the order of a step):
@@ -294,9 +294,14 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         of a vehicle's position in the batch.
     wind : ``tiltcopter.plant.Wind`` (mean and Dryden turbulence) for every vehicle; default still air.
     log_rate : Hz — samples per second in the result (a whole divisor of ``1/dt``).
-    gyroscopic : add the spinning rotors' gyroscopic torque.
-    servo_reaction : add the servos' reaction torque on the body, ``-I theta_ddot`` about each
-        joint axis (``plant.servo.servo_reaction_torque``, inertias ``Joint.servo.inertia``).
+    gyroscopic : the spinning rotors' gyroscopic torque, of the body's rotation and of the
+        tilting joints' (on by default; off is the paper's analysis, Sec. 2.2).
+    servo_reaction : the servos' reaction torque on the body, ``-I theta_ddot`` about each joint
+        axis and the rest of the driven parts' momentum rate (``plant.servo.servo_reaction_torque``,
+        inertias ``Joint.servo.inertia``; on by default).  Both are on by default because each
+        changes the tuned controller's largest attitude error in the paper's manoeuvre by 10-30 %
+        (the gyroscopic torque -15 % at 55 deg, nearly all of it the tilt-rate part; the servos'
+        reaction +28 % in the sweep's worst case).
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s); ``ground_z=None``: no ground.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
