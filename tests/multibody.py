@@ -24,6 +24,11 @@ import numpy as np
 EX, EY, EZ = np.eye(3)
 
 
+def cross(a, b) -> np.ndarray:
+    """``a x b`` of two 3-vectors (``np.cross`` costs ten times more on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def rotation(axis, angle) -> np.ndarray:
     """Rodrigues: the rotation by ``angle`` (rad) about the unit ``axis``."""
     u = np.asarray(axis, dtype=float)
@@ -91,6 +96,8 @@ def body_acceleration(body: Part, arms, R_WB, omega_B, gravity, alpha, beta, alp
     g_B = np.asarray(R_WB, dtype=float).T @ np.array([0.0, 0.0, -gravity])
     w = np.asarray(omega_B, dtype=float)
 
+    parts = []      # (mass, centre, inertia in B) of every part, for the residual's linear part
+
     def residual(x):
         a_O, dw = x[:3], x[3:]
         force = -np.asarray(F_body, dtype=float)
@@ -99,39 +106,84 @@ def body_acceleration(body: Part, arms, R_WB, omega_B, gravity, alpha, beta, alp
         def add(part, R, o, a_o, Om, dOm):
             nonlocal force, moment
             c = o + R @ np.asarray(part.com, dtype=float)
-            a_c = a_o + np.cross(dOm, c - o) + np.cross(Om, np.cross(Om, c - o))
+            a_c = a_o + cross(dOm, c - o) + cross(Om, cross(Om, c - o))
             I = R @ part.inertia @ R.T
             f = part.mass * (a_c - g_B)
             force = force + f
-            moment = moment + np.cross(c, f) + I @ dOm + np.cross(Om, I @ Om)
+            moment = moment + cross(c, f) + I @ dOm + cross(Om, I @ Om)
+            parts.append((part.mass, c, I))
 
         body_R = np.eye(3)
         add(body, body_R, np.zeros(3), a_O, w, dw)
         for i, arm in enumerate(arms):
             R_A, R_P, j_a, j_b, c_r, ua, ub = _frames(arm, alpha[i], beta[i])
-            a_ja = a_O + np.cross(dw, j_a) + np.cross(w, np.cross(w, j_a))
+            a_ja = a_O + cross(dw, j_a) + cross(w, cross(w, j_a))
             Om_A = w + alpha_dot[i] * ua
-            dOm_A = dw + alpha_ddot[i] * ua + np.cross(w, alpha_dot[i] * ua)
+            dOm_A = dw + alpha_ddot[i] * ua + cross(w, alpha_dot[i] * ua)
             add(arm.alpha_link, R_A, j_a, a_ja, Om_A, dOm_A)
-            a_jb = a_ja + np.cross(dOm_A, j_b - j_a) + np.cross(Om_A, np.cross(Om_A, j_b - j_a))
+            a_jb = a_ja + cross(dOm_A, j_b - j_a) + cross(Om_A, cross(Om_A, j_b - j_a))
             Om_P = Om_A + beta_dot[i] * ub
-            dOm_P = dOm_A + beta_ddot[i] * ub + np.cross(Om_A, beta_dot[i] * ub)
+            dOm_P = dOm_A + beta_ddot[i] * ub + cross(Om_A, beta_dot[i] * ub)
             add(arm.beta_link, R_P, j_b, a_jb, Om_P, dOm_P)
-            a_cr = a_jb + np.cross(dOm_P, c_r - j_b) + np.cross(Om_P, np.cross(Om_P, c_r - j_b))
+            a_cr = a_jb + cross(dOm_P, c_r - j_b) + cross(Om_P, cross(Om_P, c_r - j_b))
             d = R_P @ EX
             us = -arm.spin * d
             Om_R = Om_P + omega[i] * us
-            dOm_R = dOm_P + omega_dot[i] * us + np.cross(Om_P, omega[i] * us)
+            dOm_R = dOm_P + omega_dot[i] * us + cross(Om_P, omega[i] * us)
             add(arm.rotor, R_P, c_r, a_cr, Om_R, dOm_R)
             # the air on the rotor: thrust along x_P at its centre, drag torque against its spin
             ww = omega[i] * abs(omega[i])
             thrust = arm.k * ww * d
             force = force - thrust
-            moment = moment - np.cross(c_r, thrust) + arm.b * ww * us
+            moment = moment - cross(c_r, thrust) + arm.b * ww * us
         return np.concatenate([force, moment])
 
     r0 = residual(np.zeros(6))
-    A = np.column_stack([residual(e) - r0 for e in np.eye(6)])
+    # the residual is affine in (a_O, domega): each part adds m a_O + m domega x c to the force and
+    # c x (m a_O + m domega x c) + I domega to the moment
+    A = np.zeros((6, 6))
+    for m, c, I in parts:
+        cx = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+        A[:3, :3] += m * np.eye(3)
+        A[:3, 3:] -= m * cx
+        A[3:, :3] += m * cx
+        A[3:, 3:] += I + m * (c @ c * np.eye(3) - np.outer(c, c))
     x = np.linalg.solve(A, -r0)
     return x[:3], x[3:]
 
+
+# ---- the double-tilt preset's moving parts, per arm (the values its servo inertias come from) ----
+def preset_parts(vehicle):
+    """``(body part, arm trees, model vehicle)``: per arm the beta servo (HS-311, 43 g, a
+    40 x 20 x 36.5 mm box) on the alpha link at the motor joint, and the motor (54 g, a cylinder
+    r = 16 mm, 26 mm long, assumed) with the propeller (9 g, a rod across d = 0.2 m) at the
+    propeller centre, spinning with ``I_s`` (the preset's counts the whole motor as its rotor);
+    the body's own part is what is left of the preset's mass and inertia at rest.  The model
+    vehicle is the preset with the servos' inertias of these parts at rest, so that the two
+    differ only in how the mass distribution moves with the angles."""
+    A = vehicle.arrays
+    N = vehicle.n_arms
+    m_servo, box = 0.043, np.array([0.040, 0.020, 0.0365])
+    I_box = m_servo / 12 * np.diag([box[1] ** 2 + box[2] ** 2, box[0] ** 2 + box[2] ** 2, box[0] ** 2 + box[1] ** 2])
+    m_rot = 0.054 + 0.009
+    I_s = float(A.spin_inertia[0])
+    I_t = 0.009 * 0.2 ** 2 / 24 + 0.054 * (3 * 0.016 ** 2 + 0.026 ** 2) / 12   # prop averaged over its spin, motor
+    trees = [ArmTree(A.R_BA[i], A.offset[i], A.L[i], A.l[i], int(A.spin[i]), float(A.k[i]), float(A.b[i]),
+                     alpha_link=Part(m_servo, tuple(A.L[i]), I_box),
+                     beta_link=Part(0.0, (0.0, 0.0, 0.0), np.zeros((3, 3))),
+                     rotor=Part(m_rot, (0.0, 0.0, 0.0), np.diag([I_s, I_t, I_t]))) for i in range(N)]
+    rest_a, rest_b = A.alpha_fixed, A.beta_fixed
+    m_arms, c_arms, J_arms = mass_properties(Part(0.0, (0, 0, 0), np.zeros((3, 3))), trees, rest_a, rest_b)
+    c_arms = np.where(np.abs(c_arms) < 1e-15, 0.0, c_arms)
+    m_body = A.mass - m_arms
+    # the body's part about its own centre, which puts the vehicle's at B's origin
+    c_body = -m_arms * c_arms / m_body
+    shift = lambda m, c: m * (c @ c * np.eye(3) - np.outer(c, c))  # noqa: E731
+    J_body = A.J - (J_arms + shift(m_arms, c_arms)) - shift(m_body, c_body)
+    body = Part(m_body, tuple(c_body), J_body)
+    m, c, J = mass_properties(body, trees, rest_a, rest_b)
+    assert abs(m - A.mass) < 1e-12 and np.allclose(c, 0, atol=1e-12) and np.allclose(J, A.J, atol=1e-12)
+    I_alpha = I_box[0, 0] + m_rot * A.l[0] @ A.l[0] + I_t     # about the arm, the rotor's axis across it at rest
+    I_beta = m_rot * A.l[0] @ A.l[0] + I_t
+    model = vehicle.replace(arms__alpha__servo__inertia=float(I_alpha), arms__beta__servo__inertia=float(I_beta))
+    return body, trees, model

@@ -205,3 +205,37 @@ def test_compiled_derivative_equals_multibody_to_round_off(B):
             np.testing.assert_allclose(val, m[q], rtol=1e-9)
         m = {**m, **taken}
         assert relative_error(acc, multibody_acceleration(v, body, trees, x, m)) < ROUND_OFF
+
+
+# ---- the preset's real parts: the constant mass distribution as an approximation ----------
+def test_preset_parts_agree_at_rest_and_their_moving_centre_of_mass_is_the_error_at_a_tilt():
+    """With the preset's servo, motor and propeller per arm: at the rest angles with the joints
+    still, the model equals the multibody model to round-off (the body's inertia holds the parts,
+    the spin their axial momentum); at the 55 deg hover trim the moved parts shift the centre of
+    mass by ~7 mm, and the vehicle the model trims is not trimmed: it rolls off at
+    ``J_c^-1 (F x c)`` about its true centre (the constant-inertia approximation's error)."""
+    import tiltcopter as tc
+    from multibody import preset_parts
+
+    body, trees, model = preset_parts(BASE)
+    rng = np.random.default_rng(3)
+    N = model.n_arms
+    A = model.arrays
+    still = dict(alpha_dot=np.zeros(N), beta_dot=np.zeros(N), alpha_ddot=np.zeros(N), beta_ddot=np.zeros(N))
+    for _ in range(10):
+        x = random_state(rng)
+        m = {**random_motion(rng, N), **still, "alpha": A.alpha_fixed, "beta": A.beta_fixed}
+        assert relative_error(model_acceleration(model, x, m), multibody_acceleration(model, body, trees, x, m)) \
+            < ROUND_OFF
+    t = tc.trim(model, roll=np.radians(55), pitch=0.0, yaw=0.0)
+    x = np.r_[0, 0, 0, euler_to_quat(np.radians(55), 0, 0), np.zeros(6)]
+    m = dict(alpha=t.alpha, beta=t.beta, omega=t.omega, omega_dot=np.zeros(N), **still)
+    a_model = model_acceleration(model, x, m)
+    np.testing.assert_allclose(np.concatenate(a_model), 0.0, atol=1e-12)      # the model's trim
+    mass, c, J_c = mass_properties(body, trees, t.alpha, t.beta)
+    assert 5e-3 < np.linalg.norm(c) < 1e-2
+    F = rotor_wrench(model, t.alpha, t.beta, t.omega)[0]
+    a_O, dw = multibody_acceleration(model, body, trees, x, m)
+    np.testing.assert_allclose(dw, np.linalg.solve(J_c, np.cross(F, c)), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(a_O, -np.cross(dw, c), rtol=1e-10, atol=1e-12)  # the centre of mass stays
+    assert np.linalg.norm(dw) > 3.0        # rad/s^2: the controller's integrators must take it up
