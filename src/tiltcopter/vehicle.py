@@ -185,7 +185,8 @@ class Body(_Frozen):
     mass: float = Field(gt=0)
     """kg."""
     inertia: tuple[Vec3, Vec3, Vec3]
-    """Inertia tensor about the centre of mass in body axes, kg m^2."""
+    """Inertia tensor about the centre of mass in body axes, kg m^2: the whole vehicle's with the
+    joints at rest, held constant (``tiltcopter.model.rigid_body`` states the approximation)."""
     size: Vec3
     """Box enclosing the hull (x, y, z extents), m; y is the paper's ``L_b``."""
 

@@ -3,6 +3,18 @@
 State ``x`` of shape ``(..., 13)``: ``p_W`` (m, 3), ``q_WB`` (scalar-last, 4), ``v_B`` (m/s,
 body axes, 3), ``omega_B`` (rad/s, body axes, 3).  Gravity is ``(0, 0, -g)`` in the world, so
 its body-frame force is ``R_WB^T m g_W`` (the paper's Eq. 11 writes the rotation loosely).
+
+Mass distribution, an approximation: ``mass``, ``J`` and the centre of mass (B's origin) are the
+whole vehicle's with the joints at rest, held constant.  The parts that swing on the joints
+(servos, motors, propellers) move the centre of mass and change the inertia; of their dynamics
+the model keeps the spinning rotors' gyroscopic and reaction torques and the servos' reaction
+(``kinematics.rotor_moments``, ``plant.servo.servo_reaction_torque``), which are exact for
+moving parts whose mass distribution the angles do not change.  Its error, measured against a
+multibody model with the double-tilt preset's parts (per arm a 43 g servo at the motor joint,
+63 g of motor and propeller 0.03 m past the beta joint): at the 55 deg hover trim the centre of
+mass moves 7 mm and the real vehicle rolls off at 5.9 rad/s^2 until the controller's integrators
+take it up; in the paper's manoeuvre at 55 deg the tuned controller's largest position error
+grows from 2.0 to 12.0 mm and its attitude error from 4.3 to 6.7 mrad.
 """
 
 from __future__ import annotations
