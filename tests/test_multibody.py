@@ -232,7 +232,7 @@ def test_preset_parts_agree_at_rest_and_their_moving_centre_of_mass_is_the_error
     m = dict(alpha=t.alpha, beta=t.beta, omega=t.omega, omega_dot=np.zeros(N), **still)
     a_model = model_acceleration(model, x, m)
     np.testing.assert_allclose(np.concatenate(a_model), 0.0, atol=1e-12)      # the model's trim
-    mass, c, J_c = mass_properties(body, trees, t.alpha, t.beta)
+    _, c, J_c = mass_properties(body, trees, t.alpha, t.beta)
     assert 5e-3 < np.linalg.norm(c) < 1e-2
     F = rotor_wrench(model, t.alpha, t.beta, t.omega)[0]
     a_O, dw = multibody_acceleration(model, body, trees, x, m)
