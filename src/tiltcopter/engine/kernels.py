@@ -538,10 +538,6 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         else:
             dth = d1 if kind == 1.0 else (d2 if kind == 2.0 else 0.0)
         Ki[(13 + 2 * s * N) * C + b] = dth
-        if s == 0:
-            rt_a = dth
-        else:
-            rt_b = dth
         Ki[(13 + (2 * s + 1) * N) * C + b] = acc if kind == 2.0 else 0.0
         if react_on:
             # servo_acceleration: first order -w_c v while the rate is not saturated
@@ -552,6 +548,10 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
                 dd_a = dd
             else:
                 dd_b = dd
+        if s == 0:
+            rt_a = dth
+        else:
+            rt_b = dth
     # motor
     w = Zi[(13 + 4 * N) * C + b]
     cur = Zi[(13 + 5 * N) * C + b]
