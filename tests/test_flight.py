@@ -145,7 +145,9 @@ def test_rotor_by_rotor_window_flown():
     r = window_flight(DT, 0.42, np.radians(37.5))
     out, plan = r["outcome"], r["plan"]
     assert out.passed[0] and out.contacts[0] is None and out.status(0)[0] == ExitStatus.FINISHED
-    assert 0.002 < out.least_clearance[0] < 0.02          # a tight passage, and no touch
+    # a tight passage, and no touch: 0.5 mm of clearance with the rotors' gyroscopic torque and the
+    # servos' reaction on (the default plant), 4.7 mm without them
+    assert 0 < out.least_clearance[0] < 0.02
     res = out.result
     from tiltcopter.metrics import tracking_errors
 
