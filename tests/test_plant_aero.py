@@ -117,12 +117,12 @@ def test_a_table_with_torques_from_a_file(tmp_path):
 @pytest.mark.parametrize("rows, match", [
     (["u,v,w,Fx,Fy,Fz,Mx,My"], "header"),
     (["u,v,w,Fx,Fy,Fz,Mx,My,Mz", "0,0,0,1,1,1,0,0,0", "1,0,0,1,1,1,0,0,0", "0,1,0,1,1,1,0,0,0"], "grid"),
-    (["u,v,w,Fx,Fy,Fz,Mx,My,Mz", "0,0,0,1,1,1,0,0,x"], "9 numbers"),
+    (["u,v,w,Fx,Fy,Fz,Mx,My,Mz", "0,0,0,1,1,1,0,0,x"], "line 2 holds a cell that is not a number"),
 ])
 def test_bad_tables_refused(tmp_path, rows, match):
     f = tmp_path / "bad.csv"
     f.write_text("\n".join(rows))
     with pytest.raises(ValueError, match=match):
         load_aero_table(str(f))
-    with pytest.raises(ValueError, match="not found"):
+    with pytest.raises(ValueError, match="no such file"):
         load_aero_table("no-such-table.csv")

@@ -10,7 +10,8 @@ from importlib import import_module
 
 _EXPORTS = {
     "Vehicle": ".vehicle", "Body": ".vehicle", "Arm": ".vehicle", "Joint": ".vehicle", "Rotor": ".vehicle",
-    "DescriptionError": ".vehicle", "presets": ".vehicle",
+    "DescriptionError": ".errors", "presets": ".vehicle",
+    "TiltcopterError": ".errors", "InputError": ".errors", "OutputError": ".errors", "ResourceError": ".errors",
     "rotor_wrench": ".model.kinematics", "make_state": ".model.rigid_body",
     "simulate": ".engine", "SimulationResult": ".engine", "ExitStatus": ".engine",
     "integrate": ".integrate", "rk4_step": ".integrate", "RotorInputs": ".integrate", "Trajectory": ".integrate",

@@ -11,6 +11,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["cluster_roll_sweep", "WarmKernels"]
 
 try:
@@ -53,7 +55,7 @@ def cluster_roll_sweep(client, vehicle=None, rolls_deg: Sequence[float] | None =
 
         client = Client(client)
     if chunk_size < 1:
-        raise ValueError(f"chunk_size must be at least 1 set-point, got {chunk_size}")
+        raise InputError(f"chunk_size must be at least 1 set-point, got {chunk_size}")
     vehicle = Vehicle.from_preset("double-tilt") if vehicle is None else vehicle
     rolls = [float(r) for r in (EXTENDED_ROLLS_DEG if rolls_deg is None else rolls_deg)]
     setups = default_setups() if setups is None else list(setups)

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["SingleTiltHover", "single_tilt_hover", "hover_cost"]
 
 
@@ -43,7 +45,7 @@ def single_tilt_hover(phi, beta, mass: float = 1.0, gravity: float = 9.81) -> Si
     phi, beta = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(beta, dtype=float))
     cb = np.cos(beta)
     if np.any(np.abs(cb) < 1e-12):
-        raise ValueError("beta = +-90 deg leaves Eq. (25) without a solution at non-zero roll; choose another tilt")
+        raise InputError("beta = +-90 deg leaves Eq. (25) without a solution at non-zero roll; choose another tilt")
     w = mass * gravity
     F1 = w * np.sin(phi) / (2 * cb)
     F2 = w * np.cos(phi + beta) / (2 * cb)

@@ -7,6 +7,7 @@ from typing import Callable
 
 import numpy as np
 
+from .errors import InputError
 from .model.kinematics import rotor_wrench
 from .model.rigid_body import Q, STATE_SIZE, state_derivative
 
@@ -23,12 +24,12 @@ def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarr
 def step_count(t_final: float, dt: float) -> int:
     """The number of steps ``dt`` (s) in ``t_final`` (s); refuses a step or a time that is not one."""
     if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt must be a positive finite step in s, got {dt!r}")
+        raise InputError(f"dt must be a positive finite step in s, got {dt!r}")
     if not (t_final >= 0 and np.isfinite(t_final)):
-        raise ValueError(f"t_final must be a non-negative finite time in s, got {t_final!r}")
+        raise InputError(f"t_final must be a non-negative finite time in s, got {t_final!r}")
     n = int(round(t_final / dt))
     if abs(n * dt - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final={t_final} s is not a whole number of steps dt={dt} s")
+        raise InputError(f"t_final={t_final} s is not a whole number of steps dt={dt} s")
     return n
 
 
@@ -85,7 +86,7 @@ def integrate(vehicle, x0, t_final: float, dt: float,
     n = step_count(t_final, dt)
     x = np.asarray(x0, dtype=float)
     if x.shape[-1] != STATE_SIZE:
-        raise ValueError(f"x0 must end in an axis of {STATE_SIZE} (p_W, q_WB, v_B, omega_B), got shape {x.shape}")
+        raise InputError(f"x0 must end in an axis of {STATE_SIZE} (p_W, q_WB, v_B, omega_B), got shape {x.shape}")
     ts = np.arange(n + 1) * dt
     xs = np.empty((n + 1,) + x.shape)
     xs[0] = x

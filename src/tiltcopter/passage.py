@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .model.kinematics import rotor_position, thrust_direction
 from .model.rotations import euler_to_quat, quat_to_rot
 
@@ -85,7 +86,7 @@ def extent(vehicle, alpha, beta, direction_W, *, roll=0.0, pitch=0.0, yaw=0.0, r
     d = np.asarray(direction_W, dtype=float)
     norm = np.linalg.norm(d)
     if not np.isfinite(norm) or norm == 0:
-        raise ValueError(f"direction_W must be a non-zero finite vector, got {direction_W!r}")
+        raise InputError(f"direction_W must be a non-zero finite vector, got {direction_W!r}")
     R_WB = quat_to_rot(euler_to_quat(roll, pitch, yaw))
     n_B = R_WB.T @ (d / norm)
     cones = rotor_cones(vehicle, alpha, beta)
@@ -108,7 +109,7 @@ def tunnel_clearance(vehicle, alpha, beta, width: float, height: float, *, axis_
     u = np.asarray(up_W, dtype=float)
     u = u - (u @ a) * a
     if np.linalg.norm(u) < 1e-12:
-        raise ValueError("up_W is parallel to the tunnel axis; give a height direction across the tunnel")
+        raise InputError("up_W is parallel to the tunnel axis; give a height direction across the tunnel")
     u /= np.linalg.norm(u)
     side = np.cross(u, a)
     kw = dict(roll=roll, pitch=pitch, yaw=yaw)

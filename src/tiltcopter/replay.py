@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
 from .model.kinematics import rotor_position, thrust_direction
 from .model.rotations import quat_to_rot
 
@@ -27,7 +28,7 @@ def replay_data(vehicle, t, state, alpha, beta, reference_p_W=None, *, max_frame
     ok = np.all(np.isfinite(state), axis=1)
     idx = np.flatnonzero(ok)
     if idx.size == 0:
-        raise ValueError("the flight has no finite sample to replay")
+        raise InputError("the flight has no finite sample to replay")
     idx = idx[np.unique(np.linspace(0, idx.size - 1, min(max_frames, idx.size)).round().astype(int))]
     R = quat_to_rot(state[idx, 3:7])
     p = state[idx, 0:3]

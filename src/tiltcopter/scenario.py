@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .model.rotations import euler_to_quat, quat_to_rot
 
 __all__ = ["Reference", "PaperManoeuvre", "minimum_jerk"]
@@ -87,11 +88,11 @@ class PaperManoeuvre:
         for name in ("roll_time", "hold_time", "move_time", "settle_time"):
             val = getattr(self, name)
             if not (np.isfinite(val) and val > 0):
-                raise ValueError(f"PaperManoeuvre.{name} must be a positive duration in s, got {val!r}")
+                raise InputError(f"PaperManoeuvre.{name} must be a positive duration in s, got {val!r}")
         if not (np.isfinite(self.roll) and abs(self.roll) < np.pi / 2 + 1e-12):
-            raise ValueError(f"PaperManoeuvre.roll must lie in [-pi/2, pi/2] rad, got {self.roll!r}")
+            raise InputError(f"PaperManoeuvre.roll must lie in [-pi/2, pi/2] rad, got {self.roll!r}")
         if not np.isfinite(self.distance):
-            raise ValueError(f"PaperManoeuvre.distance must be finite (m), got {self.distance!r}")
+            raise InputError(f"PaperManoeuvre.distance must be finite (m), got {self.distance!r}")
 
     @property
     def duration(self) -> float:
@@ -109,7 +110,7 @@ class PaperManoeuvre:
     def sample(self, dt: float) -> Reference:
         """The reference on the grid ``0, dt, ..., duration`` (s)."""
         if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive step in s, got {dt!r}")
+            raise InputError(f"dt must be a positive step in s, got {dt!r}")
         n = int(round(self.duration / dt))
         t = np.arange(n + 1) * dt
         r, dr, ddr = minimum_jerk(t, 0.0, self.roll_time)

@@ -21,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import InputError
 from .control.config import AllocationConfig, AllocationMethod, ControllerConfig
 from .metrics import phase_metrics
 from .plant.motor import electrical_power
@@ -219,10 +220,10 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     setups = default_setups() if setups is None else list(setups)
     rolls = [float(r) for r in rolls_deg]
     if not rolls:
-        raise ValueError("rolls_deg is empty; give at least one roll set-point in deg")
+        raise InputError("rolls_deg is empty; give at least one roll set-point in deg")
     seeds = seed + np.arange(len(rolls)) if seeds is None else np.asarray(seeds, dtype=np.int64)
     if seeds.shape != (len(rolls),):
-        raise ValueError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
+        raise InputError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
     ms = [PaperManoeuvre(math.radians(r), **(manoeuvre or {})) for r in rolls]
     refs = [m.sample(dt) for m in ms]
     x0 = np.array([np.r_[r.p_W[0], r.q_WB[0], np.zeros(6)] for r in refs])

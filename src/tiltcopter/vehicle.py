@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import math
 import tomllib
+import unicodedata
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+
+from .errors import DescriptionError, InputError
 
 __all__ = [
     "Body", "Joint", "Rotor", "Arm", "Vehicle", "DescriptionError", "presets",
@@ -30,12 +33,101 @@ __all__ = [
 Vec3 = tuple[float, float, float]
 
 
-class DescriptionError(ValueError):
-    """A vehicle description was refused; the message names the source, field and reason."""
+TWO_PI = 2 * math.pi
+MAX_ARMS = 8
+"""Most arms a vehicle may have: the engine's closed kernel set serves 1 to 8."""
+MAX_FILE_BYTES = 1 << 20
+"""Largest vehicle TOML file, bytes."""
+MAX_DEPTH = 8
+"""Deepest nesting of tables and arrays in a vehicle description."""
+MAX_NAME = 200
+"""Longest ``name``, characters (``source``: ten times that)."""
+
+LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
+    ("Vehicle", "gravity"): (0.1, 100.0, "m/s^2"),
+    ("Body", "mass"): (1e-3, 1000.0, "kg"),
+    ("Body", "inertia"): (-1e4, 1e4, "kg m^2"),
+    ("Body", "size"): (1e-3, 20.0, "m"),
+    ("Arm", "azimuth"): (-TWO_PI, TWO_PI, "rad"),
+    ("Arm", "rotation_rpy"): (-TWO_PI, TWO_PI, "rad"),
+    ("Arm", "offset"): (-10.0, 10.0, "m"),
+    ("Arm", "L"): (-10.0, 10.0, "m"),
+    ("Arm", "l"): (-10.0, 10.0, "m"),
+    ("Joint", "min"): (-TWO_PI, TWO_PI, "rad"),
+    ("Joint", "max"): (-TWO_PI, TWO_PI, "rad"),
+    ("Joint", "fixed"): (-TWO_PI, TWO_PI, "rad"),
+    ("Servo", "cutoff_hz"): (1e-3, 100.0, "Hz"),
+    ("Servo", "damping"): (0.05, 10.0, "1"),
+    ("Servo", "rate_limit"): (1e-3, 1000.0, "rad/s"),
+    ("Servo", "inertia"): (0.0, 10.0, "kg m^2"),
+    ("Rotor", "k"): (1e-12, 1.0, "N/(rad/s)^2"),
+    ("Rotor", "b"): (1e-14, 1.0, "N m/(rad/s)^2"),
+    ("Rotor", "inertia"): (0.0, 10.0, "kg m^2"),
+    ("Rotor", "diameter"): (1e-3, 10.0, "m"),
+    ("Rotor", "clearance"): (0.0, 10.0, "m"),
+    ("Rotor", "max_speed"): (1.0, 1e5, "rad/s"),
+    ("DCMotor", "resistance"): (1e-4, 1e3, "ohm"),
+    ("DCMotor", "inductance"): (1e-9, 1.0, "H"),
+    ("DCMotor", "torque_constant"): (1e-5, 10.0, "N m/A"),
+    ("DCMotor", "back_emf_constant"): (1e-5, 10.0, "V s/rad"),
+    ("DCMotor", "friction_torque"): (0.0, 100.0, "N m"),
+    ("DCMotor", "viscous_friction"): (0.0, 10.0, "N m s/rad"),
+    ("DCMotor", "friction_speed"): (1e-3, 1e4, "rad/s"),
+    ("DCMotor", "rotor_inertia"): (0.0, 10.0, "kg m^2"),
+    ("DCMotor", "supply_voltage"): (0.1, 1000.0, "V"),
+    ("DCMotor", "speed_gain"): (0.0, 10.0, "V/(rad/s)"),
+    ("SpeedLag", "time_constant_up"): (1e-3, 10.0, "s"),
+    ("SpeedLag", "time_constant_down"): (1e-3, 10.0, "s"),
+    ("Aero", "linear_drag"): (0.0, 1e4, "N/(m/s)"),
+    ("IMU", "rate_hz"): (1.0, 1e5, "Hz"),
+    ("IMU", "gyro_noise_density"): (0.0, 10.0, "rad/s/sqrt(Hz)"),
+    ("IMU", "gyro_random_walk"): (0.0, 10.0, "rad/s^2/sqrt(Hz)"),
+    ("IMU", "gyro_bias_correlation_time"): (1e-3, 1e7, "s"),
+    ("IMU", "gyro_turn_on_bias"): (0.0, 10.0, "rad/s"),
+    ("IMU", "accel_noise_density"): (0.0, 100.0, "m/s^2/sqrt(Hz)"),
+    ("IMU", "accel_random_walk"): (0.0, 100.0, "m/s^3/sqrt(Hz)"),
+    ("IMU", "accel_bias_correlation_time"): (1e-3, 1e7, "s"),
+    ("IMU", "accel_turn_on_bias"): (0.0, 100.0, "m/s^2"),
+    ("PoseSensor", "rate_hz"): (1.0, 1e5, "Hz"),
+    ("PoseSensor", "latency"): (0.0, 1.0, "s"),
+    ("PoseSensor", "position_noise"): (0.0, 10.0, "m"),
+    ("PoseSensor", "attitude_noise"): (0.0, 1.0, "rad"),
+}
+"""Physical plausibility limits ``(low, high, unit)``, inclusive, per ``(model, field)``: every
+number of the field (each entry of a vector or tensor) must lie inside.  They sit above the
+fields' own constraints (a mass is also ``> 0``) and refuse values no multirotor has."""
+
+
+def _numbers(v):
+    if isinstance(v, (tuple, list)):
+        for e in v:
+            yield from _numbers(e)
+    elif isinstance(v, (int, float)):
+        yield v
+
+
+def _show(value: float, unit: str, degrees: bool) -> str:
+    if unit == "rad" and degrees:
+        return f"{math.degrees(value):.6g} deg"
+    return f"{value:.6g} {unit}"
 
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _plausible(cls, v, info: ValidationInfo):
+        lim = LIMITS.get((cls.__name__, info.field_name))
+        if lim is None or v is None:
+            return v
+        lo, hi, unit = lim
+        deg = bool(info.context and info.context.get("degrees"))
+        for x in _numbers(v):
+            if not lo <= x <= hi:
+                raise ValueError(f"{_show(x, unit, deg)} lies outside the plausible range "
+                                 f"[{_show(lo, unit, deg)}, {_show(hi, unit, deg)}]")
+        return v
 
 
 class Servo(_Frozen):
@@ -74,11 +166,14 @@ class Joint(_Frozen):
     servo: Servo | None = None
 
     @model_validator(mode="after")
-    def _limits(self) -> Joint:
+    def _limits(self, info: ValidationInfo) -> Joint:
+        deg = bool(info.context and info.context.get("degrees"))
+        a = lambda x: _show(x, "rad", deg)  # noqa: E731 - in the unit the user wrote
+        k = "_deg" if deg else ""
         if self.tilt and not self.min < self.max:
-            raise ValueError(f"limits out of order: min={self.min} must be below max={self.max} (rad)")
+            raise ValueError(f"limits out of order: min{k}={a(self.min)} must be below max{k}={a(self.max)}")
         if self.tilt and not self.min <= self.fixed <= self.max:
-            raise ValueError(f"rest angle fixed={self.fixed} lies outside [min, max]=[{self.min}, {self.max}] (rad)")
+            raise ValueError(f"rest angle fixed{k}={a(self.fixed)} lies outside [min, max]=[{a(self.min)}, {a(self.max)}]")
         return self
 
 
@@ -186,20 +281,20 @@ class Body(_Frozen):
     def _spd(cls, v):
         J = np.asarray(v, dtype=float)
         if not np.allclose(J, J.T, rtol=1e-12, atol=1e-15):
-            raise ValueError("inertia tensor is not symmetric: give equal off-diagonal pairs")
+            raise InputError("inertia tensor is not symmetric: give equal off-diagonal pairs")
         eig = np.linalg.eigvalsh(J)
         if eig.min() <= 0:
-            raise ValueError(f"inertia tensor is not positive definite (eigenvalues {eig.tolist()})")
+            raise InputError(f"inertia tensor is not positive definite (eigenvalues {eig.tolist()})")
         a, b, c = np.sort(eig)
         if c > a + b + 1e-12 * c:
-            raise ValueError("inertia tensor violates the triangle inequality: no rigid body has it")
+            raise InputError("inertia tensor violates the triangle inequality: no rigid body has it")
         return v
 
     @field_validator("size")
     @classmethod
     def _positive(cls, v):
         if min(v) <= 0:
-            raise ValueError(f"box size must be positive in every axis, got {v}")
+            raise InputError(f"box size must be positive in every axis, got {v}")
         return v
 
 
@@ -214,14 +309,15 @@ class Aero(_Frozen):
     linear_drag: Vec3 = (0.0, 0.0, 0.0)
     """Per-axis linear drag coefficients in body axes, N/(m/s)."""
     table: str | None = None
-    """Table file: a name in ``tiltcopter/data`` (``"hull-drag.csv"``) or a path."""
+    """Table file: a shipped name (``"hull-drag.csv"``, ``plant.aero.shipped_tables()``) or a path to a
+    ``.csv`` file; in a vehicle file a relative path is relative to that file's folder."""
 
     @model_validator(mode="after")
     def _table_given(self) -> Aero:
         if self.model == "table" and not self.table:
-            raise ValueError('model="table" needs table = "<file>" (e.g. "hull-drag.csv")')
+            raise InputError('model="table" needs table = "<file>" (e.g. "hull-drag.csv")')
         if min(self.linear_drag) < 0:
-            raise ValueError(f"linear_drag must be >= 0 in every axis, got {self.linear_drag}")
+            raise InputError(f"linear_drag must be >= 0 in every axis, got {self.linear_drag}")
         return self
 
 
@@ -273,17 +369,26 @@ class Vehicle(_Frozen):
     ``Vehicle.from_dict(data)``; derive a modified copy with ``vehicle.replace(...)``.
     """
 
-    name: str = "vehicle"
-    source: str = ""
+    name: str = Field(default="vehicle", min_length=1, max_length=MAX_NAME)
+    """Free text, shown in outputs (escaped there); no control characters."""
+    source: str = Field(default="", max_length=10 * MAX_NAME)
     """Where the values come from."""
     body: Body
-    arms: tuple[Arm, ...] = Field(min_length=1)
+    arms: tuple[Arm, ...] = Field(min_length=1, max_length=MAX_ARMS)
     gravity: float = Field(default=9.81, gt=0)
     """Magnitude of gravity, m/s^2; the world's z axis points up."""
     aero: Aero | None = None
     """Aerodynamics of the airframe; ``None`` means none (the paper's analysis)."""
     sensors: Sensors | None = None
     """Sensors; ``None`` means the controller sees the true state."""
+
+    @field_validator("name", "source")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        bad = [c for c in v if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn") and c != "\t"]
+        if bad:
+            raise ValueError(f"holds the control character {bad[0]!r}; give printable text")
+        return v
 
     # ---- convenient views -------------------------------------------------------------
     @property
@@ -315,31 +420,46 @@ class Vehicle(_Frozen):
 
     # ---- construction -----------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, origin: str = "description") -> Vehicle:
+    def from_dict(cls, data: dict[str, Any], *, origin: str = "description", base_dir: str | Path | None = None
+                  ) -> Vehicle:
         """Build from a nested dict as written in a TOML file (degrees under ``*_deg`` keys).
 
         A frame of identical arms may give ``n_arms``, one ``[arm]`` table and a list
         ``spin`` (one entry per arm) instead of an explicit ``[[arms]]`` list.  A key
         ``extends = "<preset>"`` starts from that preset's tables and overrides them.
+        A file named inside (``aero.table``) resolves relative to ``base_dir`` (the folder of
+        the file that names it; default the working folder), else among the shipped tables.
         """
         try:
+            if not isinstance(data, dict):
+                raise ValueError(f"a vehicle description is a table of fields, got {type(data).__name__}")
+            _check_depth(data)
+            _check_angle_keys(data)
+            data = _resolve_files(data, Path.cwd() if base_dir is None else Path(base_dir))
             d = _expand_arms(_degrees_to_radians(_resolve_extends(data)))
-            return cls.model_validate(d)
+            return cls.model_validate(d, context={"degrees": True})
         except ValidationError as e:
-            raise DescriptionError(_one_line(origin, e)) from None
+            raise DescriptionError(_one_line(origin, e, degrees=True)) from None
         except (TypeError, KeyError, ValueError) as e:
             raise DescriptionError(f"{origin}: {e}") from None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Vehicle:
+        """Load a vehicle TOML file (UTF-8, at most ``MAX_FILE_BYTES``); see ``from_dict``."""
+        from .files import read_text
+
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise DescriptionError(f"{path}: no such file; give the path of a vehicle TOML file") from None
+            text = read_text(path, what="vehicle TOML file", max_bytes=MAX_FILE_BYTES, suffixes=(".toml",))
+        except InputError as e:
+            raise DescriptionError(str(e)) from None
+        try:
+            data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise DescriptionError(f"{path}: not valid TOML ({e})") from None
-        return cls.from_dict(data, origin=str(path))
+        except RecursionError:
+            raise DescriptionError(f"{path}: nested more than {MAX_DEPTH} levels deep") from None
+        return cls.from_dict(data, origin=str(path), base_dir=path.parent)
 
     @classmethod
     def from_preset(cls, name: str) -> Vehicle:
@@ -439,7 +559,7 @@ def presets() -> list[str]:
 # ---- helpers --------------------------------------------------------------------------
 def _preset_data(name: str) -> dict[str, Any]:
     if name not in presets():
-        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(presets())}")
+        raise InputError(f"unknown preset {name!r}; choose one of {', '.join(presets())}")
     return tomllib.loads(resources.files("tiltcopter.vehicles").joinpath(f"{name}.toml").read_text())
 
 
@@ -447,9 +567,12 @@ def _resolve_extends(data: dict[str, Any], depth: int = 0) -> dict[str, Any]:
     if "extends" not in data:
         return data
     if depth > 8:
-        raise ValueError("extends chain is too deep (a cycle?)")
+        raise InputError("extends chain is too deep (a cycle?)")
     data = dict(data)
-    base = _resolve_extends(_preset_data(data.pop("extends")), depth + 1)
+    name = data.pop("extends")
+    if not isinstance(name, str):
+        raise InputError(f"extends names a preset ({', '.join(presets())}), got {_short(name)}")
+    base = _resolve_extends(_preset_data(name), depth + 1)
     return _deep_merge(base, data)
 
 
@@ -472,8 +595,11 @@ def _degrees_to_radians(x: Any) -> Any:
         for k, v in x.items():
             if k.endswith("_deg"):
                 base = k[:-4]
+                if base not in ANGLE_KEYS:
+                    raise ValueError(f"{k}: only angles are given in degrees ({', '.join(a + '_deg' for a in ANGLE_KEYS)}); "
+                                     f"{base} is not one")
                 if base in x:
-                    raise ValueError(f"both {base!r} and {k!r} given; keep one")
+                    raise InputError(f"both {base!r} and {k!r} given; keep one")
                 out[base] = _map_numbers(v, math.radians)
             else:
                 out[k] = _degrees_to_radians(v)
@@ -485,34 +611,36 @@ def _degrees_to_radians(x: Any) -> Any:
 
 def _map_numbers(v: Any, fn) -> Any:
     if isinstance(v, bool):
-        raise ValueError(f"an angle must be a number, got {v!r}")
+        raise InputError(f"an angle must be a number, got {_short(v)}")
     if isinstance(v, (int, float)):
         return fn(v)
     if isinstance(v, list):
         return [_map_numbers(e, fn) for e in v]
-    raise ValueError(f"an angle must be a number, got {v!r}")
+    raise InputError(f"an angle must be a number, got {_short(v)}")
 
 
 def _expand_arms(d: dict[str, Any]) -> dict[str, Any]:
     if "arm" not in d:
         for key in ("n_arms", "spin"):
             if key in d:
-                raise ValueError(f"{key!r} needs an [arm] table to apply to; or list the arms as [[arms]]")
+                raise InputError(f"{key!r} needs an [arm] table to apply to; or list the arms as [[arms]]")
         return d
     if "arms" in d:
-        raise ValueError("give either [arm] with n_arms (identical arms) or [[arms]] (explicit), not both")
+        raise InputError("give either [arm] with n_arms (identical arms) or [[arms]] (explicit), not both")
     d = dict(d)
     template = d.pop("arm")
     n = d.pop("n_arms", None)
     spin = d.pop("spin", None)
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"n_arms must be an integer >= 1, got {n!r}")
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_ARMS:
+        raise InputError(f"n_arms must be an integer from 1 to {MAX_ARMS}, got {_short(n)}")
+    if not isinstance(template, dict) or not isinstance(template.get("rotor", {}), dict):
+        raise InputError("[arm] and [arm.rotor] must be tables")
     if spin is None:
         spin = [1 if i % 2 == 0 else -1 for i in range(n)]
     if not isinstance(spin, list) or len(spin) != n:
-        raise ValueError(f"spin must list one +1/-1 per arm ({n} entries), got {spin!r}")
+        raise InputError(f"spin must list one +1/-1 per arm ({n} entries), got {_short(spin)}")
     if "spin" in template.get("rotor", {}):
-        raise ValueError("with an [arm] template give the spins as the top-level list spin = [...], one per arm")
+        raise InputError("with an [arm] template give the spins as the top-level list spin = [...], one per arm")
     arms = []
     for s in spin:
         a = {**template, "rotor": {**template.get("rotor", {}), "spin": s}}
@@ -521,12 +649,86 @@ def _expand_arms(d: dict[str, Any]) -> dict[str, Any]:
     return d
 
 
-def _one_line(origin: str, e: ValidationError) -> str:
+ANGLE_KEYS = ("min", "max", "fixed", "azimuth", "rotation_rpy")
+"""Fields that are angles: a file gives them in degrees, as ``<name>_deg``."""
+
+
+def _check_depth(data: Any) -> None:
+    stack = [(data, 0)]
+    while stack:
+        x, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ValueError(f"nested more than {MAX_DEPTH} levels deep; a vehicle has no such structure")
+        if isinstance(x, dict):
+            stack.extend((v, depth + 1) for v in x.values())
+        elif isinstance(x, (list, tuple)):
+            stack.extend((v, depth + 1) for v in x)
+
+
+def _check_angle_keys(data: dict[str, Any]) -> None:
+    """Refuse an angle under its radian name (``max`` for ``max_deg``): a file gives degrees."""
+    arms = [("arm", data.get("arm"))] + [(f"arms.{i}", a) for i, a in enumerate(data.get("arms") or [])
+                                          if isinstance(data.get("arms"), list)]
+    for where, arm in arms:
+        if not isinstance(arm, dict):
+            continue
+        tables = [(where, arm, ("azimuth", "rotation_rpy"))]
+        tables += [(f"{where}.{j}", arm[j], ("min", "max", "fixed")) for j in ("alpha", "beta")
+                   if isinstance(arm.get(j), dict)]
+        for loc, table, keys in tables:
+            for key in keys:
+                if key in table:
+                    raise ValueError(f"{loc}.{key}: a file gives angles in degrees; write {key}_deg = "
+                                     f"{_short(table[key])} in degrees")
+
+
+def _short(v: Any, n: int = 40) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def _resolve_files(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """``aero.table`` as an absolute path (relative to ``base``) or a shipped table's name, the file
+    checked and parsed now, so that a bad table is refused with the description."""
+    aero = data.get("aero")
+    if not isinstance(aero, dict) or "table" not in aero:
+        return data
+    name = aero["table"]
+    if not isinstance(name, str) or not name or len(name) > 4096:
+        raise ValueError(f"aero.table must be a file name (text), got {_short(name)}")
+    from .plant.aero import load_aero_table, shipped_tables
+
+    p = Path(name)
+    cand = p if p.is_absolute() else base / p
+    if cand.exists() or cand.is_symlink():
+        resolved = str(cand.absolute())
+    elif name in shipped_tables():
+        resolved = name
+    else:
+        raise ValueError(f"aero.table {_short(name)}: no such file in {base}, nor a shipped table "
+                         f"({', '.join(shipped_tables())})")
+    try:
+        load_aero_table(resolved)
+    except InputError as e:
+        raise ValueError(f"aero.table: {e}") from None
+    return {**data, "aero": {**aero, "table": resolved}}
+
+
+def _one_line(origin: str, e: ValidationError, degrees: bool = False) -> str:
     errs = e.errors()
     parts = []
     for err in errs[:3]:
-        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        loc = [str(p) for p in err["loc"]]
         msg = err["msg"].removeprefix("Value error, ")
-        parts.append(f"{loc}: {msg}")
+        val = err.get("input")
+        angle = degrees and len(loc) > 0 and (loc[-1] in ANGLE_KEYS or (len(loc) > 1 and loc[-2] == "rotation_rpy"))
+        if angle:
+            i = -1 if loc[-1] in ANGLE_KEYS else -2
+            loc[i] += "_deg"
+        if err["type"] not in ("value_error", "missing") and isinstance(val, (int, float, str, bool)):
+            shown = _short(math.degrees(val) if angle and isinstance(val, (int, float)) and not isinstance(val, bool)
+                           else val)
+            msg += f" (got {shown}{' deg' if angle and not isinstance(val, (str, bool)) else ''})"
+        parts.append(f"{'.'.join(loc) or '(top level)'}: {msg}")
     more = f" (and {len(errs) - 3} more)" if len(errs) > 3 else ""
     return f"{origin}: " + "; ".join(parts) + more

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.rotations import R_X, R_Y
 from .config import AllocationConfig, AllocationMethod
 
@@ -310,7 +311,7 @@ class _Allocator:
         n = self.geo.n
         w = self.config.rotor_weights
         if w is not None and len(w) != n:
-            raise ValueError(f"rotor_weights lists {len(w)} weights for a vehicle of {n} rotors; give one per rotor")
+            raise InputError(f"rotor_weights lists {len(w)} weights for a vehicle of {n} rotors; give one per rotor")
         self.rotor_weights = np.ones(n) if w is None else np.asarray(w, dtype=float)
 
     def allocate(self, F_B, M_B, alpha, beta, omega=None, *, active=None, up_B=None) -> Allocation:
@@ -320,17 +321,17 @@ class _Allocator:
         alpha, beta = np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float)
         omega = np.zeros(alpha.shape) if omega is None else np.asarray(omega, dtype=float)
         if F_B.shape[-1:] != (3,) or M_B.shape[-1:] != (3,):
-            raise ValueError(f"F_B and M_B must end in an axis of 3, got shapes {F_B.shape} and {M_B.shape}")
+            raise InputError(f"F_B and M_B must end in an axis of 3, got shapes {F_B.shape} and {M_B.shape}")
         for name, v in (("alpha", alpha), ("beta", beta), ("omega", omega)):
             if v.shape[-1:] != (g.n,):
-                raise ValueError(f"{name} must end in an axis of {g.n} (one per rotor), got shape {v.shape}")
+                raise InputError(f"{name} must end in an axis of {g.n} (one per rotor), got shape {v.shape}")
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"{name} (current actuator state) holds NaN or inf; give finite values")
+                raise InputError(f"{name} (current actuator state) holds NaN or inf; give finite values")
         if np.any(np.isnan(F_B)) or np.any(np.isnan(M_B)):
-            raise ValueError("the desired wrench holds NaN; give finite (or infinite, for the constrained allocator) values")
+            raise InputError("the desired wrench holds NaN; give finite (or infinite, for the constrained allocator) values")
         act = np.ones(g.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         if act.shape != (g.n,):
-            raise ValueError(f"active must hold {g.n} booleans (one per rotor), got shape {act.shape}")
+            raise InputError(f"active must hold {g.n} booleans (one per rotor), got shape {act.shape}")
         up = np.array([0.0, 0.0, 1.0]) if up_B is None else np.asarray(up_B, dtype=float)
         lead = np.broadcast_shapes(F_B.shape[:-1], M_B.shape[:-1], alpha.shape[:-1], beta.shape[:-1],
                                    omega.shape[:-1], up.shape[:-1])
@@ -357,13 +358,13 @@ class _Allocator:
 
     def _require_finite(self, F_B, M_B):
         if not (np.all(np.isfinite(F_B)) and np.all(np.isfinite(M_B))):
-            raise ValueError(f"the {self.method.value} allocator needs a finite wrench; "
+            raise InputError(f"the {self.method.value} allocator needs a finite wrench; "
                              "use the constrained allocator for demands it must saturate")
 
     def _require_planar(self):
         bad = np.flatnonzero(~self.geo.planar)
         if bad.size:
-            raise ValueError(f"rotor {bad[0]}: alpha tilts with beta fixed at {math.degrees(self.geo.beta_fixed[bad[0]]):g}"
+            raise InputError(f"rotor {bad[0]}: alpha tilts with beta fixed at {math.degrees(self.geo.beta_fixed[bad[0]]):g}"
                              " deg (not +-90), so its forces form a cone, not a plane; use the constrained allocator")
 
 
@@ -528,7 +529,7 @@ class ConstrainedAllocator(_Allocator):
     def __init__(self, vehicle, config: AllocationConfig | None = None, *, period: float = 1.0 / 250.0):
         super().__init__(vehicle, config)
         if not (period > 0 and math.isfinite(period)):
-            raise ValueError(f"period must be a positive finite control period in s, got {period!r}")
+            raise InputError(f"period must be a positive finite control period in s, got {period!r}")
         self.period = period
         g = self.geo
         self._exact = ExactAllocator(vehicle, config) if bool(np.all(g.planar)) else None
@@ -557,9 +558,9 @@ class ConstrainedAllocator(_Allocator):
                  servo_rate: float | None = None, period: float | None = None) -> Allocation:
         """As the other allocators; ``servo_rate`` (rad/s) and ``period`` (s) override the config."""
         if servo_rate is not None and not servo_rate > 0:
-            raise ValueError(f"servo_rate must be positive in rad/s (inf for none), got {servo_rate!r}")
+            raise InputError(f"servo_rate must be positive in rad/s (inf for none), got {servo_rate!r}")
         if period is not None and not (period > 0 and math.isfinite(period)):
-            raise ValueError(f"period must be a positive finite time in s, got {period!r}")
+            raise InputError(f"period must be a positive finite time in s, got {period!r}")
         self._override = (servo_rate, period)
         try:
             return super().allocate(F_B, M_B, alpha, beta, omega, active=active, up_B=up_B)

@@ -20,6 +20,8 @@ from enum import Enum
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..errors import InputError
+
 __all__ = [
     "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "ControllerConfig", "TrimConfig",
     "DEFAULT_SERVO_RATE", "servo_lag",
@@ -66,12 +68,12 @@ class AllocationConfig(_Frozen):
     @model_validator(mode="after")
     def _finite(self) -> AllocationConfig:
         if self.rotor_weights is not None and not all(math.isfinite(w) and w > 0 for w in self.rotor_weights):
-            raise ValueError(f"rotor_weights must be positive and finite, got {self.rotor_weights}")
+            raise InputError(f"rotor_weights must be positive and finite, got {self.rotor_weights}")
         for name in ("priority_weight", "tolerance"):
             if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+                raise InputError(f"{name} must be finite, got {getattr(self, name)}")
         if math.isnan(self.servo_rate):
-            raise ValueError("servo_rate is NaN; give a positive speed in rad/s (or inf for no limit)")
+            raise InputError("servo_rate is NaN; give a positive speed in rad/s (or inf for no limit)")
         return self
 
 
@@ -93,7 +95,7 @@ class PIDGains(_Frozen):
         for name in ("kp", "ki", "kd", "integral_limit"):
             v = getattr(self, name)
             if min(v) < 0:
-                raise ValueError(f"{name} must be non-negative per axis, got {v}")
+                raise InputError(f"{name} must be non-negative per axis, got {v}")
         return self
 
 
@@ -213,9 +215,9 @@ class ControllerConfig(_Frozen):
         """
         for name, w in (("position_bandwidth", position_bandwidth), ("attitude_bandwidth", attitude_bandwidth)):
             if not (w > 0 and math.isfinite(w)):
-                raise ValueError(f"{name} must be a positive finite rate in rad/s, got {w!r}")
+                raise InputError(f"{name} must be a positive finite rate in rad/s, got {w!r}")
         if not (rate > 0 and math.isfinite(rate)):
-            raise ValueError(f"rate must be a positive finite frequency in Hz, got {rate!r}")
+            raise InputError(f"rate must be a positive finite frequency in Hz, got {rate!r}")
         tau = 4.0 / rate if derivative_filter is None else derivative_filter
         kp, ki, kd, lim = default_pid_arrays(np.array([vehicle.mass]), np.diag(vehicle.arrays.J)[None],
                                              np.array([vehicle.weight]), np.array([mean_lever(vehicle)]), position_bandwidth,

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.rotations import quat_mul, quat_to_rot
 from .config import EstimatorConfig
 
@@ -70,7 +71,7 @@ class DelayEstimator:
 
     def __init__(self, config: EstimatorConfig, dt: float, pose_every: int, pose_delay: int, gravity: float):
         if pose_every < 1 or pose_delay < 0 or not dt > 0:
-            raise ValueError(f"need dt > 0 s, pose_every >= 1 and pose_delay >= 0 steps, got {dt}, {pose_every}, "
+            raise InputError(f"need dt > 0 s, pose_every >= 1 and pose_delay >= 0 steps, got {dt}, {pose_every}, "
                              f"{pose_delay}")
         self.config = config
         self.dt = float(dt)
@@ -90,7 +91,7 @@ class DelayEstimator:
         n = self.D + 1
         if k == 0:
             if pose is None:
-                raise ValueError("the estimator starts from a pose sample: pass pose=(p_m, q_m) at k = 0")
+                raise InputError("the estimator starts from a pose sample: pass pose=(p_m, q_m) at k = 0")
             self.p, self.q = np.array(pose[0], dtype=float), np.array(pose[1], dtype=float)
             self.v = np.zeros(3)
             self.gyro_prev = gyro.copy()

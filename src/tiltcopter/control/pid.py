@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.rotations import quat_mul
 
 __all__ = ["STATE_SIZE", "initial_state", "pid_step", "attitude_error", "gain_arrays"]
@@ -54,7 +55,7 @@ def initial_state(e0) -> np.ndarray:
     """PID state ``(..., 18)`` for a first error ``e0`` ``(..., 6)``: zero integral and derivative."""
     e0 = np.asarray(e0, dtype=float)
     if e0.shape[-1:] != (6,):
-        raise ValueError(f"the error must end in an axis of 6 (position 3, attitude 3), got shape {e0.shape}")
+        raise InputError(f"the error must end in an axis of 6 (position 3, attitude 3), got shape {e0.shape}")
     s = np.zeros(e0.shape[:-1] + (STATE_SIZE,))
     s[..., 6:12] = e0
     return s

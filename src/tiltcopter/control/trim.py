@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.rotations import euler_to_quat, quat_to_rot
 from .allocation import ConstrainedAllocator, ExactAllocator, RotorGeometry, recover_rotor
 from .config import AllocationConfig, TrimConfig
@@ -64,11 +65,11 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
     config = config if config is not None else TrimConfig()
     for name, x in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
         if not math.isfinite(x):
-            raise ValueError(f"{name} must be a finite angle in rad, got {x!r}")
+            raise InputError(f"{name} must be a finite angle in rad, got {x!r}")
     g = RotorGeometry(vehicle)
     active = np.ones(g.n, dtype=bool) if config.active is None else np.asarray(config.active, dtype=bool)
     if active.shape != (g.n,):
-        raise ValueError(f"TrimConfig.active must list {g.n} booleans (one per rotor), got {len(config.active)}")
+        raise InputError(f"TrimConfig.active must list {g.n} booleans (one per rotor), got {len(config.active)}")
     R_WB = quat_to_rot(euler_to_quat(roll, pitch, yaw))
     w = np.concatenate([vehicle.weight * R_WB[2, :], np.zeros(3)])
     diam = np.array([a.rotor.diameter for a in vehicle.arms])

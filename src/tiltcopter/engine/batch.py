@@ -7,6 +7,7 @@ from operator import attrgetter
 
 import numpy as np
 
+from ..errors import InputError
 from ..control.allocation import ExactAllocator, RotorGeometry
 from ..control.config import AllocationMethod, EstimatorConfig
 from ..control.pid import gain_arrays
@@ -91,7 +92,7 @@ def _allocation_fields(vehicle, config) -> np.ndarray:
         _ALLOCATION_FIELDS.pop(next(iter(_ALLOCATION_FIELDS)))
     g = RotorGeometry(vehicle)
     if not g.lever_constant:
-        raise ValueError(f"vehicle {vehicle.name!r}: the compiled allocators need a constant lever (L along the arm "
+        raise InputError(f"vehicle {vehicle.name!r}: the compiled allocators need a constant lever (L along the arm "
                          "x axis, l along x or no joints); use a Python controller")
     alloc = ExactAllocator(vehicle, config.allocation)
     N = g.n
@@ -201,7 +202,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     r[k.V_TAB] = -1.0
     if ap.kind == TABLE:
         if tables is None:
-            raise ValueError(f"vehicle {vehicle.name!r} has an aerodynamic table: pass tables=TablePack() to pack it")
+            raise InputError(f"vehicle {vehicle.name!r} has an aerodynamic table: pass tables=TablePack() to pack it")
         r[k.V_TAB] = tables.offset(ap.table)
     if config is not None:
         for off, arr in zip((k.V_KP, k.V_KI, k.V_KD, k.V_TAU, k.V_IMAX), gain_arrays(config)):
@@ -243,7 +244,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         rot[row] = np.divide(1.0, a, out=np.zeros(N), where=a != 0)
     if config is not None:
         if config.allocation.method not in (AllocationMethod.EXACT, AllocationMethod.PAPER):
-            raise ValueError(f"the compiled controller allocates 'exact' or 'paper', not "
+            raise InputError(f"the compiled controller allocates 'exact' or 'paper', not "
                              f"{config.allocation.method.value!r}; set ControllerConfig.allocation.method or use a "
                              "Python controller")
         rows, scale = _allocation_fields(vehicle, config)

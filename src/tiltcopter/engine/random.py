@@ -30,6 +30,8 @@ from llvmlite import ir
 from numba.core import types as nbt
 from numba.extending import intrinsic
 
+from ..errors import InputError
+
 __all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normals_of_nb", "normal", "normal_pair", "log_unit",
            "cos_turn", "sin_turn"]
 
@@ -78,7 +80,7 @@ def _mix_int(z: int) -> int:
 def stream_key(seed: int, stream: int) -> int:
     """The 64-bit key of one vehicle's stream (``seed``, ``stream`` non-negative ints)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"a vehicle seed must be a non-negative integer, got {seed!r}")
+        raise InputError(f"a vehicle seed must be a non-negative integer, got {seed!r}")
     return _mix_int(_mix_int(int(seed) + _G) + (int(stream) + 1) * _G)
 
 
@@ -86,7 +88,7 @@ def stream_keys(seeds, stream: int) -> np.ndarray:
     """``stream_key`` of every seed, (B,) uint64 (``seeds`` (B,) non-negative ints)."""
     s = np.asarray(seeds)
     if s.ndim != 1 or not (np.issubdtype(s.dtype, np.integer) or s.size == 0) or np.any(s < 0):
-        raise ValueError(f"seeds must be non-negative integers, got {seeds!r}")
+        raise InputError(f"seeds must be non-negative integers, got {seeds!r}")
     if s.size <= 16:        # Python's integers beat NumPy's call overheads on a few seeds
         return np.array([stream_key(int(x), stream) for x in s], dtype=np.uint64)
     with np.errstate(over="ignore"):

@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import InputError
 from . import kernels as k
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
@@ -179,9 +180,9 @@ def _per_vehicle(x, B: int, width: int, name: str) -> np.ndarray:
     if a.ndim == 1:
         a = np.broadcast_to(a, (B, a.shape[0]))
     if a.shape != (B, width):
-        raise ValueError(f"{name} must have shape ({width},) or ({B}, {width}), got {np.shape(x)}")
+        raise InputError(f"{name} must have shape ({width},) or ({B}, {width}), got {np.shape(x)}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} has non-finite entries; give finite values")
+        raise InputError(f"{name} has non-finite entries; give finite values")
     return np.array(a)
 
 
@@ -210,23 +211,23 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
                                         and all(isinstance(r, Track) for r in reference)):
         refs = [reference] * B if isinstance(reference, Track) else list(reference)
         if len(refs) != B:
-            raise ValueError(f"give one scenario Reference or a list of {B}, got {len(refs)}")
+            raise InputError(f"give one scenario Reference or a list of {B}, got {len(refs)}")
         pairs = [_scenario_rows(r) for r in refs]
         t = pairs[0][0]
         if any(p[0].shape != t.shape or np.any(p[0] != t) for p in pairs):
-            raise ValueError("the scenario References of a batch must share their time grid; sample them with one dt")
+            raise InputError("the scenario References of a batch must share their time grid; sample them with one dt")
         if reference_times is not None:
-            raise ValueError("reference_times is taken from the scenario Reference; leave it out")
+            raise InputError("reference_times is taken from the scenario Reference; leave it out")
         return t, np.stack([p[1] for p in pairs])
     ref = np.asarray(reference, dtype=float)
     if ref.ndim == 0 or ref.shape[-1] not in (7, k.NREF):
-        raise ValueError(f"reference rows must have 7 (p, q) or 19 (p, v, a, q, omega, domega) columns, got shape "
+        raise InputError(f"reference rows must have 7 (p, q) or 19 (p, v, a, q, omega, domega) columns, got shape "
                          f"{ref.shape}")
     w = ref.shape[-1]
     if ref.ndim < 3:
         ref = _per_vehicle(ref, B, w, "reference")[:, None, :]
     if ref.ndim != 3 or ref.shape[0] != B or not np.all(np.isfinite(ref)):
-        raise ValueError(f"reference must be finite with shape ({w},), ({B}, {w}) or ({B}, K, {w}), got "
+        raise InputError(f"reference must be finite with shape ({w},), ({B}, {w}) or ({B}, K, {w}), got "
                          f"{np.shape(reference)}")
     rt = np.zeros(1) if reference_times is None else np.asarray(reference_times, dtype=float)
     return rt, _full_rows(ref)
@@ -306,24 +307,24 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
     if not vs or not all(issubclass(t, Vehicle) for t in set(map(type, vs))):
-        raise ValueError("vehicles must be a Vehicle or a non-empty sequence of Vehicles")
+        raise InputError("vehicles must be a Vehicle or a non-empty sequence of Vehicles")
     # vehicles of a group share arms and sensors: the checks on those run over the groups
     groups = group_vehicles(vs)
     reps = groups[0]
     N = vs[0].n_arms
     if any(v.n_arms != N for v in reps):
-        raise ValueError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
+        raise InputError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
     B = len(vs)
     if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt must be a positive finite step in s, got {dt!r}")
+        raise InputError(f"dt must be a positive finite step in s, got {dt!r}")
     n_steps = int(round(t_final / dt))
     if not (t_final >= 0 and np.isfinite(t_final)) or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final={t_final!r} s must be a non-negative whole number of steps dt={dt} s")
+        raise InputError(f"t_final={t_final!r} s must be a non-negative whole number of steps dt={dt} s")
 
     def every(rate, name):
         n = int(round(1.0 / (rate * dt))) if rate > 0 else 0
         if not (rate > 0) or n < 1 or abs(n * rate * dt - 1.0) > 1e-9:
-            raise ValueError(f"{name}={rate!r} Hz must divide the plant rate {1 / dt:g} Hz a whole number of times")
+            raise InputError(f"{name}={rate!r} Hz must divide the plant rate {1 / dt:g} Hz a whole number of times")
         return n
 
     builtin = controller is None
@@ -334,15 +335,15 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         else:
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
-            raise ValueError(f"gains must be one ControllerConfig or a list of {B}, got {len(cfgs)}")
+            raise InputError(f"gains must be one ControllerConfig or a list of {B}, got {len(cfgs)}")
         distinct = cfgs[:1] if one_object(cfgs) else {id(c): c for c in cfgs}.values()
         if len({c.rate for c in distinct}) != 1 or len({c.allocation.method for c in distinct}) != 1:
-            raise ValueError("every ControllerConfig of a batch needs the same rate and allocation method; split the batch")
+            raise InputError("every ControllerConfig of a batch needs the same rate and allocation method; split the batch")
         rate = cfgs[0].rate
         method = k.PAPER if cfgs[0].allocation.method == AllocationMethod.PAPER else k.EXACT
     else:
         if not callable(controller):
-            raise ValueError("controller must be a callable (t, y) -> u, or None for the built-in one")
+            raise InputError("controller must be a callable (t, y) -> u, or None for the built-in one")
         cfgs = [None] * B
         rate = control_rate if control_rate is not None else 1.0 / dt
         method = k.EXACT
@@ -356,19 +357,19 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     pose_dt = dt
     if use_sensors:
         if not all(have):
-            raise ValueError(f"sensors=True needs an IMU and a pose sensor on every vehicle ({reps[have.index(False)].name!r} "
+            raise InputError(f"sensors=True needs an IMU and a pose sensor on every vehicle ({reps[have.index(False)].name!r} "
                              "lacks one); add [sensors.imu] and [sensors.pose] or pass sensors=False")
         s0 = vs[0].sensors
         if any((v.sensors.imu.rate_hz, v.sensors.pose.rate_hz, v.sensors.pose.latency)
                != (s0.imu.rate_hz, s0.pose.rate_hz, s0.pose.latency) for v in reps):
-            raise ValueError("every vehicle of a batch needs the same IMU rate, pose rate and latency; split the batch")
+            raise InputError("every vehicle of a batch needs the same IMU rate, pose rate and latency; split the batch")
         imu_every = every(s0.imu.rate_hz, "sensors.imu.rate_hz")
         pose_every = every(s0.pose.rate_hz, "sensors.pose.rate_hz")
         pose_dt = 1.0 / s0.pose.rate_hz
         D = int(math.ceil(s0.pose.latency / dt - 1e-9))
     wind = Wind() if wind is None else wind
     if not isinstance(wind, Wind):
-        raise ValueError("wind must be a tiltcopter.plant.Wind (or None for still air)")
+        raise InputError("wind must be a tiltcopter.plant.Wind (or None for still air)")
     filt = wind_filter(wind, dt)
     wind_on = wind.turbulence != "none"
 
@@ -376,18 +377,18 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     X0 = _per_vehicle(x0, B, k.NX, "x0")
     if np.any(np.abs(np.linalg.norm(X0[:, 3:7], axis=1) - 1) > 1e-6):
-        raise ValueError("x0's quaternion q_WB (entries 3-6) must have unit norm")
+        raise InputError("x0's quaternion q_WB (entries 3-6) must have unit norm")
     rt, ref = reference_rows(reference, reference_times, B, X0)
     Kr = ref.shape[1]
     if rt.shape != (Kr,) or rt[0] != 0 or np.any(np.diff(rt) <= 0):
-        raise ValueError(f"reference_times must be ({Kr},) increasing seconds starting at 0, got shape {rt.shape}")
+        raise InputError(f"reference_times must be ({Kr},) increasing seconds starting at 0, got shape {rt.shape}")
     ref_idx = np.searchsorted(rt, np.arange(n_steps + 1) * dt + 1e-9 * dt, side="right") - 1
     if seeds is None:
         seed_list = list(range(B))
     else:
         seed_list = [seeds] * B if np.ndim(seeds) == 0 else list(seeds)
         if len(seed_list) != B:
-            raise ValueError(f"seeds must be one int or {B} ints, got {len(seed_list)}")
+            raise InputError(f"seeds must be one int or {B} ints, got {len(seed_list)}")
 
     C = chunk_width(B)
     tag = tag_of(C, N)
@@ -460,7 +461,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         for k0 in range(0, n_steps + 1, ctl_every):
             u = np.asarray(controller(k0 * dt, y.copy()), dtype=float)
             if u.shape not in ((3 * N,), (B, 3 * N)):
-                raise ValueError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
+                raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
                                  f"(alpha, beta, omega per rotor), got shape {u.shape}")
             u = np.ascontiguousarray(u.reshape(-1, 3 * N))
             k1 = min(k0 + ctl_every, n_steps)

@@ -25,19 +25,21 @@ Interpolation, per axis with nodes ``g_0 < ... < g_{n-1}``: ``x_c = clip(x, g_0,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+from ..files import atomic_path, read_text
 from ..model.rotations import quat_to_rot
 
 __all__ = [
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
     "aero_wrench", "airspeed_B", "hull_drag_table", "rotor_hull_drag_table", "write_aero_table",
-    "aero_configuration", "NONE", "LINEAR", "TABLE",
+    "aero_configuration", "shipped_tables", "MAX_TABLE_BYTES", "NONE", "LINEAR", "TABLE",
 ]
 
 NONE, LINEAR, TABLE = 0, 1, 2
@@ -67,16 +69,16 @@ class AeroTable:
 
     def __post_init__(self):
         if len(self.config_names) != len(self.config_grids):
-            raise ValueError("aero table: one grid per configuration axis")
+            raise InputError("aero table: one grid per configuration axis")
         unknown = [n for n in self.config_names if n not in CONFIG_AXES]
         if unknown:
-            raise ValueError(f"aero table: unknown configuration axis {unknown[0]!r}; known: {', '.join(CONFIG_AXES)}")
+            raise InputError(f"aero table: unknown configuration axis; known: {', '.join(CONFIG_AXES)}")
         for name, g in zip(AXES + self.config_names, self.grids):
             if g.ndim != 1 or g.size < 2 or np.any(np.diff(g) <= 0):
-                raise ValueError(f"aero table axis {name} needs at least 2 strictly increasing nodes")
+                raise InputError(f"aero table axis {name} needs at least 2 strictly increasing nodes")
         shape = tuple(g.size for g in self.grids) + (6,)
         if self.values.shape != shape:
-            raise ValueError(f"aero table values have shape {self.values.shape}, expected {shape}")
+            raise InputError(f"aero table values have shape {self.values.shape}, expected {shape}")
 
     @property
     def grids(self) -> tuple[np.ndarray, ...]:
@@ -92,44 +94,76 @@ class AeroParams:
     table: AeroTable | None
 
 
-def _resolve(name: str) -> Path | resources.abc.Traversable:
-    p = Path(name)
-    if p.is_file():
-        return p
-    data = resources.files("tiltcopter").joinpath("data").joinpath(name)
-    if data.is_file():
-        return data
-    raise ValueError(f"aero table {name!r} not found: give a path or a file name in tiltcopter/data")
+MAX_TABLE_BYTES = 16 << 20
+"""Largest aero table file, bytes."""
+
+
+def shipped_tables() -> list[str]:
+    """Names of the tables shipped in ``tiltcopter/data``."""
+    return sorted(p.name for p in resources.files("tiltcopter").joinpath("data").iterdir() if p.name.endswith(".csv"))
+
+
+def _resolve(name: str):
+    """The file a table name stands for: a shipped table (never shadowed by a file of the
+    working folder), else the path itself."""
+    if name in shipped_tables():
+        return resources.files("tiltcopter").joinpath("data").joinpath(name)
+    return name
+
+
+def _read(name: str) -> str:
+    f = _resolve(name)
+    if f is not name:
+        return f.read_text(encoding="utf-8")
+    return read_text(name, what="aero table (CSV)", max_bytes=MAX_TABLE_BYTES, suffixes=(".csv",))
 
 
 @lru_cache(maxsize=16)
 def load_aero_table(name: str) -> AeroTable:
-    """Read a table file (a path, or a name in ``tiltcopter/data``); see the module doc for the format."""
-    f = _resolve(name)
-    text = f.read_text()
-    comments = [ln[1:].strip() for ln in text.splitlines() if ln.startswith("#")]
-    rows = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
-    header = tuple(c.strip() for c in rows[0].split(","))
+    """Read a table file (a shipped name in ``tiltcopter/data``, or a path); see the module doc for the format.
+
+    The file must be a regular ``.csv`` file of at most ``MAX_TABLE_BYTES``; errors name the row
+    and column at fault, never the file's content.
+    """
+    text = _read(name)
+    lines = text.splitlines()
+    comments = [ln[1:].strip() for ln in lines if ln.startswith("#")]
+    numbered = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    if not numbered:
+        raise InputError(f"aero table {name}: no header line (u,v,w[,<config axes>],{','.join(WRENCH)})")
+    header = tuple(c.strip() for c in numbered[0][1].split(","))
     config = header[3:-6]
     if header[:3] != AXES or header[-6:] != WRENCH or len(header) < 9:
-        raise ValueError(f"aero table {name}: header must be u,v,w[,<config axes>],{','.join(WRENCH)}, got {rows[0]!r}")
+        raise InputError(f"aero table {name}: line {numbered[0][0]} is not the header "
+                         f"u,v,w[,<config axes>],{','.join(WRENCH)}")
+    unknown = [k + 4 for k, c in enumerate(config) if c not in CONFIG_AXES]
+    if unknown or len(set(config)) != len(config):
+        raise InputError(f"aero table {name}: header column {unknown[0] if unknown else 4} is not a distinct "
+                         f"configuration axis ({', '.join(CONFIG_AXES)})")
     n_col = len(header)
-    try:
-        data = np.array([[float(x) for x in ln.split(",")] for ln in rows[1:]])
-    except ValueError as e:
-        raise ValueError(f"aero table {name}: a row is not {n_col} numbers ({e})") from None
-    if data.ndim != 2 or data.shape[1] != n_col or not np.all(np.isfinite(data)):
-        raise ValueError(f"aero table {name}: every row must hold {n_col} finite numbers")
+    rows = []
+    for number, ln in numbered[1:]:
+        cells = ln.split(",")
+        if len(cells) != n_col:
+            raise InputError(f"aero table {name}: line {number} has {len(cells)} cells, not {n_col}")
+        try:
+            rows.append([float(x) for x in cells])
+        except ValueError:
+            raise InputError(f"aero table {name}: line {number} holds a cell that is not a number") from None
+    data = np.array(rows, dtype=float).reshape(len(rows), n_col)
+    if not np.all(np.isfinite(data)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(data), axis=1))[0])
+        raise InputError(f"aero table {name}: line {numbered[1 + bad][0]} holds a non-finite number")
     d = n_col - 6
     grids = [np.unique(data[:, k]) for k in range(d)]
     n = tuple(g.size for g in grids)
-    if data.shape[0] != int(np.prod(n)):
-        raise ValueError(f"aero table {name}: {data.shape[0]} rows do not fill the {'x'.join(map(str, n))} grid once")
+    if data.shape[0] != math.prod(n):      # checked before the grid is allocated
+        raise InputError(f"aero table {name}: {data.shape[0]} rows do not fill the {'x'.join(map(str, n))} grid once")
     idx = tuple(np.searchsorted(g, data[:, k]) for k, g in enumerate(grids))
     values = np.full(n + (6,), np.nan)
     values[idx] = data[:, d:]
     if np.isnan(values).any():
-        raise ValueError(f"aero table {name}: some grid nodes are missing (a node appears twice)")
+        raise InputError(f"aero table {name}: some grid nodes are missing (a node appears twice)")
     return AeroTable(*grids[:3], values=values, source=" ".join(comments), config_names=config,
                      config_grids=tuple(grids[3:]))
 
@@ -166,11 +200,11 @@ def interpolate_table(table: AeroTable, v_air_B, config=None) -> np.ndarray:
     coords = [x[..., 0], x[..., 1], x[..., 2]]
     if table.config_names:
         if config is None:
-            raise ValueError(f"this aero table also runs over {', '.join(table.config_names)}: pass config "
+            raise InputError(f"this aero table also runs over {', '.join(table.config_names)}: pass config "
                              "(tiltcopter.plant.aero.aero_configuration)")
         c = np.asarray(config, dtype=float)
         if c.shape[-1] != len(table.config_names):
-            raise ValueError(f"config must end in {len(table.config_names)} values ({', '.join(table.config_names)})")
+            raise InputError(f"config must end in {len(table.config_names)} values ({', '.join(table.config_names)})")
         coords += [c[..., k] for k in range(c.shape[-1])]
     coords = np.broadcast_arrays(*coords)
     axes = [_axis(g, xk) for g, xk in zip(table.grids, coords)]
@@ -246,7 +280,7 @@ def rotor_hull_drag_table(vehicle, nodes, config_nodes, *, rotor_drag: float, ho
     hull = hull_drag_table(vehicle.body.size, nodes, drag_coefficient=drag_coefficient, air_density=air_density)
     c = np.asarray(config_nodes, dtype=float)
     if 2 * np.max(c**2) >= 1:
-        raise ValueError("config_nodes must keep dx^2 + dy^2 < 1 (a thrust direction with a positive z part)")
+        raise InputError("config_nodes must keep dx^2 + dy^2 < 1 (a thrust direction with a positive z part)")
     g = hull.u
     A = vehicle.arrays
     values = np.zeros((g.size,) * 3 + (c.size, c.size, 6))
@@ -274,4 +308,5 @@ def write_aero_table(path, table: AeroTable, comment: str) -> None:
     for index in np.ndindex(*(g.size for g in grids)):
         vals = [g[k] for g, k in zip(grids, index)] + list(table.values[index])
         lines.append(",".join(repr(float(x)) for x in vals))
-    Path(path).write_text("\n".join(lines) + "\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

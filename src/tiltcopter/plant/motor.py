@@ -45,6 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "MotorParams", "motor_params", "IDEAL", "DC", "LAG", "propeller_load", "friction_torque",
     "esc_voltage", "quasi_static_current", "motor_derivative", "speed_derivative",
@@ -138,7 +140,7 @@ def motor_params(vehicle) -> MotorParams:
         cols["max_speed"].append(r.max_speed)
         cols["bidirectional"].append(r.bidirectional)
     if any(k == DC and j <= 0 for k, j in zip(cols["kind"], cols["J"])):
-        raise ValueError("a DC motor needs a spinning inertia: give rotor.inertia or motor.rotor_inertia > 0 (kg m^2)")
+        raise InputError("a DC motor needs a spinning inertia: give rotor.inertia or motor.rotor_inertia > 0 (kg m^2)")
     out = {}
     for k, v in cols.items():
         dtype = int if k == "kind" else bool if k in ("dynamic", "bidirectional") else float
@@ -257,5 +259,5 @@ def check_step(params: MotorParams, dt: float) -> None:
     bad = (params.kind == DC) & params.dynamic & (dt * params.R / params.L >= RK4_STABILITY)
     if np.any(bad):
         lim = float(np.min(RK4_STABILITY * params.L[bad] / params.R[bad]))
-        raise ValueError(f"dt={dt} s is too large for a dynamic motor current (L/R too small): use dt < {lim:.3g} s "
+        raise InputError(f"dt={dt} s is too large for a dynamic motor current (L/R too small): use dt < {lim:.3g} s "
                          f"or current='quasi-static'")

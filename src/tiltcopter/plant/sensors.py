@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.rigid_body import Q, V, W
 from ..model.rotations import quat_mul, quat_to_rot
 
@@ -52,7 +53,7 @@ STREAM_IMU, STREAM_POSE, STREAM_WIND = 0, 1, 2
 def vehicle_rng(seed: int, stream: int) -> np.random.Generator:
     """The random stream ``stream`` of the vehicle seeded ``seed`` (non-negative ints)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"a vehicle seed must be a non-negative integer, got {seed!r}")
+        raise InputError(f"a vehicle seed must be a non-negative integer, got {seed!r}")
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(stream),))))
 
 
@@ -94,7 +95,7 @@ class ImuParams:
 
 def imu_params(vehicle) -> ImuParams:
     if vehicle.sensors is None or vehicle.sensors.imu is None:
-        raise ValueError(f"vehicle {vehicle.name!r} has no IMU: add a [sensors.imu] table")
+        raise InputError(f"vehicle {vehicle.name!r} has no IMU: add a [sensors.imu] table")
     return ImuParams.of(vehicle.sensors.imu)
 
 
@@ -158,7 +159,7 @@ def _as_rngs(rng, n_batch):
     else:
         rngs = list(rng)
     if len(rngs) != n_batch:
-        raise ValueError(f"give one seed or Generator per vehicle: {n_batch} vehicles, {len(rngs)} streams")
+        raise InputError(f"give one seed or Generator per vehicle: {n_batch} vehicles, {len(rngs)} streams")
     return rngs
 
 
@@ -220,7 +221,7 @@ class PoseParams:
 
 def pose_params(vehicle) -> PoseParams:
     if vehicle.sensors is None or vehicle.sensors.pose is None:
-        raise ValueError(f"vehicle {vehicle.name!r} has no pose sensor: add a [sensors.pose] table")
+        raise InputError(f"vehicle {vehicle.name!r} has no pose sensor: add a [sensors.pose] table")
     p = vehicle.sensors.pose
     return PoseParams(1.0 / p.rate_hz, p.latency, p.position_noise, p.attitude_noise)
 

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "ServoParams", "servo_params", "servo_derivative", "servo_project", "servo_acceleration",
     "servo_reaction_torque", "bandwidth_ratio", "IDEAL", "FIRST_ORDER", "SECOND_ORDER",
@@ -79,15 +81,15 @@ class ServoParams:
             np.asarray(theta_max, dtype=float), np.asarray(zeta, dtype=float), np.asarray(rate_limit, dtype=float),
             np.asarray(inertia, dtype=float))
         if np.any((kind < 0) | (kind > 2)):
-            raise ValueError(f"servo kind must be 0 (ideal), 1 or 2 (order), got {np.unique(kind).tolist()}")
+            raise InputError(f"servo kind must be 0 (ideal), 1 or 2 (order), got {np.unique(kind).tolist()}")
         if np.any((kind > 0) & ~(f > 0)):
-            raise ValueError("servo cutoff_hz must be > 0 for a first- or second-order servo")
+            raise InputError("servo cutoff_hz must be > 0 for a first- or second-order servo")
         if np.any(~(r > 0)):
-            raise ValueError("servo rate_limit must be > 0 rad/s (use inf for unlimited)")
+            raise InputError("servo rate_limit must be > 0 rad/s (use inf for unlimited)")
         if np.any(~(z > 0)):
-            raise ValueError("servo damping ratio zeta must be > 0")
+            raise InputError("servo damping ratio zeta must be > 0")
         if np.any(lo > hi):
-            raise ValueError("servo angle limits out of order: theta_min must not exceed theta_max")
+            raise InputError("servo angle limits out of order: theta_min must not exceed theta_max")
         w = 2 * np.pi * np.where(kind > 0, f, 1.0)
         return cls(kind.copy(), w, w / bandwidth_ratio(z), z.copy(), r.copy(), lo.copy(), hi.copy(), inertia.copy())
 
@@ -99,7 +101,7 @@ def servo_params(vehicle, joint: str) -> ServoParams:
     present joint without a servo is ideal within its limits.
     """
     if joint not in ("alpha", "beta"):
-        raise ValueError(f"joint must be 'alpha' or 'beta', got {joint!r}")
+        raise InputError(f"joint must be 'alpha' or 'beta', got {joint!r}")
     kind, f, lo, hi, z, r, inertia = [], [], [], [], [], [], []
     for arm in vehicle.arms:
         j = getattr(arm, joint)

@@ -39,6 +39,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm, solve_continuous_lyapunov
 
+from ..errors import InputError
+
 __all__ = [
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
     "wind_velocity_W", "WIND_STATE_SIZE",
@@ -119,7 +121,7 @@ def _discretise(A, B, dt):
 def wind_filter(wind: Wind, dt: float) -> WindFilter:
     """Build the discrete filter of ``wind`` for step ``dt`` (s)."""
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"wind step dt must be a positive finite time in s, got {dt!r}")
+        raise InputError(f"wind step dt must be a positive finite time in s, got {dt!r}")
     mean = np.asarray(wind.mean_W, dtype=float)
     speed = float(np.linalg.norm(mean))
     psi = math.atan2(mean[1], mean[0]) if np.hypot(mean[0], mean[1]) > 0 else 0.0

@@ -1,0 +1,29 @@
+"""The project's error types: every refusal of bad input is one of these.
+
+All of them subclass ``ValueError`` as well, so code that caught ``ValueError`` keeps working.
+The command line prints their message on one line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+__all__ = ["TiltcopterError", "InputError", "DescriptionError", "OutputError", "ResourceError"]
+
+
+class TiltcopterError(Exception):
+    """Base of every error tiltcopter raises on purpose."""
+
+
+class InputError(TiltcopterError, ValueError):
+    """An argument, array or file was refused; the message names it, the value and what was expected."""
+
+
+class DescriptionError(InputError):
+    """A vehicle description was refused; the message names the source, field and reason."""
+
+
+class OutputError(InputError):
+    """An output path cannot be used (missing folder, taken run folder, not writable)."""
+
+
+class ResourceError(InputError):
+    """A request would need more memory (or other resources) than the machine has; the message gives the estimate."""

@@ -1,0 +1,183 @@
+"""Files in and out: named input files read only as the kind they must be, outputs written atomically.
+
+Reading: :func:`read_text` opens a path only if it is a regular, non-empty file of the expected
+suffix and size, decodes it as UTF-8, and never puts any of its content into an error message.
+
+Writing: every output goes to a temporary file in the destination's folder and is renamed into
+place (:func:`atomic_path`), so a reader sees the old file or the new one, never a part of one.
+A run folder is claimed before a run (:func:`claim_run_folder`) and marked complete after it
+(:func:`mark_complete`).  JSON is strict (:func:`dumps`): a non-finite number is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from .errors import InputError, OutputError
+
+__all__ = ["read_text", "atomic_path", "write_text", "write_json", "dumps", "check_output_file",
+           "claim_run_folder", "mark_complete", "CLAIM", "COMPLETE"]
+
+CLAIM = ".tiltcopter-run"
+"""File that claims a run folder: created exclusively before the run starts."""
+COMPLETE = "complete.json"
+"""Marker written last into a run folder: the run finished and every file listed is whole."""
+
+
+def read_text(path: str | Path, *, what: str, max_bytes: int, suffixes: Sequence[str] = ()) -> str:
+    """The UTF-8 text of ``path`` if it is a regular file ending in one of ``suffixes``, 1 to
+    ``max_bytes`` bytes long; else an ``InputError`` naming the path and the reason (never its content).
+
+    A link is followed, and its target must end in an accepted suffix too (so a ``table.csv``
+    pointing at a system file is refused).  Files that report no size (``/proc``) are refused as empty.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise InputError(f"{p}: no such file; give the path of {what}") from None
+    except OSError as e:
+        raise InputError(f"{p}: cannot be opened ({e.strerror}); give the path of {what}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise InputError(f"{p}: {kind}; give the path of {what}")
+    if suffixes:
+        names = {p.suffix.lower(), p.resolve().suffix.lower()}
+        if not names <= {s.lower() for s in suffixes}:
+            raise InputError(f"{p}: a {what} must be a {' or '.join(suffixes)} file")
+    if st.st_size == 0:
+        raise InputError(f"{p}: empty file (0 bytes); give the path of {what}")
+    if st.st_size > max_bytes:
+        raise InputError(f"{p}: {st.st_size} bytes, more than the {max_bytes} a {what} may have")
+    try:
+        with open(p, "rb") as f:
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise InputError(f"{p}: cannot be read ({e.strerror})") from None
+    if len(data) > max_bytes:
+        raise InputError(f"{p}: more than the {max_bytes} bytes a {what} may have")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{p}: not UTF-8 text (invalid byte at offset {e.start}); a {what} is UTF-8 text") from None
+    if "\x00" in text:
+        raise InputError(f"{p}: holds NUL bytes, so it is binary, not a {what}")
+    return text
+
+
+def _mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_MODE = _mode()
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix) to write to; on a clean exit it is flushed
+    to disk and renamed onto ``path``, on an error removed.  The folder must exist."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    except FileNotFoundError:
+        raise OutputError(f"{path}: folder {path.parent} does not exist; create it or give another path") from None
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write in {path.parent} ({e.strerror})") from None
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp, _MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
+def dumps(obj: Any, **kw) -> str:
+    """Strict JSON: ``NaN`` and infinities are refused (``ValueError``), as JSON has no such numbers;
+    convert them first (``metrics.json_record``).  Non-ASCII text is escaped."""
+    return json.dumps(obj, allow_nan=False, ensure_ascii=True, **kw)
+
+
+def write_json(path: str | Path, obj: Any, indent: int | None = 2) -> Path:
+    return write_text(path, dumps(obj, indent=indent) + "\n")
+
+
+def check_output_file(path: str | Path, what: str = "--out") -> Path:
+    """Check, before any computing, that a file can be written at ``path``: its folder exists and
+    is writable, and ``path`` is not a folder.  Returns the path."""
+    p = Path(path)
+    folder = p.parent
+    if p.name in ("", ".", ".."):
+        raise OutputError(f"{what} {str(path)!r}: give a file name, not a folder")
+    if p.is_dir():
+        raise OutputError(f"{what} {p}: is a folder; give a file name")
+    if not folder.is_dir():
+        raise OutputError(f"{what} {p}: folder {folder} does not exist; create it or give another path")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {p}: folder {folder} is not writable")
+    return p
+
+
+def claim_run_folder(path: str | Path, *, what: str = "--out") -> tuple[Path, Path | None]:
+    """Claim a run folder for this process, before the run: ``(folder, taken)``.
+
+    The folder is created (with its parents), or used if it exists and is empty; the claim is a
+    file ``CLAIM`` created exclusively, so of two runs started at once only one gets a folder.
+    If ``path`` holds anything already (another run, finished or not), the run gets a folder of
+    its own, ``path-2``, ``path-3``, ...; ``taken`` is then ``path``, else ``None``.
+    """
+    base = Path(path)
+    if base.exists() and not base.is_dir():
+        raise OutputError(f"{what} {base}: is a file; give a folder for the run")
+    try:
+        base.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{what} {base}: cannot create its folder {base.parent} ({e.strerror})") from None
+    for n in range(1, 1000):
+        cand = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        try:
+            cand.mkdir(exist_ok=True)
+        except FileExistsError:        # a file of that name
+            continue
+        except OSError as e:
+            raise OutputError(f"{what} {cand}: cannot create the run folder ({e.strerror})") from None
+        if any(cand.iterdir()):
+            continue
+        try:
+            fd = os.open(cand / CLAIM, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise OutputError(f"{what} {cand}: cannot claim the run folder ({e.strerror})") from None
+        with os.fdopen(fd, "w") as f:
+            f.write(dumps({"pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
+        return cand, (None if n == 1 else base)
+    raise OutputError(f"{what} {base}: {base}-2 ... {base}-999 are all taken; give another folder")
+
+
+def mark_complete(folder: str | Path, files: Sequence[str]) -> Path:
+    """Write the completion marker listing ``files`` (names in ``folder``) with their sizes, last."""
+    folder = Path(folder)
+    sizes = {name: (folder / name).stat().st_size for name in files}
+    return write_json(folder / COMPLETE, {"status": "complete", "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                          "files": sizes})
