@@ -7,7 +7,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison"]
+__all__ = ["plain", "plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison"]
 
 
 def _pyplot():
@@ -17,6 +17,12 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def plain(text) -> str:
+    """``text`` as matplotlib shows it literally: ``$`` escaped, so user text (a vehicle's name)
+    never starts mathtext (which could fail to parse or render markup)."""
+    return str(text).replace("$", "\\$")
 
 
 def _shade_phases(ax, t, phase):
@@ -37,7 +43,7 @@ def _three_axes(path, t, y, y_ref, names, unit, scale, phase, title) -> Path:
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t [s]")
     if title:
-        axes[0].set_title(title)
+        axes[0].set_title(plain(title))
     return _save(fig, path)
 
 
@@ -77,14 +83,14 @@ def plot_rms_sweep(path, records: Sequence[Mapping], keys: Iterable[str], unit: 
     x = [r["roll_deg"] for r in recs]
     for ax, ph in zip(axes, phases):
         for k in keys:
-            ax.plot(x, [scale * r[f"rms_{ph}_{k}"] for r in recs], "o-", ms=3, label=k)
+            ax.plot(x, [scale * r[f"rms_{ph}_{k}"] for r in recs], "o-", ms=3, label=plain(k))
         ax.set_title(f"phase: {ph}")
         ax.set_xlabel("roll set-point [deg]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"RMS error [{unit}]")
     axes[0].legend(fontsize=8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(plain(title))
     return _save(fig, path)
 
 
@@ -100,7 +106,7 @@ def plot_allocator_comparison(path, records: Sequence[Mapping], title="") -> Pat
         bad = [r["roll_deg"] for r in recs if not r["stable"]]
         for ax, key, scale in ((axes[0], "max_position_error_m", 1e3), (axes[1], "max_attitude_error_rad", 1e3)):
             line, = ax.semilogy([r["roll_deg"] for r in ok], [max(scale * r[key], 1e-3) for r in ok], "o-", ms=3,
-                                label=name)
+                                label=plain(name))
             if bad:
                 ax.plot(bad, np.full(len(bad), 1e-3), "x", color=line.get_color())
     axes[0].set_ylabel("max position error [mm]")
@@ -110,15 +116,18 @@ def plot_allocator_comparison(path, records: Sequence[Mapping], title="") -> Pat
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(plain(title))
     return _save(fig, path)
 
 
 def _save(fig, path) -> Path:
+    from .files import atomic_path
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     import matplotlib.pyplot as plt
 
     plt.close(fig)

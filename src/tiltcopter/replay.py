@@ -8,12 +8,14 @@ A slider and a play button step through the samples; the mouse turns the view.
 
 from __future__ import annotations
 
-import json
+import html
+import re
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
+from .files import dumps, write_text
 from .model.kinematics import rotor_position, thrust_direction
 from .model.rotations import quat_to_rot
 
@@ -47,13 +49,21 @@ def replay_data(vehicle, t, state, alpha, beta, reference_p_W=None, *, max_frame
     return data
 
 
+def _script_json(data: dict) -> str:
+    """JSON safe inside a ``<script>`` element: strict (no NaN), and no ``<``, ``>`` or ``&``
+    left that could end the element or open a comment, whatever the strings hold."""
+    text = dumps(data, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def write_replay(path, data: dict, title: str = "tiltcopter replay") -> Path:
-    """Write the page to ``path`` (HTML) and return it."""
+    """Write the page to ``path`` (HTML, atomically) and return it.  ``title`` and every string
+    of ``data`` (the vehicle's name) are escaped: text on the page, never markup or script."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    path.write_text(_PAGE.replace("__TITLE__", title).replace("__DATA__", payload))
-    return path
+    parts = {"TITLE": html.escape(str(title), quote=True), "DATA": _script_json(data)}
+    page = re.sub(r"__(TITLE|DATA)__", lambda m: parts[m.group(1)], _PAGE)   # one pass: no part is re-read
+    return write_text(path, page)
 
 
 _PAGE = """<!doctype html>

@@ -385,7 +385,7 @@ class Vehicle(_Frozen):
     @field_validator("name", "source")
     @classmethod
     def _printable(cls, v: str) -> str:
-        bad = [c for c in v if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn") and c != "\t"]
+        bad = [c for c in v if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp") and c != "\t"]
         if bad:
             raise ValueError(f"holds the control character {bad[0]!r}; give printable text")
         return v
