@@ -1,15 +1,71 @@
 """Command line: ``tiltcopter <command>``; every command prints JSON or a short table.
 
-Angles are degrees on the command line (``--roll-deg``), as everywhere at the edges.
+Angles are degrees on the command line (``--roll-deg``), as everywhere at the edges.  Bad input
+(an option, a file, a value) is refused on one line naming it, the value and what was expected,
+with exit status 2; an interrupted command exits with 130, a closed output pipe quietly with 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "SETUPS", "MAX_SETPOINTS"]
+
+SETUPS = ("paper", "paper-level-mixer", "tuned", "tuned:exact", "tuned:constrained")
+"""Set-up names ``sweep --setups`` accepts (``tuned`` is ``tuned:exact``)."""
+MAX_SETPOINTS = 1000
+"""Most roll set-points one sweep flies (``2 max_deg / step_deg + 1``)."""
+
+
+class _Usage(Exception):
+    """A command line argparse refused (its message is one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that refuses on one line (no usage block) and takes no abbreviated options:
+    ``--max`` is not read as ``--max-deg``."""
+
+    def __init__(self, *a, **kw):
+        kw.setdefault("allow_abbrev", False)
+        super().__init__(*a, **kw)
+
+    def error(self, message):
+        raise _Usage(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _number(lo: float, hi: float, unit: str, *, lo_open: bool = False):
+    """An argparse type: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``), in ``unit``."""
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number; expected {unit}") from None
+        if not math.isfinite(x) or x > hi or x < lo or (lo_open and x == lo):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number {'above' if lo_open else 'from'} "
+                                             f"{lo:g}{' and up' if lo_open else ''} to {hi:g} {unit}")
+        return x
+    parse.__name__ = "number"
+    return parse
+
+
+def _count(lo: int, hi: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; expected {what}") from None
+        if not lo <= n <= hi:
+            raise argparse.ArgumentTypeError(f"{n}: expected {what} from {lo} to {hi}")
+        return n
+    parse.__name__ = "integer"
+    return parse
+
+
+_SEED = _count(0, 2**63 - 1, "a seed")
 
 
 def _vehicle(args):
@@ -98,23 +154,34 @@ def _setup(name: str, allocator: str):
     return tuned_setup(allocator)
 
 
+def _setup_of(text: str):
+    from .errors import InputError
+
+    if text not in SETUPS:
+        raise InputError(f"--setups: unknown set-up {text!r}; choose from {', '.join(SETUPS)}")
+    name, _, allocator = text.partition(":")
+    return _setup(name, allocator or "exact")
+
+
 def _cmd_run(args) -> int:
     import numpy as np
-    import math
     from pathlib import Path
 
     from . import figures
+    from .files import atomic_path, claim_run_folder, mark_complete, write_json
+    from .metrics import json_record, unit_of
     from .replay import replay_data, write_replay
     from .scenario import PaperManoeuvre
     from .sweep import roll_sweep
 
     v = _vehicle(args)
     setup = _setup(args.setup, args.allocator)
+    out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
+    if taken is not None:
+        print(f"{taken} holds another run: this one writes to {out}")
     recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
                                servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic, return_results=True)
     rec, res = recs[0], results[setup.name]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     m = PaperManoeuvre(math.radians(args.roll_deg))
     scenario = {"vehicle": v.name, "vehicle_source": v.source, "roll_deg": args.roll_deg, "setup": setup.name,
                 "allocator": setup.allocator, "noise": not args.no_noise, "seed": args.seed,
@@ -122,12 +189,15 @@ def _cmd_run(args) -> int:
                 "manoeuvre": {k: getattr(m, k) for k in ("roll_time", "hold_time", "move_time", "settle_time",
                                                           "distance", "heading", "start_W")},
                 "controller": setup.config(v).model_dump(mode="json")}
-    (out / "scenario.json").write_text(json.dumps(scenario, indent=2))
-    (out / "metrics.json").write_text(json.dumps(rec, indent=2, default=float))
+    write_json(out / "scenario.json", scenario)
+    metrics = json_record(rec)
+    metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
+    write_json(out / "metrics.json", metrics)
     table, units = res.to_table(), res.columns()
     header = ",".join(f"{k} [{u}]" for k, u in units.items())
-    np.savetxt(out / "timeseries.csv", np.column_stack([table[k] for k in units]), delimiter=",", header=header,
-               comments="", fmt="%.9g")
+    with atomic_path(out / "timeseries.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([table[k] for k in units]), delimiter=",", header=header, comments="",
+                   fmt="%.9g")
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     ref = m.sample(float(res.t[1] - res.t[0]))
@@ -137,6 +207,8 @@ def _cmd_run(args) -> int:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
+    files = ["scenario.json", "metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+    mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
           f"max attitude error {1e3 * rec['max_attitude_error_rad']:.2f} mrad")
@@ -145,40 +217,57 @@ def _cmd_run(args) -> int:
             print(f"  phase {ph:9s}: RMS roll/pitch/yaw "
                   + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in ("roll", "pitch", "yaw"))
                   + " mrad, RMS x/y/z " + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in "xyz") + " mm")
-    print(f"run folder: {out} (scenario.json, metrics.json, timeseries.csv, attitude.png, position.png, replay.html)")
+    print(f"run folder: {out} ({', '.join(files)}, complete.json)")
     return 0 if rec["stable"] else 1
 
 
 def _cmd_sweep(args) -> int:
     import numpy as np
-    from pathlib import Path
 
-    from .sweep import roll_sweep
+    from .errors import InputError
+    from .files import check_output_file, write_json
+    from .metrics import json_record
+    from .sweep import roll_sweep_to_file
 
+    n = int(math.floor(2 * args.max_deg / args.step_deg + 1e-9)) + 1
+    if n > MAX_SETPOINTS:
+        raise InputError(f"--max-deg {args.max_deg:g} with --step-deg {args.step_deg:g} gives {n} set-points; "
+                         f"a sweep flies at most {MAX_SETPOINTS} (give a larger --step-deg)")
+    setups = [_setup_of(s) for s in args.setups]
+    out = check_output_file(args.out)                  # before any computing
     v = _vehicle(args)
     rolls = np.arange(-args.max_deg, args.max_deg + 1e-9, args.step_deg)
-    setups = [_setup(n, a) for n, a in (s.split(":") if ":" in s else (s, "exact") for s in args.setups)]
     if args.scheduler:
         from .distributed import cluster_roll_sweep
 
-        recs = cluster_roll_sweep(args.scheduler, v, rolls, setups, noise=not args.no_noise, seed=args.seed)
+        try:
+            recs = cluster_roll_sweep(args.scheduler, v, rolls, setups, noise=not args.no_noise, seed=args.seed)
+        except ImportError:
+            raise InputError("--scheduler needs dask.distributed: pip install 'tiltcopter[cluster]'") from None
+        except OSError as e:
+            raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({e})") from None
+        recs = [json_record(r) for r in recs]
+        write_json(out, recs, indent=1)
+        resumed = 0
     else:
-        recs = roll_sweep(v, rolls, setups, noise=not args.no_noise, seed=args.seed)
-    Path(args.out).write_text(json.dumps(recs, indent=1, default=float))
+        recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
+                                              noise=not args.no_noise, seed=args.seed)
+    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
     print(f"{'setup':18s} {'roll_deg':>8s} {'stable':>6s} {'max pos mm':>10s} {'max att mrad':>12s}")
     for r in recs:
-        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {1e3 * r['max_position_error_m']:10.2f} "
-              f"{1e3 * r['max_attitude_error_rad']:12.2f}")
-    print(f"{len(recs)} records in {args.out}")
+        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {mm(r['max_position_error_m']):>10s} "
+              f"{mm(r['max_attitude_error_rad']):>12s}")
+    chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
+    print(f"{len(recs)} records in {out}{chunks}")
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tiltcopter", description=__doc__.splitlines()[0])
+    p = _Parser(prog="tiltcopter", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     sp = sub.add_parser("run", help="fly the paper's manoeuvre (roll, then 1 m at 45 deg) and write a run folder")
     _add_vehicle(sp)
-    sp.add_argument("--roll-deg", type=float, default=45.0, help="roll set-point, deg (default 45)")
+    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
     sp.add_argument("--setup", choices=("tuned", "paper", "paper-level-mixer"), default="tuned",
                     help="our controller (default) or the paper's scheme")
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
@@ -186,19 +275,22 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
     sp.add_argument("--servo-reaction", action="store_true", help="apply the servos' reaction torque on the body")
     sp.add_argument("--gyroscopic", action="store_true", help="apply the spinning rotors' gyroscopic torque")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="runs/paper-manoeuvre", help="run folder (default runs/paper-manoeuvre)")
+    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--out", default="runs/paper-manoeuvre",
+                    help="run folder (default runs/paper-manoeuvre; if it holds another run: <out>-2, ...)")
     sp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("sweep", help="the manoeuvre over roll set-points, per set-up (Figs. 15-16)")
     _add_vehicle(sp)
-    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"],
-                    help="set-ups: paper, paper-level-mixer, tuned:exact, tuned:constrained")
-    sp.add_argument("--step-deg", type=float, default=5.0)
-    sp.add_argument("--max-deg", type=float, default=90.0)
+    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
+    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg", lo_open=True), default=5.0)
+    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
     sp.add_argument("--no-noise", action="store_true")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="sweep.json")
+    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--out", default="sweep.json",
+                    help="JSON file; finished chunks are kept in <out>.parts/ so that the same command resumes")
+    sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
+                    help="set-points flown (and saved) together (default 8)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: run the set-points on a cluster")
     sp.set_defaults(func=_cmd_sweep)
 
@@ -210,35 +302,85 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("trim", help="least-power hover inputs at an attitude")
     _add_vehicle(sp)
     for a in ("roll", "pitch", "yaw"):
-        sp.add_argument(f"--{a}-deg", type=float, default=0.0)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0)
     sp.set_defaults(func=_cmd_trim)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
     sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--roll-min-deg", type=float, default=0.0)
-    sp.add_argument("--roll-max-deg", type=float, default=60.0)
-    sp.add_argument("--roll-step-deg", type=float, default=15.0)
+    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0)
+    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0)
+    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg", lo_open=True), default=15.0)
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
     _add_vehicle(sp)
-    sp.add_argument("--width", type=float, required=True, help="tunnel width, m")
-    sp.add_argument("--height", type=float, required=True, help="tunnel height, m")
+    sp.add_argument("--width", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel width, m")
+    sp.add_argument("--height", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
-        sp.add_argument(f"--{a}-deg", type=float, default=d)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d)
     sp.set_defaults(func=_cmd_passage)
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)      # before any heavy import: --help answers at once
-    from .vehicle import DescriptionError
+def _quiet_stdout() -> None:
+    """After a closed pipe (``tiltcopter ... | head``): send what is left to /dev/null, so that
+    Python's flush at exit raises nothing either."""
+    try:
+        if sys.stdout is sys.__stdout__ and sys.stdout is not None:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns the exit status (0 done, 1 a negative answer, 2 refused input,
+    3 an internal error, 130 interrupted).  Never ends in a traceback."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        _quiet_stdout()
+        return 1
+    except KeyboardInterrupt:
+        print("tiltcopter: interrupted; a sweep run again with the same arguments resumes", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
+    try:
+        args = _parser().parse_args(argv)      # before any heavy import: --help answers at once
+    except _Usage as e:
+        print(_one_line(e), file=sys.stderr)
+        return 2
+    except SystemExit as e:                    # --help, --version
+        return int(e.code or 0)
+    from .errors import TiltcopterError
+
+    where = f"tiltcopter {args.command}"
     try:
         return args.func(args)
-    except (DescriptionError, ValueError) as e:
-        print(f"tiltcopter {args.command}: {e}", file=sys.stderr)
+    except (TiltcopterError, ValueError) as e:
+        print(f"{where}: {_one_line(e)}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"{where}: out of memory; ask for less (fewer set-points, a shorter flight)", file=sys.stderr)
+        return 2
+    except (BrokenPipeError, KeyboardInterrupt):
+        raise
+    except OSError as e:
+        print(f"{where}: {_one_line(e.strerror or e)}{f' ({e.filename})' if e.filename else ''}", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - the one place a bug is turned into a line, not a traceback
+        if os.environ.get("TILTCOPTER_DEBUG"):
+            raise
+        print(f"{where}: internal error ({type(e).__name__}: {_one_line(e)}); please report it "
+              "(TILTCOPTER_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

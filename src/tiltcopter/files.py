@@ -42,18 +42,18 @@ def read_text(path: str | Path, *, what: str, max_bytes: int, suffixes: Sequence
     try:
         st = p.stat()
     except FileNotFoundError:
-        raise InputError(f"{p}: no such file; give the path of {what}") from None
+        raise InputError(f"{p}: no such file; give the path of a {what}") from None
     except OSError as e:
-        raise InputError(f"{p}: cannot be opened ({e.strerror}); give the path of {what}") from None
+        raise InputError(f"{p}: cannot be opened ({e.strerror}); give the path of a {what}") from None
     if not stat.S_ISREG(st.st_mode):
         kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise InputError(f"{p}: {kind}; give the path of {what}")
+        raise InputError(f"{p}: {kind}; give the path of a {what}")
     if suffixes:
         names = {p.suffix.lower(), p.resolve().suffix.lower()}
         if not names <= {s.lower() for s in suffixes}:
             raise InputError(f"{p}: a {what} must be a {' or '.join(suffixes)} file")
     if st.st_size == 0:
-        raise InputError(f"{p}: empty file (0 bytes); give the path of {what}")
+        raise InputError(f"{p}: empty file (0 bytes); give the path of a {what}")
     if st.st_size > max_bytes:
         raise InputError(f"{p}: {st.st_size} bytes, more than the {max_bytes} a {what} may have")
     try:

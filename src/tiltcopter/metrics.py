@@ -7,7 +7,7 @@ import numpy as np
 from .model.rotations import quat_mul, quat_to_euler
 from .scenario import Reference
 
-__all__ = ["attitude_error_angle", "tracking_errors", "phase_metrics"]
+__all__ = ["attitude_error_angle", "tracking_errors", "phase_metrics", "unit_of", "json_record", "RECORD_UNITS"]
 
 
 def _wrap(a):
@@ -86,4 +86,62 @@ def phase_metrics(t, p_W, q_WB, ref: Reference, *, omega=None, alpha=None, beta=
         if power is not None:
             r["energy"] = float(np.sum(np.asarray(power)[m] * dt[m]))
         out[name] = r
+    return out
+
+
+# ---- records as JSON: units and non-finite values ---------------------------------------
+_ERROR_UNITS = {"x": "m", "y": "m", "z": "m", "position": "m", "roll": "rad", "pitch": "rad", "yaw": "rad",
+                "attitude": "rad", "alpha": "rad", "beta": "rad"}
+_PHASE_UNITS = {"settling_time_position": "s", "settling_time_attitude": "s", "peak_rotor_speed": "rad/s",
+                "min_alpha": "rad", "min_beta": "rad", "peak_alpha_rate": "rad/s", "peak_beta_rate": "rad/s",
+                "mean_total_thrust": "N", "peak_total_thrust": "N", "energy": "J"}
+_TEXT = ("setup", "allocator", "status", "vehicle")
+RECORD_UNITS = {"roll_deg": "deg", "exit_time_s": "s", "max_position_error_m": "m", "max_attitude_error_rad": "rad",
+                "stable": "bool"}
+"""The schema of a sweep record's keys (``sweep.roll_sweep``), with ``unit_of`` for the per-phase ones:
+``rms_<phase>_<e>`` and ``max_<phase>_<e>`` are m for e in x, y, z, position and rad for roll,
+pitch, yaw, attitude, alpha, beta; ``<phase>_settling_time_position|attitude`` s,
+``<phase>_peak_rotor_speed`` rad/s, ``<phase>_min_alpha|beta`` rad, ``<phase>_peak_alpha|beta_rate``
+rad/s, ``<phase>_mean|peak_total_thrust`` N, ``<phase>_energy`` J; ``setup``, ``allocator`` and
+``status`` are text.  ``null_reasons`` maps each key whose value is ``null`` to why."""
+
+
+def unit_of(key: str) -> str:
+    """The unit of a sweep record's key (see ``RECORD_UNITS``); ``KeyError`` for a key not in the schema."""
+    if key in RECORD_UNITS:
+        return RECORD_UNITS[key]
+    if key in _TEXT:
+        return "text"
+    head, _, rest = key.partition("_")
+    if head in ("rms", "max") and "_" in rest:
+        e = rest.split("_", 1)[1]
+        if e in _ERROR_UNITS:
+            return _ERROR_UNITS[e]
+    for tail, unit in _PHASE_UNITS.items():
+        if key.endswith("_" + tail) and key[: -len(tail) - 1]:
+            return unit
+    raise KeyError(f"{key!r} is not a key of the sweep record schema")
+
+
+def json_record(rec: dict) -> dict:
+    """``rec`` ready for strict JSON: every non-finite number becomes ``null``, and
+    ``null_reasons`` says why per key (the flight stopped early, a phase never settled, ...)."""
+    out, reasons = {}, {}
+    stopped = rec.get("status") not in (None, "finished")
+    for key, val in rec.items():
+        if isinstance(val, float) and not np.isfinite(val):
+            if stopped:
+                t = rec.get("exit_time_s")
+                at = f" at t = {t:g} s" if isinstance(t, float) and np.isfinite(t) else ""
+                reasons[key] = f"no value: the flight stopped early ({rec['status']}{at})"
+            elif "settling_time" in key:
+                reasons[key] = "never settled inside the band before the phase ended"
+            else:
+                reasons[key] = f"not a finite number ({val})"
+            val = None
+        elif isinstance(val, np.generic):
+            val = val.item()
+        out[key] = val
+    if reasons:
+        out["null_reasons"] = reasons
     return out

@@ -15,20 +15,21 @@ Two families of set-ups:
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from .errors import InputError
 from .control.config import AllocationConfig, AllocationMethod, ControllerConfig
+from .errors import InputError
 from .metrics import phase_metrics
 from .plant.motor import electrical_power
 from .scenario import PaperManoeuvre
 
 __all__ = ["SweepSetup", "LevelMixerPaperAllocator", "paper_setup", "paper_level_setup", "tuned_setup", "default_setups", "roll_sweep", "STABILITY_LIMITS",
-           "PAPER_ROLLS_DEG", "EXTENDED_ROLLS_DEG"]
+           "PAPER_ROLLS_DEG", "EXTENDED_ROLLS_DEG", "roll_sweep_to_file"]
 
 PAPER_ROLLS_DEG = tuple(float(r) for r in range(-60, 61, 5))
 """The paper's sweep: -60 to 60 deg in 5 deg steps."""
@@ -245,3 +246,90 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
         records += _records(s, rolls, refs, res, vehicle, int(round(1.0 / (log_rate * dt))))
         results[s.name] = res
     return (records, results) if return_results else records
+
+
+# ---- a sweep into a file: each finished chunk kept, the same command resumes -------------
+def _parts_folder(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequence[SweepSetup], *, chunk_size: int = 8,
+                       noise: bool = True, seed: int = 0, progress=None) -> tuple[list[dict], int, int]:
+    """``roll_sweep`` into the JSON file ``out``, ``chunk_size`` set-points at a time, resumable.
+
+    Each finished chunk is written (atomically) into ``<out>.parts/`` as it completes, beside a
+    manifest of the sweep; run again with the same arguments after an interruption (Ctrl-C, a
+    kill, a crash) and the finished chunks are read back, not flown again.  Every set-point keeps
+    the seed it has in one whole run (``seed + index``), so the records do not depend on where the
+    sweep stopped.  At the end ``out`` is written (atomically, strict JSON: ``metrics.json_record``)
+    and the parts folder removed.  A parts folder of a different sweep is refused, and so is a
+    second process writing the same ``out`` (a lock held while the sweep runs, released by the
+    system however the process ends).  Returns ``(records, chunks read back, chunks flown)``.
+    ``progress(done, total)`` is called after each chunk.
+    """
+    import fcntl
+    import shutil
+
+    from .errors import OutputError
+    from .files import check_output_file, dumps, write_json
+    from .metrics import json_record
+
+    out = check_output_file(out)
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise InputError(f"chunk_size must be a whole number of set-points >= 1, got {chunk_size!r}")
+    rolls = [float(r) for r in rolls_deg]
+    if not rolls:
+        raise InputError("rolls_deg is empty; give at least one roll set-point in deg")
+    setups = list(setups)
+    manifest = {"format": 1, "vehicle": vehicle.model_dump(mode="json"), "rolls_deg": rolls,
+                "setups": [vars(s) for s in setups], "noise": bool(noise), "seed": int(seed), "chunk_size": chunk_size}
+    parts = _parts_folder(out)
+    try:
+        parts.mkdir(exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
+    lock = open(parts / "lock", "a")
+    try:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
+        mf = parts / "manifest.json"
+        if mf.exists():
+            try:
+                same = json.loads(mf.read_text()) == json.loads(dumps(manifest))
+            except (OSError, ValueError):
+                same = False
+            if not same:
+                raise OutputError(f"--out {out}: {parts} holds the chunks of a different sweep; remove it, or give "
+                                  "the arguments it was started with, or another --out")
+        else:
+            write_json(mf, manifest)
+        jobs = [(si, s, k) for si, s in enumerate(setups) for k in range(0, len(rolls), chunk_size)]
+        records, resumed, flown = [], 0, 0
+        for n, (si, s, k) in enumerate(jobs):
+            f = parts / f"chunk-{si:03d}-{k // chunk_size:05d}.json"
+            chunk = rolls[k:k + chunk_size]
+            recs = None
+            if f.exists():
+                try:
+                    recs = json.loads(f.read_text())
+                    if [r["roll_deg"] for r in recs] != chunk or any(r["setup"] != s.name for r in recs):
+                        recs = None
+                except (OSError, ValueError, KeyError, TypeError):
+                    recs = None                  # a torn or foreign file: fly the chunk again
+            if recs is None:
+                recs = [json_record(r) for r in roll_sweep(vehicle, chunk, [s], noise=noise,
+                                                           seeds=seed + np.arange(k, k + len(chunk)))]
+                write_json(f, recs, indent=None)
+                flown += 1
+            else:
+                resumed += 1
+            records += recs
+            if progress is not None:
+                progress(n + 1, len(jobs))
+        write_json(out, records, indent=1)
+        shutil.rmtree(parts, ignore_errors=True)
+        return records, resumed, flown
+    finally:
+        lock.close()

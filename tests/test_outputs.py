@@ -1,0 +1,154 @@
+"""No result lost or corrupted: atomic writes, claimed and completed run folders, --out checked before
+any computing, strict JSON with units, and sweeps that resume after SIGINT or SIGKILL of a real process."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import tiltcopter.sweep as sweep_mod
+from tiltcopter.cli import main
+from tiltcopter.errors import OutputError
+from tiltcopter.files import COMPLETE, atomic_path, claim_run_folder, write_text
+from tiltcopter.metrics import json_record, unit_of
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def test_atomic_write_leaves_old_file_whole_on_failure(tmp_path):
+    f = tmp_path / "out.json"
+    write_text(f, "old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(f) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("killed mid-write")
+    assert f.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["out.json"]
+    write_text(f, "new")
+    assert f.read_text() == "new" and oct(f.stat().st_mode & 0o777) != oct(0o600)
+
+
+def test_run_folder_claimed_once(tmp_path):
+    a, taken_a = claim_run_folder(tmp_path / "r")
+    b, taken_b = claim_run_folder(tmp_path / "r")
+    assert (a, taken_a) == (tmp_path / "r", None) and (b, taken_b) == (tmp_path / "r-2", tmp_path / "r")
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="is a file"):
+        claim_run_folder(tmp_path / "f")
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def test_two_runs_into_one_folder_get_a_folder_each(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--out", str(out)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+             for _ in range(2)]
+    results = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], results
+    folders = sorted(p.name for p in tmp_path.iterdir())
+    assert folders == ["run", "run-2"]
+    for name in folders:
+        done = json.loads((tmp_path / name / COMPLETE).read_text())
+        assert done["status"] == "complete"
+        for f, size in done["files"].items():
+            assert (tmp_path / name / f).stat().st_size == size > 0
+        rows = (tmp_path / name / "timeseries.csv").read_text().splitlines()
+        assert len(rows) == 902 and all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
+
+
+def test_bad_out_refused_before_computing(tmp_path, capsys, monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("computed before checking --out")
+    monkeypatch.setattr(sweep_mod, "roll_sweep", boom)
+    assert main(["sweep", "--setups", "paper", "--out", str(tmp_path / "missing" / "s.json")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and err.count("\n") == 1
+    assert main(["sweep", "--setups", "paper", "--out", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    (tmp_path / "file").write_text("")
+    assert main(["run", "--out", str(tmp_path / "file")]) == 2
+    assert "is a file" in capsys.readouterr().err
+
+
+def test_metrics_json_is_strict_with_units_and_reasons(tmp_path):
+    rec = {"setup": "paper", "allocator": "paper", "roll_deg": 80.0, "status": "left_bounds", "exit_time_s": 3.5,
+           "max_position_error_m": float("inf"), "max_attitude_error_rad": float("nan"), "stable": False}
+    out = json_record(rec)
+    assert out["max_position_error_m"] is None and out["max_attitude_error_rad"] is None
+    assert "left_bounds at t = 3.5 s" in out["null_reasons"]["max_position_error_m"]
+    json.loads(json.dumps(out, allow_nan=False))
+    assert unit_of("rms_translate_yaw") == "rad" and unit_of("max_roll_x") == "m"
+    assert unit_of("roll_settling_time_position") == "s" and unit_of("all_energy") == "J"
+    with pytest.raises(KeyError):
+        unit_of("rms_roll_unknown")
+    assert main(["run", "--roll-deg", "10", "--out", str(tmp_path / "r")]) == 0
+    text = (tmp_path / "r" / "metrics.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    m = json.loads(text)
+    numeric = [k for k, v in m.items() if k not in ("units", "null_reasons") and not isinstance(v, (str, bool))]
+    assert numeric and set(numeric) == set(m["units"])
+    assert all(m[k] is not None or k in m["null_reasons"] for k in numeric)
+
+
+SWEEP = ["sweep", "--setups", "paper", "--step-deg", "1", "--max-deg", "60", "--chunk-size", "1", "--no-noise"]
+TOTAL = 121
+
+
+def _interrupt(out: Path, sig: int, at_least: int = 5):
+    """Start the sweep as a real process, let it finish ``at_least`` chunks, then send ``sig``."""
+    parts = out.with_name(out.name + ".parts")
+    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", *SWEEP, "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=_env())
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and p.poll() is None:
+        if parts.is_dir() and len(list(parts.glob("chunk-*.json"))) >= at_least:
+            break
+        time.sleep(0.005)
+    assert p.poll() is None, "the sweep ended before it could be interrupted"
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    return p.returncode, err, sorted(parts.glob("chunk-*.json"))
+
+
+@pytest.fixture(scope="module")
+def whole_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "s.json"
+    assert main([*SWEEP, "--out", str(out)]) == 0
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_sweep_resumes_after_a_kill(tmp_path, sig, whole_sweep, monkeypatch, capsys):
+    out = tmp_path / "s.json"
+    code, err, done = _interrupt(out, sig)
+    if sig == signal.SIGINT:
+        assert code == 130 and "resumes" in err and "Traceback" not in err
+    else:
+        assert code == -signal.SIGKILL
+    assert 5 <= len(done) < TOTAL and not out.exists()
+    flown = []
+    real = sweep_mod.roll_sweep
+    monkeypatch.setattr(sweep_mod, "roll_sweep", lambda v, rolls, *a, **k: flown.extend(rolls) or real(v, rolls, *a, **k))
+    assert main([*SWEEP, "--out", str(out)]) == 0
+    assert f"({len(done)} finished chunks read back" in capsys.readouterr().out
+    assert len(flown) == TOTAL - len(done)                     # nothing finished is flown again
+    recs = json.loads(out.read_text())
+    assert [r["roll_deg"] for r in recs] == [float(r) for r in range(-60, 61)]   # none lost, none twice
+    assert recs == whole_sweep                                 # the same records as an uninterrupted sweep
+    assert not out.with_name("s.json.parts").exists()
+
+
+def test_resume_refuses_a_different_sweep(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    parts = tmp_path / "s.json.parts"
+    parts.mkdir()
+    (parts / "manifest.json").write_text('{"format": 1, "other": true}')
+    assert main(["sweep", "--setups", "paper", "--max-deg", "0", "--out", str(out)]) == 2
+    assert "different sweep" in capsys.readouterr().err
