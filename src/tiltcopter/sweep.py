@@ -37,6 +37,9 @@ EXTENDED_ROLLS_DEG = tuple(float(r) for r in range(-90, 91, 5))
 """The sweep carried on to +-90 deg."""
 COMPILED_ALLOCATORS = ("paper", "exact")
 """Allocators the engine runs compiled; the others fly through the Python-controller path."""
+GROUND_BELOW_START = 1.0
+"""The floor of the sweep's flights, m below the start: a vehicle that falls to it stops as
+``hit_ground`` (a fall is never reported as a finished flight)."""
 STABILITY_LIMITS = {"max_position_error_m": 0.25, "max_attitude_error_rad": 0.35}
 """A flight is *stable* when it finishes inside the envelope and its largest errors over the
 whole manoeuvre stay below these (m, rad): a vehicle that tumbles or drifts away fails."""
@@ -226,6 +229,11 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     if seeds.shape != (len(rolls),):
         raise InputError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
     ms = [PaperManoeuvre(math.radians(r), **(manoeuvre or {})) for r in rolls]
+    from .engine.simulate import check_memory
+
+    # per set-point: the sampled reference (about 25 numbers a step) and its rows for the engine
+    check_memory(8.0 * 50 * len(rolls) * (ms[0].duration / dt + 1), f"the references of {len(rolls)} set-points",
+                 "give fewer set-points (a larger step) or a larger dt")
     refs = [m.sample(dt) for m in ms]
     x0 = np.array([np.r_[r.p_W[0], r.q_WB[0], np.zeros(6)] for r in refs])
     records, results = [], {}
@@ -242,7 +250,7 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
                        control_rate=cfg.rate if python else None,
                        sensors=sensors, noise=noise, seeds=seeds, log_rate=log_rate,
                        servo_reaction=servo_reaction, gyroscopic=gyroscopic,
-                       bound=10.0, max_rate=50.0)
+                       bound=10.0, max_rate=50.0, ground_z=ms[0].start_W[2] - GROUND_BELOW_START)
         records += _records(s, rolls, refs, res, vehicle, int(round(1.0 / (log_rate * dt))))
         results[s.name] = res
     return (records, results) if return_results else records

@@ -56,7 +56,7 @@ LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
     ("Joint", "min"): (-TWO_PI, TWO_PI, "rad"),
     ("Joint", "max"): (-TWO_PI, TWO_PI, "rad"),
     ("Joint", "fixed"): (-TWO_PI, TWO_PI, "rad"),
-    ("Servo", "cutoff_hz"): (1e-3, 100.0, "Hz"),
+    ("Servo", "cutoff_hz"): (1e-3, 1000.0, "Hz"),
     ("Servo", "damping"): (0.05, 10.0, "1"),
     ("Servo", "rate_limit"): (1e-3, 1000.0, "rad/s"),
     ("Servo", "inertia"): (0.0, 10.0, "kg m^2"),

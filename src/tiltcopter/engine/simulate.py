@@ -17,7 +17,8 @@ from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identit
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_keys
 
-__all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows"]
+__all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows", "check_memory",
+           "available_memory"]
 
 
 class ExitStatus(IntEnum):
@@ -175,6 +176,42 @@ def _pool_of(threads: int, pid: int):
     return ThreadPoolExecutor(threads, thread_name_prefix="tiltcopter")
 
 
+def _positive(x, name: str, unit: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        v = math.nan
+    if isinstance(x, bool) or not (math.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive finite number in {unit}, got {x!r}")
+    return v
+
+
+def available_memory() -> int:
+    """Bytes this process may still allocate: ``MemAvailable`` (Linux), else the physical memory."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+def check_memory(needed: float, what: str, hint: str) -> None:
+    """Refuse (``ResourceError``, with both numbers) a request whose estimate ``needed`` (bytes)
+    passes 80 % of the memory available, before allocating it."""
+    from ..errors import ResourceError
+
+    have = available_memory()
+    if needed > 0.8 * have:
+        raise ResourceError(f"{what} needs about {needed / 2**30:.3g} GiB; this machine has {have / 2**30:.3g} GiB "
+                            f"available; {hint}")
+
+
 def _per_vehicle(x, B: int, width: int, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.ndim == 1:
@@ -298,7 +335,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     gyroscopic : add the spinning rotors' gyroscopic torque.
     servo_reaction : add the servos' reaction torque on the body, ``-I theta_ddot`` about each
         joint axis (``plant.servo.servo_reaction_torque``, inertias ``Joint.servo.inertia``).
-    ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s); ``ground_z=None``: no ground.
+    ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite; ``ground_z=None``: no
+        ground, so a vehicle falling inside ``bound`` at ``t_final`` is FINISHED: give a ground to see it.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
     from ..control.config import AllocationMethod
@@ -315,9 +353,17 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if any(v.n_arms != N for v in reps):
         raise InputError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
     B = len(vs)
-    if not (dt > 0 and np.isfinite(dt)):
-        raise InputError(f"dt must be a positive finite step in s, got {dt!r}")
-    n_steps = int(round(t_final / dt))
+    dt = _positive(dt, "dt", "s")
+    bound, max_speed, max_rate = (_positive(x, n, u) for x, n, u in ((bound, "bound", "m"),
+                                                                      (max_speed, "max_speed", "m/s"),
+                                                                      (max_rate, "max_rate", "rad/s")))
+    if ground_z is not None and not (isinstance(ground_z, (int, float, np.floating)) and math.isfinite(ground_z)):
+        raise InputError(f"ground_z must be a finite height in m or None (no ground), got {ground_z!r}")
+    try:
+        t_final = float(t_final)
+    except (TypeError, ValueError):
+        raise InputError(f"t_final must be a time in s, got {t_final!r}") from None
+    n_steps = int(round(t_final / dt)) if math.isfinite(t_final) else -1
     if not (t_final >= 0 and np.isfinite(t_final)) or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
         raise InputError(f"t_final={t_final!r} s must be a non-negative whole number of steps dt={dt} s")
 
@@ -378,10 +424,24 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     X0 = _per_vehicle(x0, B, k.NX, "x0")
     if np.any(np.abs(np.linalg.norm(X0[:, 3:7], axis=1) - 1) > 1e-6):
         raise InputError("x0's quaternion q_WB (entries 3-6) must have unit norm")
+    # the logs (every field of every vehicle at every sample) and the references dominate memory
+    n_log_est = n_steps // log_every + 1
+    C_est = chunk_width(B)
+    log_fields = 13 + 6 * N + 4 * N + k.NMEAS + k.NREF + k.NWR
+    check_memory(8.0 * (-(-B // C_est) * C_est * n_log_est * log_fields * 2 + 3 * (n_steps + 1)),
+                 f"simulating {B} vehicle(s) for {n_steps} steps with {n_log_est} logged samples",
+                 "fly fewer vehicles at once, a shorter t_final or a lower log_rate")
     rt, ref = reference_rows(reference, reference_times, B, X0)
+    if not np.all(np.isfinite(ref)):
+        raise InputError("the reference holds NaN or infinite values; give finite rows")
+    qn = np.linalg.norm(ref[..., 9:13], axis=-1)
+    if np.any(np.abs(qn - 1) > 1e-6):
+        raise InputError(f"the reference quaternions q_WB must have unit norm; one has norm {qn.flat[np.argmax(np.abs(qn - 1))]:.6g}")
+    check_memory(8.0 * ref.size * 3, f"a reference of {ref.shape[1]} rows for {B} vehicle(s)",
+                 "give fewer reference rows")
     Kr = ref.shape[1]
-    if rt.shape != (Kr,) or rt[0] != 0 or np.any(np.diff(rt) <= 0):
-        raise InputError(f"reference_times must be ({Kr},) increasing seconds starting at 0, got shape {rt.shape}")
+    if rt.shape != (Kr,) or not np.all(np.isfinite(rt)) or rt[0] != 0 or np.any(np.diff(rt) <= 0):
+        raise InputError(f"reference_times must be ({Kr},) finite, increasing seconds starting at 0, got shape {rt.shape}")
     ref_idx = np.searchsorted(rt, np.arange(n_steps + 1) * dt + 1e-9 * dt, side="right") - 1
     if seeds is None:
         seed_list = list(range(B))
