@@ -13,7 +13,6 @@ comparison of the allocators.  Prints a table of the errors per set-point.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
@@ -21,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from tiltcopter import figures
+from tiltcopter.files import check_output_file, write_json
+from tiltcopter.metrics import json_record
 from tiltcopter.scenario import PaperManoeuvre
 from tiltcopter.sweep import COMPILED_ALLOCATORS, default_setups, roll_sweep
 
@@ -33,6 +34,8 @@ def main(argv=None) -> int:
     p.add_argument("--max-deg", type=float, default=90.0, help="largest |roll| set-point, deg")
     p.add_argument("--quick", action="store_true", help="only the set-ups the engine runs compiled (seconds, not minutes)")
     args = p.parse_args(argv)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    check_output_file(args.out)                                        # before the minutes of flying
     rolls = np.arange(-args.max_deg, args.max_deg + 1e-9, args.step_deg)
     setups = [s for s in default_setups() if not (args.quick and (s.allocator not in COMPILED_ALLOCATORS or s.level_mixer))]
     t0 = time.perf_counter()
@@ -40,8 +43,7 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
 
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(records, indent=1, default=float))
+    write_json(out, [json_record(r) for r in records], indent=1)      # strict JSON, atomically
     fig_dir = Path(args.figures) if args.figures else out.parent
     for s in setups:
         recs = [r for r in records if r["setup"] == s.name]

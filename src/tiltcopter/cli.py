@@ -13,12 +13,14 @@ import math
 import os
 import sys
 
-__all__ = ["main", "SETUPS", "MAX_SETPOINTS"]
+__all__ = ["main", "SETUPS", "MAX_SETPOINTS", "MAX_EFFICIENCY_POINTS"]
 
 SETUPS = ("paper", "paper-level-mixer", "tuned", "tuned:exact", "tuned:constrained")
 """Set-up names ``sweep --setups`` accepts (``tuned`` is ``tuned:exact``)."""
 MAX_SETPOINTS = 1000
 """Most roll set-points one sweep flies (``2 max_deg / step_deg + 1``)."""
+MAX_EFFICIENCY_POINTS = 181
+"""Most rolls ``efficiency`` solves a hover for, per preset (1 deg steps over -90..90 deg)."""
 
 
 class _Usage(Exception):
@@ -120,6 +122,12 @@ def _cmd_efficiency(args) -> int:
     from .efficiency import hover_cost
     from .vehicle import Vehicle
 
+    from .errors import InputError
+
+    n = int(math.floor((args.roll_max_deg - args.roll_min_deg) / args.roll_step_deg + 1e-9)) + 1
+    if n > MAX_EFFICIENCY_POINTS:
+        raise InputError(f"--roll-min-deg {args.roll_min_deg:g} to --roll-max-deg {args.roll_max_deg:g} in steps of "
+                         f"{args.roll_step_deg:g} deg gives {n} rolls; at most {MAX_EFFICIENCY_POINTS} (a larger step)")
     vs = [Vehicle.from_preset(n) for n in args.presets]
     rolls = np.arange(args.roll_min_deg, args.roll_max_deg + 1e-9, args.roll_step_deg)
     rows = hover_cost(vs, rolls)
@@ -283,7 +291,7 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", help="the manoeuvre over roll set-points, per set-up (Figs. 15-16)")
     _add_vehicle(sp)
     sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
-    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg", lo_open=True), default=5.0)
+    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0)
     sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
     sp.add_argument("--no-noise", action="store_true")
     sp.add_argument("--seed", type=_SEED, default=0)
@@ -309,7 +317,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
     sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0)
     sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0)
-    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg", lo_open=True), default=15.0)
+    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0)
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
@@ -342,7 +350,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit status (0 done, 1 a negative answer, 2 refused input,
     3 an internal error, 130 interrupted).  Never ends in a traceback."""
     try:
-        return _main(argv)
+        code = _main(argv)
+        if sys.stdout is not None:
+            sys.stdout.flush()                 # a closed pipe shows here, not in Python's flush at exit
+        return code
     except BrokenPipeError:
         _quiet_stdout()
         return 1

@@ -1,0 +1,281 @@
+"""Fuzzing with a fixed seed: bad vehicle files and bad command lines end in a clean refusal.
+
+Every case must end in the project's own error (``DescriptionError`` / ``InputError``; exit 2 on
+one line from the CLI) or be accepted; none may end in a foreign exception or outlast its time
+limit, and a vehicle that is accepted must then fly a short closed loop without producing NaN.
+The counts of each outcome are printed by the last test (``-s``) and checked to reach 500 cases.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import copy
+import io
+import re
+import signal
+import tomllib
+from importlib import resources
+
+import numpy as np
+from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import strategies as st
+
+import tiltcopter as tc
+import tiltcopter.sweep as sweep_mod
+from tiltcopter.cli import main
+from tiltcopter.engine import ExitStatus
+from tiltcopter.errors import DescriptionError, InputError
+
+SEED = 20261218
+LIMIT_S = 20            # per case: a hang fails the case
+COUNTS: collections.Counter = collections.Counter()
+PRESETS = {n: resources.files("tiltcopter.vehicles").joinpath(f"{n}.toml").read_text() for n in tc.presets()}
+FUZZ = settings(max_examples=200, deadline=None, database=None, derandomize=False,
+                suppress_health_check=list(HealthCheck), print_blob=True)
+
+
+class Hang(BaseException):
+    """A case ran past ``LIMIT_S``."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds=LIMIT_S):
+    def fire(signum, frame):
+        raise Hang(f"case ran past {seconds} s")
+    old = signal.signal(signal.SIGALRM, fire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def fly(v: tc.Vehicle, kind: str) -> None:
+    """An accepted vehicle flies 0.2 s of hover; it may stop (diverge, fall) but never go NaN."""
+    try:
+        res = tc.simulate(v, 0.2, x0=np.r_[0, 0, 1.0, 0, 0, 0, 1, np.zeros(6)], seeds=[1])
+    except InputError:
+        COUNTS[f"{kind}: accepted, then refused by simulate"] += 1
+        return
+    status, t_exit = res.exit_status(0)
+    assert status != ExitStatus.NON_FINITE, f"accepted vehicle went non-finite at t={t_exit}"
+    alive = res.t <= t_exit + 1e-12
+    for f in ("state", "servo", "motor", "commands", "wrench"):
+        assert np.isfinite(getattr(res, f)[0, alive]).all(), f"accepted vehicle produced NaN in {f}"
+    COUNTS[f"{kind}: accepted and flew ({status.name.lower()})"] += 1
+
+
+def check_vehicle(load, kind: str) -> None:
+    with time_limit():
+        try:
+            v = load()
+        except DescriptionError as e:
+            msg = str(e)
+            assert msg and "\n" not in msg and len(msg) < 2000, msg
+            COUNTS[f"{kind}: refused cleanly"] += 1
+            return
+        fly(v, kind)
+
+
+# ---- vehicle files as text ----------------------------------------------------------------
+TOML_VALUES = st.sampled_from([
+    "nan", "inf", "-inf", "+nan", "1e308", "-1e308", "1e200", "9e18", "-1", "0", "-0.0", "1e-320",
+    "123456789012345678901234567890", "true", '"text"', "'1.0'", "[]", "[1, 2]", "[[1, 2, 3]]",
+    "{ a = 1 }", "1979-05-27T07:32:00Z", "[" * 200 + "]" * 200, "[" + ", ".join(["1.0"] * 5000) + "]",
+    '"' + "x" * 5000 + '"', '"\\u0000"', '"<script>alert(1)</script>"', '"$\\\\frac{$"', "0x7fffffffffffffff",
+])
+LINE = re.compile(r"^(\s*[A-Za-z_][\w-]*\s*=\s*)([^#\n]+?)(\s*(#.*)?)$", re.M)
+
+
+@st.composite
+def damaged_toml(draw) -> bytes:
+    text = PRESETS[draw(st.sampled_from(sorted(PRESETS)))]
+    how = draw(st.sampled_from(["value", "value", "value", "cut", "insert", "bytes", "dup", "unknown", "deep",
+                                "truncate", "radian_key"]))
+    if how == "value":
+        lines = list(LINE.finditer(text))
+        m = lines[draw(st.integers(0, len(lines) - 1))]
+        text = text[:m.start(2)] + draw(TOML_VALUES) + text[m.end(2):]
+    elif how == "cut":
+        i = draw(st.integers(0, len(text) - 1))
+        text = text[:i] + text[i + draw(st.integers(1, 200)):]
+    elif how == "insert":
+        i = draw(st.integers(0, len(text)))
+        text = text[:i] + draw(st.text(st.sampled_from("[]{}=\"',.#\n\\ 0123456789abcxyz_-"), max_size=30)) + text[i:]
+    elif how == "dup":
+        lines = text.splitlines(keepends=True)
+        i = draw(st.integers(0, len(lines) - 1))
+        text = "".join(lines[:i + 1] + [lines[i]] + lines[i + 1:])
+    elif how == "unknown":
+        key = draw(st.sampled_from(["colour", "max", "min_degs", "mass_deg", "maximum", "n_arm", "spinn", "massa"]))
+        header = draw(st.sampled_from(["", "[body]\n", "[arm]\n", "[arm.alpha]\n", "[arm.rotor]\n", "[aero]\n"]))
+        text = text + f"\n{header}{key} = 1\n"
+    elif how == "deep":
+        depth = draw(st.integers(5, 3000))
+        text = text + "\n[extra]\nx = " + "[" * depth + "1" + "]" * depth + "\n"
+    elif how == "truncate":
+        text = text[:draw(st.integers(0, len(text)))]
+    elif how == "radian_key":
+        text = text.replace("max_deg = 180.0", f"max = {draw(st.sampled_from(['3.14', '180', '1e9']))}", 1)
+    data = text.encode()
+    if how == "bytes":
+        i = draw(st.integers(0, len(data)))
+        data = data[:i] + draw(st.binary(min_size=1, max_size=8)) + data[i:]
+    return data
+
+
+@seed(SEED)
+@FUZZ
+@given(data=damaged_toml())
+def test_fuzz_vehicle_files(tmp_path_factory, data):
+    f = tmp_path_factory.mktemp("fuzz") / "v.toml"
+    f.write_bytes(data)
+    check_vehicle(lambda: tc.Vehicle.from_toml(f), "vehicle file")
+
+
+# ---- vehicle descriptions as data ---------------------------------------------------------
+ABSURD = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([1e200, -1e200, 9e18, 1e-300, 0.0, -1.0, 10**30, -(10**30), 2**63]),
+    st.integers(), st.booleans(), st.text(max_size=20),
+    st.lists(st.floats(-1e3, 1e3), max_size=5),
+    st.just([[0.0] * 3] * 3), st.just(list(range(100_000))),
+    st.recursive(st.integers(0, 3), lambda c: st.lists(c, max_size=2), max_leaves=50),
+    st.dictionaries(st.sampled_from(["a", "mass", "k", "min_deg"]), st.integers(), max_size=3),
+)
+
+
+def _paths(d, prefix=()):
+    for k, v in d.items():
+        yield prefix + (k,)
+        if isinstance(v, dict):
+            yield from _paths(v, prefix + (k,))
+
+
+@st.composite
+def damaged_dict(draw) -> dict:
+    d = tomllib.loads(PRESETS[draw(st.sampled_from(sorted(PRESETS)))])
+    for _ in range(draw(st.integers(1, 3))):
+        paths = list(_paths(d))
+        path = draw(st.sampled_from(paths))
+        t = d
+        for p in path[:-1]:
+            t = t[p]
+        how = draw(st.sampled_from(["set", "set", "scale", "drop", "unknown", "nest"]))
+        if how == "set":
+            t[path[-1]] = draw(ABSURD)
+        elif how == "scale" and isinstance(t[path[-1]], float):
+            t[path[-1]] *= draw(st.sampled_from([1e-12, 1e-3, 0.5, 2.0, 1e3, 1e12, -1.0]))
+        elif how == "drop":
+            del t[path[-1]]
+        elif how == "unknown":
+            t[draw(st.sampled_from(["extra", "Mass", "max", "azimuth", "note"]))] = draw(ABSURD)
+        elif how == "nest":
+            x = 1.0
+            for _ in range(draw(st.integers(2, 50))):
+                x = {"a": x}
+            t[path[-1]] = x
+    return d
+
+
+@seed(SEED)
+@FUZZ
+@given(d=damaged_dict())
+def test_fuzz_vehicle_dicts(d):
+    check_vehicle(lambda: tc.Vehicle.from_dict(copy.deepcopy(d), origin="fuzz"), "vehicle table")
+
+
+# ---- plausible vehicles: accepted ones must fly without NaN -------------------------------
+@st.composite
+def plausible_changes(draw) -> dict:
+    factor = st.sampled_from([0.2, 0.5, 0.9, 1.1, 2.0, 5.0])
+    changes = {}
+    for key in draw(st.lists(st.sampled_from(["body__mass", "arms__rotor__k", "arms__rotor__b", "arms__rotor__max_speed",
+                                              "arms__L", "gravity", "arms__rotor__inertia", "body__inertia"]),
+                             min_size=1, max_size=4, unique=True)):
+        changes[key] = draw(factor)
+    return changes
+
+
+def _scaled(v: tc.Vehicle, changes: dict) -> dict:
+    """``replace`` arguments: each named field of ``v`` (of its first arm for ``arms__``) times its factor."""
+    out = {}
+    for key, f in changes.items():
+        cur = v
+        for p in key.split("__"):
+            cur = cur.arms[0] if p == "arms" else getattr(cur, p)
+        out[key] = tuple(map(tuple, np.multiply(cur, f).tolist())) if key == "body__inertia" else (
+            tuple(np.multiply(cur, f).tolist()) if isinstance(cur, tuple) else cur * f)
+    return out
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=60)
+@given(preset=st.sampled_from(["double-tilt", "hummingbird", "crazyflie", "traditional"]), changes=plausible_changes())
+def test_fuzz_plausible_vehicles_fly_without_nan(preset, changes):
+    v = tc.Vehicle.from_preset(preset)
+    check_vehicle(lambda: v.replace(**_scaled(v, changes)), "scaled preset")
+
+
+# ---- command lines ------------------------------------------------------------------------
+class Computed(BaseException):
+    """The command line was accepted and would fly the manoeuvre (stopped here: the fuzz tests parsing)."""
+
+
+NUMBERS = st.sampled_from(["nan", "inf", "-inf", "1e999", "-1e999", "1e-9", "0", "-0", "1e308", "-5", "5", "45", "90",
+                           "91", "-90", "360", "1000", "abc", "", "0x10", "1_0", "½", "--", "-1e-320"])
+TEXT = st.one_of(NUMBERS, st.text(max_size=12),
+                 st.sampled_from(["/dev/zero", "/proc/self/environ", "/etc/passwd", "/", "/nonexistent/x.toml",
+                                  "paper", "tuned:bogus", "tuned:constrained", "double-tilt", "nope"]))
+OPTIONS = ["--roll-deg", "--pitch-deg", "--yaw-deg", "--step-deg", "--max-deg", "--max", "--seed", "--setup",
+           "--setups", "--allocator", "--preset", "--toml", "--width", "--height", "--roll-min-deg", "--roll-max-deg",
+           "--roll-step-deg", "--presets", "--chunk-size", "--no-noise", "--out", "--bogus", "-x", "--help"]
+
+
+@st.composite
+def command_line(draw) -> list[str]:
+    argv = [draw(st.sampled_from(["run", "sweep", "trim", "passage", "efficiency", "presets", "trim", "passage",
+                                  "bogus", "", "-h"]))]
+    for _ in range(draw(st.integers(0, 4))):
+        argv.append(draw(st.sampled_from(OPTIONS)))
+        if draw(st.booleans()):
+            argv.append(draw(TEXT))
+    return argv
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=220)
+@given(argv=command_line())
+def test_fuzz_command_lines(argv, tmp_path_factory, monkeypatch):
+    def computed(*a, **k):
+        raise Computed
+    out = tmp_path_factory.mktemp("cli")
+    monkeypatch.setattr(sweep_mod, "roll_sweep", computed)
+    monkeypatch.setattr(sweep_mod, "roll_sweep_to_file", computed)
+    monkeypatch.chdir(out)                       # a default --out lands in the case's own folder
+    err, std = io.StringIO(), io.StringIO()
+    with time_limit(), contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        try:
+            code = main(argv)
+        except Computed:
+            COUNTS["command line: accepted (would fly)"] += 1
+            return
+    e = err.getvalue()
+    assert "Traceback" not in e and code in (0, 1, 2), (argv, code, e)
+    if code == 2:
+        assert e.count("\n") == 1 and e.startswith("tiltcopter"), (argv, e)
+        COUNTS["command line: refused cleanly"] += 1
+    else:
+        COUNTS[f"command line: answered (exit {code})"] += 1
+
+
+def test_fuzz_counts():
+    """Runs last (definition order): at least 500 fuzzed cases, each with a clean outcome."""
+    total = sum(COUNTS.values())
+    print(f"\nfuzz cases: {total}")
+    for k in sorted(COUNTS):
+        print(f"  {COUNTS[k]:5d}  {k}")
+    assert total >= 500
+    assert COUNTS["vehicle file: refused cleanly"] > 50 and COUNTS["command line: refused cleanly"] > 50
