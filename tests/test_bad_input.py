@@ -50,16 +50,19 @@ def _file(tmp_path, body):
 
 @pytest.mark.parametrize("body, words", [
     ("[body]\nmass = 1e200\n", ["body.mass", "1e+200 kg", "plausible range [0.001 kg, 1000 kg]"]),
-    ("[arm]\nL = [9e18, 0.0, 0.0]\n", ["arms.0.L", "9e+18 m", "[-10 m, 10 m]"]),
-    ("[arm.alpha]\nmax_deg = 400.0\n", ["arms.0.alpha.max_deg", "400 deg", "[-360 deg, 360 deg]"]),
+    ("[arm]\nL = [9e18, 0.0, 0.0]\n", ["arms.*.L", "9e+18 m", "[-10 m, 10 m]"]),
+    ("[arm.alpha]\nmax_deg = 800.0\n", ["arms.*.alpha.max_deg", "800 deg", "[-720 deg, 720 deg]"]),
+    ("[arm]\nazimuth_deg = 400.0\n", ["arms.*.azimuth_deg", "400 deg", "[-360 deg, 360 deg]"]),
     ("[arm.alpha]\nmin_deg = 100.0\nmax_deg = 20.0\n", ["min_deg=100 deg must be below max_deg=20 deg"]),
     ("[arm.alpha]\nmax = 3.0\n", ["arm.alpha.max", "write max_deg"]),
     ("[body]\nmass_deg = 3.0\n", ["mass_deg", "only angles"]),
-    ("[arm.rotor]\nk = 0.0\n", ["arms.0.rotor.k", "greater than 0", "got 0.0"]),
-    ("[arm.rotor]\nk = nan\n", ["arms.0.rotor.k", "finite"]),
+    ("[arm.rotor]\nk = 0.0\n", ["arms.*.rotor.k", "greater than 0", "got 0.0"]),
+    ("[arm.rotor]\nk = nan\n", ["arms.*.rotor.k", "finite"]),
     ("n_arms = 12\nspin = [1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1]\n", ["n_arms", "1 to 8", "12"]),
     ('name = "a\\u001b[31m"\n', ["name", "control character"]),
-    ("[arm.rotor]\nk = 8e-6\nmaxspeed = 900.0\n", ["maxspeed", "Extra inputs"]),
+    ("[arm.rotor]\nk = 8e-6\nmaxspeed = 900.0\n", ["arms.*.rotor.maxspeed", "unknown key (did you mean max_speed?)"]),
+    ("[arm.alpha]\nmaximum_deg = 90.0\n", ["maximum_deg", "only angles"]),
+    ("[body]\nmas = 1.0\n", ["body.mas", "unknown key (did you mean mass?)"]),
 ])
 def test_bad_vehicle_files_refused_naming_file_field_value(tmp_path, body, words, capsys):
     path = _file(tmp_path, body)
@@ -116,7 +119,7 @@ def test_limits_enforced_and_documented():
     v = tc.Vehicle.from_preset("double-tilt")
     for (model, field), (lo, hi, unit) in LIMITS.items():
         shown = rows[f"{model}.{field}"].split(" | ")
-        num = lambda s: {"2 pi": 2 * math.pi, "-2 pi": -2 * math.pi}.get(s) or float(s)  # noqa: E731
+        num = lambda s: {"2 pi": 2 * math.pi, "-2 pi": -2 * math.pi, "4 pi": 4 * math.pi, "-4 pi": -4 * math.pi}.get(s) or float(s)  # noqa: E731
         assert (num(shown[0]), num(shown[1]), shown[2]) == pytest.approx((lo, hi, unit)) or (
             num(shown[0]) == lo and num(shown[1]) == hi and shown[2] == unit)
     # every preset sits inside; a value just past a bound is refused

@@ -26,6 +26,7 @@ import tiltcopter.sweep as sweep_mod
 from tiltcopter.cli import main
 from tiltcopter.engine import ExitStatus
 from tiltcopter.errors import DescriptionError, InputError
+from tiltcopter.scenario import PaperManoeuvre
 
 SEED = 20261218
 LIMIT_S = 20            # per case: a hang fails the case
@@ -269,6 +270,55 @@ def test_fuzz_command_lines(argv, tmp_path_factory, monkeypatch):
         COUNTS["command line: refused cleanly"] += 1
     else:
         COUNTS[f"command line: answered (exit {code})"] += 1
+
+
+# ---- the public API with bad arguments ----------------------------------------------------
+V4 = tc.Vehicle.from_preset("double-tilt")
+ARG = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6), st.text(max_size=5), st.booleans(),
+    st.none(), st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=6),
+    st.sampled_from([np.zeros(3), np.zeros(4), np.full(4, np.nan), np.zeros((2, 4)), np.zeros((2, 3)),
+                     np.ones(13), np.r_[0, 0, 1, 0, 0, 0, 1, np.zeros(6)], np.zeros(7), np.zeros(19)]),
+)
+
+
+@st.composite
+def api_call(draw):
+    which = draw(st.sampled_from(["rotor_wrench", "trim", "simulate", "manoeuvre", "sample"]))
+    if which == "rotor_wrench":
+        return which, lambda a=draw(ARG), b=draw(ARG), w=draw(ARG): tc.rotor_wrench(V4, a, b, w)
+    if which == "trim":
+        return which, lambda r=draw(ARG), p=draw(ARG): tc.trim(V4, r, p, 0.0)
+    if which == "manoeuvre":
+        kw = {k: draw(ARG) for k in draw(st.lists(st.sampled_from(
+            ["roll_time", "hold_time", "move_time", "settle_time", "distance", "heading", "start_W"]), max_size=3))}
+        return which, lambda r=draw(ARG): PaperManoeuvre(r, **kw)
+    if which == "sample":
+        return which, lambda dt=draw(ARG): PaperManoeuvre(0.3, move_time=0.1, settle_time=0.1).sample(dt)
+    kw = {k: draw(ARG) for k in draw(st.lists(st.sampled_from(
+        ["dt", "x0", "reference", "reference_times", "bound", "max_speed", "max_rate", "ground_z", "log_rate",
+         "seeds", "noise"]), max_size=3, unique=True))}
+    return which, lambda t=draw(st.one_of(st.just(0.02), ARG)): tc.simulate(V4, t, **kw)
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=150)
+@given(call=api_call())
+def test_fuzz_public_api(call):
+    name, f = call
+    with time_limit():
+        try:
+            out = f()
+        except InputError as e:
+            assert str(e) and "\n" not in str(e)
+            COUNTS[f"api {name}: refused cleanly"] += 1
+            return
+    if name == "simulate":
+        alive = out.t <= out.exit_time[0] + 1e-12
+        assert out.status[0] != ExitStatus.NON_FINITE and np.isfinite(out.state[0, alive]).all()
+    elif name == "rotor_wrench":
+        assert all(np.isfinite(x).all() for x in out)
+    COUNTS[f"api {name}: accepted"] += 1
 
 
 def test_fuzz_counts():

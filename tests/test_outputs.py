@@ -152,3 +152,28 @@ def test_resume_refuses_a_different_sweep(tmp_path, capsys):
     (parts / "manifest.json").write_text('{"format": 1, "other": true}')
     assert main(["sweep", "--setups", "paper", "--max-deg", "0", "--out", str(out)]) == 2
     assert "different sweep" in capsys.readouterr().err
+
+
+def _strict(text):
+    def refuse(name):
+        raise AssertionError(f"{name} in JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_printed_json_is_strict_with_units(capsys):
+    assert main(["passage", "--width", "0.5", "--height", "0.3", "--roll-deg", "30"]) == 0
+    out = _strict(capsys.readouterr().out)
+    assert {"width_m", "height_m", "width_margin_m", "height_margin_m", "fits"} <= set(out)
+    main(["trim", "--preset", "traditional", "--roll-deg", "80"])
+    out = _strict(capsys.readouterr().out)
+    assert out["feasible"] is False and "power_W" in out
+
+
+def test_json_safe_names_each_null():
+    from tiltcopter.files import dumps, json_safe
+    import numpy as np
+    obj, nulls = json_safe({"a": [1.0, float("nan")], "b": {"c": np.float64("inf")}, "d": np.arange(2)})
+    assert obj == {"a": [1.0, None], "b": {"c": None}, "d": [0, 1]}
+    assert set(nulls) == {"a.1", "b.c"} and "nan" in nulls["a.1"]
+    with pytest.raises(ValueError):
+        dumps({"x": float("nan")})

@@ -8,7 +8,6 @@ with exit status 2; an interrupted command exits with 130, a closed output pipe 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -83,6 +82,16 @@ def _add_vehicle(p, default="double-tilt"):
     p.add_argument("--toml", help="a vehicle TOML file instead of a preset")
 
 
+def _print_json(obj: dict) -> None:
+    """Strict JSON on stdout: a non-finite number is ``null``, and ``null_reasons`` says where and why."""
+    from .files import dumps, json_safe
+
+    obj, nulls = json_safe(obj)
+    if nulls:
+        obj["null_reasons"] = nulls
+    print(dumps(obj, indent=2))
+
+
 def _cmd_presets(args) -> int:
     from .vehicle import Vehicle, presets
 
@@ -113,7 +122,7 @@ def _cmd_trim(args) -> int:
         "thrust_to_weight": t.total_thrust / v.weight, "power_W": t.power,
         "residual_force_N": t.residual_force.tolist(), "residual_torque_Nm": t.residual_torque.tolist(),
     }
-    print(json.dumps(out, indent=2))
+    _print_json(out)
     return 0 if t.feasible else 1
 
 
@@ -147,8 +156,9 @@ def _cmd_passage(args) -> int:
     att = np.radians([args.roll_deg, args.pitch_deg, args.yaw_deg])
     t = trim(v, *att)
     res = tunnel_clearance(v, t.alpha, t.beta, args.width, args.height, roll=att[0], pitch=att[1], yaw=att[2])
-    res = {"vehicle": v.name, "hover_feasible": t.feasible, **res}
-    print(json.dumps(res, indent=2))
+    units = {"width": "width_m", "height": "height_m", "width_margin": "width_margin_m", "height_margin": "height_margin_m"}
+    res = {"vehicle": v.name, "hover_feasible": t.feasible, **{units.get(k, k): val for k, val in res.items()}}
+    _print_json(res)
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -176,7 +186,7 @@ def _cmd_run(args) -> int:
     from pathlib import Path
 
     from . import figures
-    from .files import atomic_path, claim_run_folder, mark_complete, write_json
+    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, write_json
     from .metrics import json_record, unit_of
     from .replay import replay_data, write_replay
     from .scenario import PaperManoeuvre
@@ -197,6 +207,9 @@ def _cmd_run(args) -> int:
                 "manoeuvre": {k: getattr(m, k) for k in ("roll_time", "hold_time", "move_time", "settle_time",
                                                           "distance", "heading", "start_W")},
                 "controller": setup.config(v).model_dump(mode="json")}
+    scenario, nulls = json_safe(scenario)
+    if nulls:
+        scenario["null_reasons"] = nulls
     write_json(out / "scenario.json", scenario)
     metrics = json_record(rec)
     metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}

@@ -6,7 +6,10 @@ The command line prints their message on one line and exits with status 2.
 
 from __future__ import annotations
 
-__all__ = ["TiltcopterError", "InputError", "DescriptionError", "OutputError", "ResourceError"]
+__all__ = ["TiltcopterError", "InputError", "DescriptionError", "OutputError", "ResourceError", "MAX_MESSAGE"]
+
+MAX_MESSAGE = 1000
+"""Longest error message, characters."""
 
 
 class TiltcopterError(Exception):
@@ -14,7 +17,16 @@ class TiltcopterError(Exception):
 
 
 class InputError(TiltcopterError, ValueError):
-    """An argument, array or file was refused; the message names it, the value and what was expected."""
+    """An argument, array or file was refused; the message names it, the value and what was expected.
+
+    The message is kept to one line of at most ``MAX_MESSAGE`` characters (a quoted array or a
+    long value cannot break it over lines or flood a terminal)."""
+
+    def __init__(self, message: object = "", *args):
+        text = " ".join(str(message).split())
+        if len(text) > MAX_MESSAGE:
+            text = text[: MAX_MESSAGE - 20] + " ... " + text[-15:]
+        super().__init__(text, *args)
 
 
 class DescriptionError(InputError):

@@ -22,7 +22,7 @@ from typing import Any, Iterator, Sequence
 
 from .errors import InputError, OutputError
 
-__all__ = ["read_text", "atomic_path", "write_text", "write_json", "dumps", "check_output_file",
+__all__ = ["read_text", "atomic_path", "write_text", "write_json", "dumps", "json_safe", "check_output_file",
            "claim_run_folder", "mark_complete", "CLAIM", "COMPLETE"]
 
 CLAIM = ".tiltcopter-run"
@@ -181,3 +181,25 @@ def mark_complete(folder: str | Path, files: Sequence[str]) -> Path:
     sizes = {name: (folder / name).stat().st_size for name in files}
     return write_json(folder / COMPLETE, {"status": "complete", "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                                           "files": sizes})
+
+
+def json_safe(obj: Any, _path: str = "", _nulls: dict | None = None) -> tuple[Any, dict[str, str]]:
+    """``(copy, nulls)``: ``obj`` with every non-finite number replaced by ``None`` (NumPy scalars and
+    arrays as plain lists), and ``nulls`` mapping each replaced place (``key.0.sub``) to the value it held."""
+    import math
+
+    import numpy as np
+
+    nulls = {} if _nulls is None else _nulls
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    elif isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        nulls[_path or "(value)"] = f"not a finite number ({obj})"
+        return None, nulls
+    if isinstance(obj, dict):
+        return {k: json_safe(v, f"{_path}.{k}" if _path else str(k), nulls)[0] for k, v in obj.items()}, nulls
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v, f"{_path}.{i}" if _path else str(i), nulls)[0] for i, v in enumerate(obj)], nulls
+    return obj, nulls

@@ -85,14 +85,22 @@ class PaperManoeuvre:
     """Initial position, m."""
 
     def __post_init__(self):
-        for name in ("roll_time", "hold_time", "move_time", "settle_time"):
+        def number(name, lo, hi, unit):
             val = getattr(self, name)
-            if not (np.isfinite(val) and val > 0):
-                raise InputError(f"PaperManoeuvre.{name} must be a positive duration in s, got {val!r}")
-        if not (np.isfinite(self.roll) and abs(self.roll) < np.pi / 2 + 1e-12):
-            raise InputError(f"PaperManoeuvre.roll must lie in [-pi/2, pi/2] rad, got {self.roll!r}")
-        if not np.isfinite(self.distance):
-            raise InputError(f"PaperManoeuvre.distance must be finite (m), got {self.distance!r}")
+            ok = isinstance(val, (int, float, np.integer, np.floating)) and not isinstance(val, bool)
+            if not (ok and np.isfinite(val) and lo <= val <= hi):
+                raise InputError(f"PaperManoeuvre.{name} must be a number from {lo:g} to {hi:g} {unit}, got {val!r}")
+        for name in ("roll_time", "hold_time", "move_time", "settle_time"):
+            number(name, 1e-3, 3600.0, "s")
+        number("roll", -np.pi / 2 - 1e-12, np.pi / 2 + 1e-12, "rad")
+        number("distance", -1e3, 1e3, "m")
+        number("heading", -2 * np.pi, 2 * np.pi, "rad")
+        try:
+            start = np.asarray(self.start_W, dtype=float)
+        except (TypeError, ValueError):
+            start = np.full(1, np.nan)
+        if start.shape != (3,) or not np.all(np.abs(start) <= 1e4):
+            raise InputError(f"PaperManoeuvre.start_W must be 3 finite coordinates within 10 km, m, got {self.start_W!r}")
 
     @property
     def duration(self) -> float:
@@ -109,8 +117,13 @@ class PaperManoeuvre:
 
     def sample(self, dt: float) -> Reference:
         """The reference on the grid ``0, dt, ..., duration`` (s)."""
-        if not (np.isfinite(dt) and dt > 0):
+        ok = isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, bool)
+        if not (ok and np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive step in s, got {dt!r}")
+        from .memory import check_memory
+
+        check_memory(8.0 * 30 * (self.duration / dt + 1), f"a reference of {self.duration / dt + 1:.3g} samples",
+                     "give a larger dt")
         n = int(round(self.duration / dt))
         t = np.arange(n + 1) * dt
         r, dr, ddr = minimum_jerk(t, 0.0, self.roll_time)

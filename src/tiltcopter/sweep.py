@@ -230,7 +230,7 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     if seeds.shape != (len(rolls),):
         raise InputError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
     ms = [PaperManoeuvre(math.radians(r), **(manoeuvre or {})) for r in rolls]
-    from .engine.simulate import check_memory
+    from .memory import check_memory
 
     # per set-point: the sampled reference (about 25 numbers a step) and its rows for the engine
     check_memory(8.0 * 50 * len(rolls) * (ms[0].duration / dt + 1), f"the references of {len(rolls)} set-points",

@@ -12,8 +12,10 @@ the arm frame (Eq. 4); a vehicle without a joint holds it at its ``fixed`` angle
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
+import typing
 import unicodedata
 from functools import cached_property
 from importlib import resources
@@ -53,9 +55,9 @@ LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
     ("Arm", "offset"): (-10.0, 10.0, "m"),
     ("Arm", "L"): (-10.0, 10.0, "m"),
     ("Arm", "l"): (-10.0, 10.0, "m"),
-    ("Joint", "min"): (-TWO_PI, TWO_PI, "rad"),
-    ("Joint", "max"): (-TWO_PI, TWO_PI, "rad"),
-    ("Joint", "fixed"): (-TWO_PI, TWO_PI, "rad"),
+    ("Joint", "min"): (-2 * TWO_PI, 2 * TWO_PI, "rad"),
+    ("Joint", "max"): (-2 * TWO_PI, 2 * TWO_PI, "rad"),
+    ("Joint", "fixed"): (-2 * TWO_PI, 2 * TWO_PI, "rad"),
     ("Servo", "cutoff_hz"): (1e-3, 1000.0, "Hz"),
     ("Servo", "damping"): (0.05, 10.0, "1"),
     ("Servo", "rate_limit"): (1e-3, 1000.0, "rad/s"),
@@ -95,7 +97,8 @@ LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
 }
 """Physical plausibility limits ``(low, high, unit)``, inclusive, per ``(model, field)``: every
 number of the field (each entry of a vector or tensor) must lie inside.  They sit above the
-fields' own constraints (a mass is also ``> 0``) and refuse values no multirotor has."""
+fields' own constraints (a mass is also ``> 0``) and refuse values no multirotor has.  Joint
+limits may span two turns each way (a continuous joint); placements one turn."""
 
 
 def _numbers(v):
@@ -448,6 +451,8 @@ class Vehicle(_Frozen):
         """Load a vehicle TOML file (UTF-8, at most ``MAX_FILE_BYTES``); see ``from_dict``."""
         from .files import read_text
 
+        if not isinstance(path, (str, Path)):
+            raise DescriptionError(f"a vehicle file is a path (str or Path), got {type(path).__name__}")
         path = Path(path)
         try:
             text = read_text(path, what="vehicle TOML file", max_bytes=MAX_FILE_BYTES, suffixes=(".toml",))
@@ -589,23 +594,27 @@ def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _degrees_to_radians(x: Any) -> Any:
+def _degrees_to_radians(x: Any, where: str = "") -> Any:
     if isinstance(x, dict):
         out = {}
         for k, v in x.items():
-            if k.endswith("_deg"):
+            at = f"{where}.{k}" if where else str(k)
+            if isinstance(k, str) and k.endswith("_deg"):
                 base = k[:-4]
                 if base not in ANGLE_KEYS:
-                    raise ValueError(f"{k}: only angles are given in degrees ({', '.join(a + '_deg' for a in ANGLE_KEYS)}); "
+                    raise ValueError(f"{at}: only angles are given in degrees ({', '.join(a + '_deg' for a in ANGLE_KEYS)}); "
                                      f"{base} is not one")
                 if base in x:
-                    raise InputError(f"both {base!r} and {k!r} given; keep one")
-                out[base] = _map_numbers(v, math.radians)
+                    raise InputError(f"{at}: both {base!r} and {k!r} given; keep one")
+                try:
+                    out[base] = _map_numbers(v, math.radians)
+                except InputError as e:
+                    raise InputError(f"{at}: {e}") from None
             else:
-                out[k] = _degrees_to_radians(v)
+                out[k] = _degrees_to_radians(v, at)
         return out
     if isinstance(x, list):
-        return [_degrees_to_radians(v) for v in x]
+        return [_degrees_to_radians(v, f"{where}.{i}") for i, v in enumerate(x)]
     return x
 
 
@@ -714,10 +723,49 @@ def _resolve_files(data: dict[str, Any], base: Path) -> dict[str, Any]:
     return {**data, "aero": {**aero, "table": resolved}}
 
 
+def _model_of(tp):
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return tp
+    for a in typing.get_args(tp):
+        m = _model_of(a)
+        if m is not None:
+            return m
+    return None
+
+
+def _models_in(tp) -> list:
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return [tp]
+    return [m for a in typing.get_args(tp) for m in _models_in(a)]
+
+
+def _known_keys(loc: list[str], degrees: bool) -> list[str]:
+    """The keys a table at ``loc`` (a field path in a ``Vehicle``) may hold, as a file writes them."""
+    model, ann = Vehicle, None
+    for part in loc[:-1]:
+        if part.isdigit():
+            continue
+        field = model.model_fields.get(part)
+        if field is None and ann is not None:      # a union's tag: motor.dc.<key>
+            tagged = [m for m in _models_in(ann) if getattr(m.model_fields.get("model"), "default", None) == part]
+            if tagged:
+                model, ann = tagged[0], None
+                continue
+        ann = None if field is None else field.annotation
+        model = None if field is None else _model_of(ann)
+        if model is None:
+            return []
+    return [f"{k}_deg" if degrees and k in ANGLE_KEYS else k for k in model.model_fields]
+
+
 def _one_line(origin: str, e: ValidationError, degrees: bool = False) -> str:
+    """One line for pydantic's errors: field path, reason, value (in degrees where the file wrote
+    degrees); an error repeated on every arm (an ``[arm]`` template) is given once as ``arms.*``."""
+    found: dict[tuple[str, str], list[str]] = {}
     errs = e.errors()
-    parts = []
-    for err in errs[:3]:
+    if any(err["loc"][:1] == ("arms",) and len(err["loc"]) > 1 for err in errs):   # items failed: not "too short"
+        errs = [err for err in errs if not (err["loc"] == ("arms",) and err["type"] == "too_short")]
+    for err in errs:
         loc = [str(p) for p in err["loc"]]
         msg = err["msg"].removeprefix("Value error, ")
         val = err.get("input")
@@ -725,10 +773,16 @@ def _one_line(origin: str, e: ValidationError, degrees: bool = False) -> str:
         if angle:
             i = -1 if loc[-1] in ANGLE_KEYS else -2
             loc[i] += "_deg"
-        if err["type"] not in ("value_error", "missing") and isinstance(val, (int, float, str, bool)):
+        if err["type"] == "extra_forbidden":
+            near = difflib.get_close_matches(loc[-1], _known_keys(loc, degrees), n=1, cutoff=0.6)
+            msg = f"unknown key{f' (did you mean {near[0]}?)' if near else ''}"
+        elif err["type"] not in ("value_error", "missing") and isinstance(val, (int, float, str, bool)):
             shown = _short(math.degrees(val) if angle and isinstance(val, (int, float)) and not isinstance(val, bool)
                            else val)
             msg += f" (got {shown}{' deg' if angle and not isinstance(val, (str, bool)) else ''})"
-        parts.append(f"{'.'.join(loc) or '(top level)'}: {msg}")
-    more = f" (and {len(errs) - 3} more)" if len(errs) > 3 else ""
+        generic = ".".join("*" if j == 1 and loc[0] == "arms" and p.isdigit() else p for j, p in enumerate(loc))
+        found.setdefault((generic, msg), []).append(".".join(loc))
+    parts = [f"{(generic if len(locs) > 1 else locs[0]) or '(top level)'}: {msg}"
+             for (generic, msg), locs in list(found.items())[:3]]
+    more = f" (and {len(found) - 3} more)" if len(found) > 3 else ""
     return f"{origin}: " + "; ".join(parts) + more

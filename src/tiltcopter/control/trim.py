@@ -64,7 +64,11 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
     """
     config = config if config is not None else TrimConfig()
     for name, x in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
-        if not math.isfinite(x):
+        try:
+            finite = not isinstance(x, bool) and math.isfinite(x)
+        except TypeError:
+            finite = False
+        if not finite:
             raise InputError(f"{name} must be a finite angle in rad, got {x!r}")
     g = RotorGeometry(vehicle)
     active = np.ones(g.n, dtype=bool) if config.active is None else np.asarray(config.active, dtype=bool)

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..control.controller import Controller, Reference
 from ..control.estimator import DelayEstimator
-from ..model.kinematics import rotor_wrench
+from ..model.kinematics import rotor_wrench_unchecked as rotor_wrench
 from ..model.rigid_body import state_derivative
 from ..model.rotations import quat_to_rot
 from ..plant.aero import CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B

@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
+from ..memory import available_memory, check_memory
 from . import kernels as k
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
@@ -186,34 +187,15 @@ def _positive(x, name: str, unit: str) -> float:
     return v
 
 
-def available_memory() -> int:
-    """Bytes this process may still allocate: ``MemAvailable`` (Linux), else the physical memory."""
+def _floats(x, name: str) -> np.ndarray:
     try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return 1 << 62
-
-
-def check_memory(needed: float, what: str, hint: str) -> None:
-    """Refuse (``ResourceError``, with both numbers) a request whose estimate ``needed`` (bytes)
-    passes 80 % of the memory available, before allocating it."""
-    from ..errors import ResourceError
-
-    have = available_memory()
-    if needed > 0.8 * have:
-        raise ResourceError(f"{what} needs about {needed / 2**30:.3g} GiB; this machine has {have / 2**30:.3g} GiB "
-                            f"available; {hint}")
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be an array of numbers, got {type(x).__name__}") from None
 
 
 def _per_vehicle(x, B: int, width: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
+    a = _floats(x, name)
     if a.ndim == 1:
         a = np.broadcast_to(a, (B, a.shape[0]))
     if a.shape != (B, width):
@@ -256,7 +238,7 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
         if reference_times is not None:
             raise InputError("reference_times is taken from the scenario Reference; leave it out")
         return t, np.stack([p[1] for p in pairs])
-    ref = np.asarray(reference, dtype=float)
+    ref = _floats(reference, "reference")
     if ref.ndim == 0 or ref.shape[-1] not in (7, k.NREF):
         raise InputError(f"reference rows must have 7 (p, q) or 19 (p, v, a, q, omega, domega) columns, got shape "
                          f"{ref.shape}")
@@ -266,7 +248,7 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
     if ref.ndim != 3 or ref.shape[0] != B or not np.all(np.isfinite(ref)):
         raise InputError(f"reference must be finite with shape ({w},), ({B}, {w}) or ({B}, K, {w}), got "
                          f"{np.shape(reference)}")
-    rt = np.zeros(1) if reference_times is None else np.asarray(reference_times, dtype=float)
+    rt = np.zeros(1) if reference_times is None else _floats(reference_times, "reference_times")
     return rt, _full_rows(ref)
 
 
@@ -519,7 +501,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         y = np.empty((B, k.NX))
         k.py_sense(tag, 0, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
         for k0 in range(0, n_steps + 1, ctl_every):
-            u = np.asarray(controller(k0 * dt, y.copy()), dtype=float)
+            u = _floats(controller(k0 * dt, y.copy()), "the controller's commands")
             if u.shape not in ((3 * N,), (B, 3 * N)):
                 raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
                                  f"(alpha, beta, omega per rotor), got shape {u.shape}")

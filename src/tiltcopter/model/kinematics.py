@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .rotations import R_X, R_Y
 
 HALF_PI = np.pi / 2
@@ -129,6 +130,19 @@ def _thrust_direction_rate(vehicle, alpha, beta, alpha_dot, beta_dot) -> np.ndar
     return np.einsum("nij,...nj->...ni", A.R_BA, dd)
 
 
+def _rotor_array(x, N: int, name: str) -> np.ndarray:
+    """``x`` as finite floats ending in one entry per rotor (a scalar applies to every rotor)."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numbers, one per rotor, got {type(x).__name__}") from None
+    if a.ndim and a.shape[-1] not in (1, N):
+        raise InputError(f"{name} must end in an axis of {N} (one per rotor), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} holds NaN or infinite values; give finite numbers")
+    return a
+
+
 def rotor_wrench(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
                  alpha_dot=None, beta_dot=None, gyroscopic=False) -> tuple[np.ndarray, np.ndarray]:
     """Total propeller force and moment on the body, in body axes.
@@ -146,6 +160,22 @@ def rotor_wrench(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
     -------
     F_B, M_B : arrays (..., 3) — N and N m, about the centre of mass.
     """
+    N = vehicle.n_arms
+    alpha, beta, omega, omega_dot = (_rotor_array(x, N, name) for x, name in (
+        (alpha, "alpha"), (beta, "beta"), (omega, "omega"), (omega_dot, "omega_dot")))
+    try:
+        np.broadcast_shapes(alpha.shape, beta.shape, omega.shape, omega_dot.shape)
+    except ValueError:
+        raise InputError(f"alpha, beta, omega and omega_dot must broadcast together, got shapes {alpha.shape}, "
+                         f"{beta.shape}, {omega.shape}, {omega_dot.shape}") from None
+    return rotor_wrench_unchecked(vehicle, alpha, beta, omega, omega_dot, omega_B=omega_B, alpha_dot=alpha_dot,
+                                  beta_dot=beta_dot, gyroscopic=gyroscopic)
+
+
+def rotor_wrench_unchecked(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None, alpha_dot=None,
+                           beta_dot=None, gyroscopic=False) -> tuple[np.ndarray, np.ndarray]:
+    """``rotor_wrench`` without the checks of its arguments, for loops whose state may go
+    non-finite on purpose (the reference engine reports it as a status)."""
     F = rotor_forces(vehicle, alpha, beta, omega).sum(axis=-2)
     M = rotor_moments(vehicle, alpha, beta, omega, omega_dot, omega_B=omega_B,
                       alpha_dot=alpha_dot, beta_dot=beta_dot, gyroscopic=gyroscopic).sum(axis=-2)
