@@ -32,6 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["passage", "--width", "-1", "--height", "1"], ["--width", "'-1'"]),
     (["efficiency", "--roll-step-deg", "0.1"], ["601 rolls", "at most 181"]),
     (["run", "--seed", "-3"], ["--seed", "-3"]),
+    (["sweep", "--setups", "tuned", "tuned:exact"], ["--setups", "twice"]),
+    (["sweep", "--max-deg", "-10"], ["--max-deg", "'-10'", "0 to 90 deg"]),
+    (["efficiency", "--roll-min-deg", "60", "--roll-max-deg", "0"], ["--roll-min-deg 60", "above", "--roll-max-deg 0"]),
     (["bogus"], ["invalid choice", "'bogus'", "run", "sweep"]),
 ])
 def test_bad_command_lines_refused_on_one_line(argv, words, capsys):

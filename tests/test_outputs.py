@@ -139,6 +139,8 @@ def test_sweep_resumes_after_a_kill(tmp_path, sig, whole_sweep, monkeypatch, cap
     assert main([*SWEEP, "--out", str(out)]) == 0
     assert f"({len(done)} finished chunks read back" in capsys.readouterr().out
     assert len(flown) == TOTAL - len(done)                     # nothing finished is flown again
+    print(f"\n{signal.Signals(sig).name}: stopped after {len(done)} of {TOTAL} chunks; the same command flew "
+          f"the other {len(flown)}")
     recs = json.loads(out.read_text())
     assert [r["roll_deg"] for r in recs] == [float(r) for r in range(-60, 61)]   # none lost, none twice
     assert recs == whole_sweep                                 # the same records as an uninterrupted sweep

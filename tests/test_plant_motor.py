@@ -1,5 +1,6 @@
 """DC motor, speed lag and the speed-to-voltage block: closed forms, time constants, stiffness."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -50,8 +51,10 @@ def test_steady_state_speed_equals_the_analytic_solution(current):
 
 
 def test_electrical_time_constant_is_L_over_R():
-    # a locked rotor (huge inertia): i(t) = V/R (1 - exp(-t R / L))
-    p = _params(current="dynamic", rotor_inertia=1e6)
+    # a locked rotor (huge inertia, past the description's plausibility limit, so set on the
+    # motor's parameters): i(t) = V/R (1 - exp(-t R / L))
+    p = _params(current="dynamic")
+    p = dataclasses.replace(p, J=np.full_like(p.J, 1e6))
     c = _constants(p)
     tau_e = c["L"] / c["R"]
     dt = tau_e / 200

@@ -133,6 +133,9 @@ def _cmd_efficiency(args) -> int:
 
     from .errors import InputError
 
+    if args.roll_min_deg > args.roll_max_deg:
+        raise InputError(f"--roll-min-deg {args.roll_min_deg:g} is above --roll-max-deg {args.roll_max_deg:g}; "
+                         "give min <= max")
     n = int(math.floor((args.roll_max_deg - args.roll_min_deg) / args.roll_step_deg + 1e-9)) + 1
     if n > MAX_EFFICIENCY_POINTS:
         raise InputError(f"--roll-min-deg {args.roll_min_deg:g} to --roll-max-deg {args.roll_max_deg:g} in steps of "
@@ -255,6 +258,9 @@ def _cmd_sweep(args) -> int:
         raise InputError(f"--max-deg {args.max_deg:g} with --step-deg {args.step_deg:g} gives {n} set-points; "
                          f"a sweep flies at most {MAX_SETPOINTS} (give a larger --step-deg)")
     setups = [_setup_of(s) for s in args.setups]
+    names = [s.name for s in setups]
+    if len(set(names)) != len(names):
+        raise InputError(f"--setups names a set-up twice ({', '.join(args.setups)}; tuned is tuned:exact); give each once")
     out = check_output_file(args.out)                  # before any computing
     v = _vehicle(args)
     rolls = np.arange(-args.max_deg, args.max_deg + 1e-9, args.step_deg)
