@@ -63,6 +63,26 @@ def test_two_runs_into_one_folder_get_a_folder_each(tmp_path):
         assert len(rows) == 902 and all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
 
 
+def test_a_run_killed_while_writing_leaves_no_torn_file_and_no_completion_marker(tmp_path):
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--out", str(out)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and p.poll() is None and not (out / "scenario.json").exists():
+        time.sleep(0.002)
+    assert p.poll() is None, "the run ended before it could be killed"
+    p.kill()
+    p.wait(timeout=60)
+    assert (out / ".tiltcopter-run").exists() and not (out / COMPLETE).exists()
+    for f in out.iterdir():                    # what carries a final name is whole
+        if f.suffix == ".json" and not f.name.startswith("."):
+            json.loads(f.read_text())
+        if f.name == "timeseries.csv":
+            assert len(f.read_text().splitlines()) == 902
+    again, taken = claim_run_folder(out)
+    assert taken == out and again.name == "run-2"   # the killed run's folder is not reused
+
+
 def test_bad_out_refused_before_computing(tmp_path, capsys, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("computed before checking --out")
