@@ -43,3 +43,30 @@ def test_warm_plugin_readies_every_worker():
         assert len(secs) == 2 and all(s > 0 for s in secs.values())
         recs = cluster_roll_sweep(client, rolls_deg=[0.0, 30.0], setups=[tuned_setup("exact")], chunk_size=1, seed=3)
     _same_records(roll_sweep(rolls_deg=[0.0, 30.0], setups=[tuned_setup("exact")], seed=3), recs)
+
+
+def test_interrupted_sweep_resumes_on_a_cluster(tmp_path):
+    """Chunks finished before an interruption are read back; the cluster flies only the rest, and
+    the file holds the records of one uninterrupted local sweep."""
+    from distributed import Client, LocalCluster
+
+    from tiltcopter.metrics import json_record
+    from tiltcopter.sweep import roll_sweep_to_file
+    from tiltcopter.vehicle import Vehicle
+
+    v = Vehicle.from_preset("double-tilt")
+    rolls, setups, out = [-30.0, 0.0, 20.0, 45.0, 60.0], [paper_setup()], tmp_path / "s.json"
+
+    def stop_after_two(done, total):
+        if done == 2:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        roll_sweep_to_file(out, v, rolls, setups, chunk_size=1, seed=7, progress=stop_after_two)
+    assert len(list((tmp_path / "s.json.parts").glob("chunk-*.json"))) == 2 and not out.exists()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        recs, resumed, flown = roll_sweep_to_file(out, v, rolls, setups, chunk_size=1, seed=7, client=client)
+    assert (resumed, flown) == (2, 3)
+    assert recs == [json_record(r) for r in roll_sweep(v, rolls, setups, seed=7)]
+    import json
+    assert json.loads(out.read_text()) == recs

@@ -249,8 +249,7 @@ def _cmd_sweep(args) -> int:
     import numpy as np
 
     from .errors import InputError
-    from .files import check_output_file, write_json
-    from .metrics import json_record
+    from .files import check_output_file
     from .sweep import roll_sweep_to_file
 
     n = int(math.floor(2 * args.max_deg / args.step_deg + 1e-9)) + 1
@@ -264,21 +263,22 @@ def _cmd_sweep(args) -> int:
     out = check_output_file(args.out)                  # before any computing
     v = _vehicle(args)
     rolls = np.arange(-args.max_deg, args.max_deg + 1e-9, args.step_deg)
+    client = None
     if args.scheduler:
-        from .distributed import cluster_roll_sweep
-
         try:
-            recs = cluster_roll_sweep(args.scheduler, v, rolls, setups, noise=not args.no_noise, seed=args.seed)
+            from distributed import Client
         except ImportError:
             raise InputError("--scheduler needs dask.distributed: pip install 'tiltcopter[cluster]'") from None
-        except OSError as e:
-            raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({e})") from None
-        recs = [json_record(r) for r in recs]
-        write_json(out, recs, indent=1)
-        resumed = 0
-    else:
+        try:
+            client = Client(args.scheduler, timeout=30)
+        except (OSError, TimeoutError, ValueError, TypeError) as e:
+            raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({_one_line(e)})") from None
+    try:
         recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
-                                              noise=not args.no_noise, seed=args.seed)
+                                              noise=not args.no_noise, seed=args.seed, client=client)
+    finally:
+        if client is not None:
+            client.close()
     mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
     print(f"{'setup':18s} {'roll_deg':>8s} {'stable':>6s} {'max pos mm':>10s} {'max att mrad':>12s}")
     for r in recs:
@@ -318,7 +318,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="JSON file; finished chunks are kept in <out>.parts/ so that the same command resumes")
     sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
                     help="set-points flown (and saved) together (default 8)")
-    sp.add_argument("--scheduler", help="dask.distributed scheduler address: run the set-points on a cluster")
+    sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
     sp.set_defaults(func=_cmd_sweep)
 
     sp = sub.add_parser("warm", help="compile the engine's kernels for this machine now (once; then cached)")

@@ -263,7 +263,7 @@ def _parts_folder(out: Path) -> Path:
 
 
 def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequence[SweepSetup], *, chunk_size: int = 8,
-                       noise: bool = True, seed: int = 0, progress=None) -> tuple[list[dict], int, int]:
+                       noise: bool = True, seed: int = 0, client=None, progress=None) -> tuple[list[dict], int, int]:
     """``roll_sweep`` into the JSON file ``out``, ``chunk_size`` set-points at a time, resumable.
 
     Each finished chunk is written (atomically) into ``<out>.parts/`` as it completes, beside a
@@ -273,8 +273,9 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
     sweep stopped.  At the end ``out`` is written (atomically, strict JSON: ``metrics.json_record``)
     and the parts folder removed.  A parts folder of a different sweep is refused, and so is a
     second process writing the same ``out`` (a lock held while the sweep runs, released by the
-    system however the process ends).  Returns ``(records, chunks read back, chunks flown)``.
-    ``progress(done, total)`` is called after each chunk.
+    system however the process ends).  With a ``dask.distributed`` ``client`` the missing chunks
+    fly on the cluster and each is written as it comes back.  Returns ``(records, chunks read
+    back, chunks flown)``; ``progress(done, total)`` is called after each chunk.
     """
     import fcntl
     import shutil
@@ -314,31 +315,45 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
                                   "the arguments it was started with, or another --out")
         else:
             write_json(mf, manifest)
-        jobs = [(si, s, k) for si, s in enumerate(setups) for k in range(0, len(rolls), chunk_size)]
-        records, resumed, flown = [], 0, 0
-        for n, (si, s, k) in enumerate(jobs):
-            f = parts / f"chunk-{si:03d}-{k // chunk_size:05d}.json"
-            chunk = rolls[k:k + chunk_size]
-            recs = None
+        jobs = [(si, s, k, rolls[k:k + chunk_size]) for si, s in enumerate(setups)
+                for k in range(0, len(rolls), chunk_size)]
+        files = [parts / f"chunk-{si:03d}-{k // chunk_size:05d}.json" for si, _, k, _ in jobs]
+        done: dict[int, list] = {}
+        for n, ((si, s, k, chunk), f) in enumerate(zip(jobs, files)):
             if f.exists():
                 try:
                     recs = json.loads(f.read_text())
-                    if [r["roll_deg"] for r in recs] != chunk or any(r["setup"] != s.name for r in recs):
-                        recs = None
+                    if [r["roll_deg"] for r in recs] == chunk and all(r["setup"] == s.name for r in recs):
+                        done[n] = recs
                 except (OSError, ValueError, KeyError, TypeError):
-                    recs = None                  # a torn or foreign file: fly the chunk again
-            if recs is None:
-                recs = [json_record(r) for r in roll_sweep(vehicle, chunk, [s], noise=noise,
-                                                           seeds=seed + np.arange(k, k + len(chunk)))]
-                write_json(f, recs, indent=None)
-                flown += 1
-            else:
-                resumed += 1
-            records += recs
+                    pass                         # a foreign file: fly the chunk again
+        resumed = len(done)
+        missing = [n for n in range(len(jobs)) if n not in done]
+
+        def finished(n: int, recs: list) -> None:
+            recs = [json_record(r) for r in recs]
+            write_json(files[n], recs, indent=None)
+            done[n] = recs
             if progress is not None:
-                progress(n + 1, len(jobs))
+                progress(len(done), len(jobs))
+
+        seeds_of = lambda k, chunk: seed + np.arange(k, k + len(chunk))  # noqa: E731 - as in one whole run
+        if client is None:
+            for n in missing:
+                _, s, k, chunk = jobs[n]
+                finished(n, roll_sweep(vehicle, chunk, [s], noise=noise, seeds=seeds_of(k, chunk)))
+        else:
+            from distributed import as_completed
+
+            from .distributed import _chunk
+
+            futures = {client.submit(_chunk, vehicle, jobs[n][3], [jobs[n][1]], seeds_of(jobs[n][2], jobs[n][3]),
+                                     {"noise": noise}, pure=False): n for n in missing}
+            for future, recs in as_completed(futures, with_results=True):
+                finished(futures[future], recs)
+        records = [r for n in range(len(jobs)) for r in done[n]]
         write_json(out, records, indent=1)
         shutil.rmtree(parts, ignore_errors=True)
-        return records, resumed, flown
+        return records, resumed, len(missing)
     finally:
         lock.close()
