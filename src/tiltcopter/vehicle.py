@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 import typing
 import unicodedata
@@ -109,6 +110,12 @@ def _numbers(v):
         yield v
 
 
+def _wrong_scalar(v) -> bool:
+    if isinstance(v, (list, tuple)):
+        return any(_wrong_scalar(e) for e in v)
+    return isinstance(v, (str, bytes, bool))
+
+
 def _show(value: float, unit: str, degrees: bool) -> str:
     if unit == "rad" and degrees:
         return f"{math.degrees(value):.6g} deg"
@@ -117,6 +124,19 @@ def _show(value: float, unit: str, degrees: bool) -> str:
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numbers_are_numbers(cls, data):
+        """A number field takes numbers only: pydantic's lax mode would read ``"2.0"`` or ``true``
+        as a mass of 2 or 1 kg, a wrong type passed off as a value."""
+        if isinstance(data, dict):
+            for name, v in data.items():
+                field = cls.model_fields.get(name) if isinstance(name, str) else None
+                ann = "" if field is None else str(field.annotation)
+                if ("float" in ann or "Literal[1" in ann) and _wrong_scalar(v):
+                    raise ValueError(f"{name}: expected a number, got {_short(v)}")
+        return data
 
     @field_validator("*", mode="after")
     @classmethod
@@ -769,6 +789,9 @@ def _one_line(origin: str, e: ValidationError, degrees: bool = False) -> str:
         loc = [str(p) for p in err["loc"]]
         msg = err["msg"].removeprefix("Value error, ")
         val = err.get("input")
+        typed = re.match(r"(\w+): (expected a number, .*)", msg)
+        if typed:                                    # from _numbers_are_numbers: the field into the path
+            loc, msg = loc + [typed.group(1)], typed.group(2)
         angle = degrees and len(loc) > 0 and (loc[-1] in ANGLE_KEYS or (len(loc) > 1 and loc[-2] == "rotation_rpy"))
         if angle:
             i = -1 if loc[-1] in ANGLE_KEYS else -2
