@@ -26,6 +26,8 @@ import tiltcopter.sweep as sweep_mod
 from tiltcopter.cli import main
 from tiltcopter.engine import ExitStatus
 from tiltcopter.errors import DescriptionError, InputError
+from tiltcopter.efficiency import hover_cost
+from tiltcopter.passage import tunnel_clearance
 from tiltcopter.scenario import PaperManoeuvre
 
 SEED = 20261218
@@ -284,7 +286,15 @@ ARG = st.one_of(
 
 @st.composite
 def api_call(draw):
-    which = draw(st.sampled_from(["rotor_wrench", "trim", "simulate", "manoeuvre", "sample"]))
+    which = draw(st.sampled_from(["rotor_wrench", "trim", "simulate", "manoeuvre", "sample", "passage", "efficiency",
+                                  "integrate"]))
+    if which == "passage":
+        return which, lambda a=draw(ARG), w=draw(ARG), h=draw(ARG): tunnel_clearance(V4, a, a, w, h)
+    if which == "efficiency":
+        return which, lambda r=draw(ARG), p=draw(ARG): hover_cost([V4], r, p)
+    if which == "integrate":
+        return which, lambda x0=draw(ARG), t=draw(ARG), w=draw(ARG): tc.integrate(
+            V4, x0, t, 0.01, tc.RotorInputs(np.full(4, np.pi / 2), np.full(4, np.pi / 2), w))
     if which == "rotor_wrench":
         return which, lambda a=draw(ARG), b=draw(ARG), w=draw(ARG): tc.rotor_wrench(V4, a, b, w)
     if which == "trim":
@@ -302,7 +312,7 @@ def api_call(draw):
 
 
 @seed(SEED)
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=240)
 @given(call=api_call())
 def test_fuzz_public_api(call):
     name, f = call

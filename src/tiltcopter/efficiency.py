@@ -60,9 +60,14 @@ def hover_cost(vehicles, roll_deg, pitch_deg=0.0) -> list[dict]:
     ``thrust_to_weight`` and ``power_W`` (momentum theory)."""
     from .control.trim import trim
 
+    try:
+        rolls = np.asarray(roll_deg, dtype=float).ravel()
+        pitch_deg = float(pitch_deg)
+    except (TypeError, ValueError):
+        raise InputError(f"roll_deg and pitch_deg must be numbers of degrees, got {roll_deg!r}, {pitch_deg!r}") from None
     out = []
     for v in vehicles:
-        for r in np.atleast_1d(roll_deg):
+        for r in rolls:
             t = trim(v, float(np.radians(r)), float(np.radians(pitch_deg)), 0.0)
             out.append({
                 "vehicle": v.name, "architecture": v.architecture, "roll_deg": float(r),

@@ -23,6 +23,8 @@ def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarr
 
 def step_count(t_final: float, dt: float) -> int:
     """The number of steps ``dt`` (s) in ``t_final`` (s); refuses a step or a time that is not one."""
+    if not all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) for x in (dt, t_final)):
+        raise InputError(f"t_final and dt must be numbers of seconds, got {t_final!r} and {dt!r}")
     if not (dt > 0 and np.isfinite(dt)):
         raise InputError(f"dt must be a positive finite step in s, got {dt!r}")
     if not (t_final >= 0 and np.isfinite(t_final)):
@@ -84,8 +86,13 @@ def integrate(vehicle, x0, t_final: float, dt: float,
     held over it (zero-order hold).  The batch rides on the leading axes of ``x0`` and inputs.
     """
     n = step_count(t_final, dt)
-    x = np.asarray(x0, dtype=float)
-    if x.shape[-1] != STATE_SIZE:
+    if not (callable(inputs) or isinstance(inputs, RotorInputs)):
+        raise InputError(f"inputs must be RotorInputs or a callable (t, x) -> RotorInputs, got {type(inputs).__name__}")
+    try:
+        x = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"x0 must be an array of numbers, got {type(x0).__name__}") from None
+    if x.ndim == 0 or x.shape[-1] != STATE_SIZE:
         raise InputError(f"x0 must end in an axis of {STATE_SIZE} (p_W, q_WB, v_B, omega_B), got shape {x.shape}")
     ts = np.arange(n + 1) * dt
     xs = np.empty((n + 1,) + x.shape)

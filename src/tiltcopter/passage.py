@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .model.kinematics import rotor_position, thrust_direction
+from .model.kinematics import as_rotor_array, rotor_position, thrust_direction
 from .model.rotations import euler_to_quat, quat_to_rot
 
 __all__ = ["Cones", "rotor_cones", "cone_support", "extent", "tunnel_clearance", "paper_width_bound",
@@ -104,9 +104,19 @@ def tunnel_clearance(vehicle, alpha, beta, width: float, height: float, *, axis_
     Returns the vehicle's ``width`` and ``height`` occupancy across the tunnel (m), the margins
     (tunnel minus vehicle, m) and ``fits``.
     """
-    a = np.asarray(axis_W, dtype=float)
+    for name, x in (("width", width), ("height", height)):
+        if not (isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and np.isfinite(x)
+                and x > 0):
+            raise InputError(f"{name} must be a positive finite size in m, got {x!r}")
+    try:
+        a, u = np.asarray(axis_W, dtype=float), np.asarray(up_W, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("axis_W and up_W must be 3 numbers each") from None
+    if a.shape != (3,) or u.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(u))) \
+            or np.linalg.norm(a) == 0:
+        raise InputError(f"axis_W and up_W must be finite 3-vectors, axis_W not zero; got {axis_W!r}, {up_W!r}")
+    alpha, beta = as_rotor_array(alpha, vehicle.n_arms, "alpha"), as_rotor_array(beta, vehicle.n_arms, "beta")
     a = a / np.linalg.norm(a)
-    u = np.asarray(up_W, dtype=float)
     u = u - (u @ a) * a
     if np.linalg.norm(u) < 1e-12:
         raise InputError("up_W is parallel to the tunnel axis; give a height direction across the tunnel")

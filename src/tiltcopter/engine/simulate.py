@@ -345,12 +345,16 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         t_final = float(t_final)
     except (TypeError, ValueError):
         raise InputError(f"t_final must be a time in s, got {t_final!r}") from None
-    n_steps = int(round(t_final / dt)) if math.isfinite(t_final) else -1
+    n_steps = int(round(t_final / dt)) if math.isfinite(t_final / dt) else -1
     if not (t_final >= 0 and np.isfinite(t_final)) or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
         raise InputError(f"t_final={t_final!r} s must be a non-negative whole number of steps dt={dt} s")
 
     def every(rate, name):
-        n = int(round(1.0 / (rate * dt))) if rate > 0 else 0
+        try:
+            rate = float(rate)
+        except (TypeError, ValueError):
+            raise InputError(f"{name} must be a rate in Hz, got {rate!r}") from None
+        n = int(round(1.0 / (rate * dt))) if rate > 0 and math.isfinite(1.0 / (rate * dt)) else 0
         if not (rate > 0) or n < 1 or abs(n * rate * dt - 1.0) > 1e-9:
             raise InputError(f"{name}={rate!r} Hz must divide the plant rate {1 / dt:g} Hz a whole number of times")
         return n

@@ -130,7 +130,7 @@ def _thrust_direction_rate(vehicle, alpha, beta, alpha_dot, beta_dot) -> np.ndar
     return np.einsum("nij,...nj->...ni", A.R_BA, dd)
 
 
-def _rotor_array(x, N: int, name: str) -> np.ndarray:
+def as_rotor_array(x, N: int, name: str) -> np.ndarray:
     """``x`` as finite floats ending in one entry per rotor (a scalar applies to every rotor)."""
     try:
         a = np.asarray(x, dtype=float)
@@ -161,7 +161,7 @@ def rotor_wrench(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
     F_B, M_B : arrays (..., 3) — N and N m, about the centre of mass.
     """
     N = vehicle.n_arms
-    alpha, beta, omega, omega_dot = (_rotor_array(x, N, name) for x, name in (
+    alpha, beta, omega, omega_dot = (as_rotor_array(x, N, name) for x, name in (
         (alpha, "alpha"), (beta, "beta"), (omega, "omega"), (omega_dot, "omega_dot")))
     try:
         np.broadcast_shapes(alpha.shape, beta.shape, omega.shape, omega_dot.shape)
