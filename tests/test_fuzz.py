@@ -190,6 +190,61 @@ def test_fuzz_vehicle_dicts(d):
     check_vehicle(lambda: tc.Vehicle.from_dict(copy.deepcopy(d), origin="fuzz"), "vehicle table")
 
 
+# ---- aero table files: hostile CSV ----------------------------------------------------------
+TABLE = resources.files("tiltcopter").joinpath("data").joinpath("hull-drag.csv").read_text()
+
+
+@st.composite
+def damaged_table(draw) -> bytes:
+    lines = TABLE.splitlines()
+    how = draw(st.sampled_from(["cell", "cell", "drop", "dup", "header", "bytes", "truncate", "wide", "grid"]))
+    body = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")]
+    i = draw(st.sampled_from(body))
+    if how == "cell":
+        cells = lines[i].split(",")
+        cells[draw(st.integers(0, len(cells) - 1))] = draw(st.sampled_from(
+            ["nan", "inf", "-inf", "", "x", "1e400", "0x10", "1,2", "root:x:0:0", "1e308", "--1"]))
+        lines[i] = ",".join(cells)
+    elif how == "drop":
+        del lines[i]
+    elif how == "dup":
+        lines.insert(i, lines[i])
+    elif how == "header":
+        lines[body[0]] = draw(st.sampled_from(["u,v,w,Fx,Fy,Fz,Mx,My", "u,v,w,dx,dx,Fx,Fy,Fz,Mx,My,Mz",
+                                               "u,v,w,SECRET,Fx,Fy,Fz,Mx,My,Mz", "", "Fx,Fy,Fz,Mx,My,Mz,u,v,w"]))
+    elif how == "truncate":
+        lines = lines[:draw(st.integers(0, len(lines)))]
+    elif how == "wide":
+        lines[i] = lines[i] + ",0" * draw(st.integers(1, 3))
+    elif how == "grid":                          # unique values on every axis: a grid far too big to fill
+        lines = lines[:body[0] + 1] + [f"{k},{k + 0.5},{k + 0.25},0,0,0,0,0,0" for k in range(draw(st.integers(2, 400)))]
+    data = "\n".join(lines).encode()
+    if how == "bytes":
+        k = draw(st.integers(0, len(data)))
+        data = data[:k] + draw(st.binary(min_size=1, max_size=6)) + data[k:]
+    return data
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=120)
+@given(data=damaged_table())
+def test_fuzz_aero_tables(tmp_path_factory, data):
+    from tiltcopter.plant.aero import interpolate_table, load_aero_table
+
+    f = tmp_path_factory.mktemp("table") / "t.csv"
+    f.write_bytes(data)
+    with time_limit():
+        try:
+            table = load_aero_table(str(f))
+        except InputError as e:
+            assert "\n" not in str(e) and "root:" not in str(e) and "SECRET" not in str(e)
+            COUNTS["aero table: refused cleanly"] += 1
+            return
+    out = interpolate_table(table, np.array([[0.3, -2.0, 50.0], [0.0, 0.0, 0.0]]))
+    assert np.isfinite(out).all()
+    COUNTS["aero table: accepted, finite"] += 1
+
+
 # ---- plausible vehicles: accepted ones must fly without NaN -------------------------------
 @st.composite
 def plausible_changes(draw) -> dict:
