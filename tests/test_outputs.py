@@ -13,6 +13,7 @@ import pytest
 
 import tiltcopter.sweep as sweep_mod
 from tiltcopter.cli import main
+import tiltcopter.errors as tc_errors
 from tiltcopter.errors import OutputError
 from tiltcopter.files import COMPLETE, atomic_path, claim_run_folder, write_text
 from tiltcopter.metrics import json_record, unit_of
@@ -39,6 +40,16 @@ def test_run_folder_claimed_once(tmp_path):
     (tmp_path / "f").write_text("x")
     with pytest.raises(OutputError, match="is a file"):
         claim_run_folder(tmp_path / "f")
+    with pytest.raises(OutputError, match="folder name"):
+        claim_run_folder("")
+
+
+def test_a_run_that_fails_before_writing_gives_its_folder_back(tmp_path, monkeypatch, capsys):
+    def fails(*a, **k):
+        raise tc_errors.InputError("the flight was refused")
+    monkeypatch.setattr(sweep_mod, "roll_sweep", fails)
+    assert main(["run", "--out", str(tmp_path / "r")]) == 2
+    assert "the flight was refused" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 def _env():

@@ -189,7 +189,7 @@ def _cmd_run(args) -> int:
     from pathlib import Path
 
     from . import figures
-    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, write_json
+    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, release_run_folder, write_json
     from .metrics import json_record, unit_of
     from .replay import replay_data, write_replay
     from .scenario import PaperManoeuvre
@@ -200,8 +200,13 @@ def _cmd_run(args) -> int:
     out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
-    recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
-                               servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic, return_results=True)
+    try:
+        recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
+                                   servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
+                                   return_results=True)
+    except BaseException:
+        release_run_folder(out)                        # nothing written: the name is free again
+        raise
     rec, res = recs[0], results[setup.name]
     m = PaperManoeuvre(math.radians(args.roll_deg))
     scenario = {"vehicle": v.name, "vehicle_source": v.source, "roll_deg": args.roll_deg, "setup": setup.name,

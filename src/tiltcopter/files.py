@@ -23,7 +23,7 @@ from typing import Any, Iterator, Sequence
 from .errors import InputError, OutputError
 
 __all__ = ["read_text", "atomic_path", "write_text", "write_json", "dumps", "json_safe", "check_output_file",
-           "claim_run_folder", "mark_complete", "CLAIM", "COMPLETE"]
+           "claim_run_folder", "release_run_folder", "mark_complete", "CLAIM", "COMPLETE"]
 
 CLAIM = ".tiltcopter-run"
 """File that claims a run folder: created exclusively before the run starts."""
@@ -147,6 +147,8 @@ def claim_run_folder(path: str | Path, *, what: str = "--out") -> tuple[Path, Pa
     its own, ``path-2``, ``path-3``, ...; ``taken`` is then ``path``, else ``None``.
     """
     base = Path(path)
+    if base.name in ("", ".", ".."):
+        raise OutputError(f"{what} {str(path)!r}: give a folder name for the run (not {str(path) or 'empty'!r})")
     if base.exists() and not base.is_dir():
         raise OutputError(f"{what} {base}: is a file; give a folder for the run")
     try:
@@ -173,6 +175,18 @@ def claim_run_folder(path: str | Path, *, what: str = "--out") -> tuple[Path, Pa
             f.write(dumps({"pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
         return cand, (None if n == 1 else base)
     raise OutputError(f"{what} {base}: {base}-2 ... {base}-999 are all taken; give another folder")
+
+
+def release_run_folder(folder: str | Path) -> None:
+    """Give a claimed folder back when its run wrote nothing (it failed before its first file):
+    the claim and the then empty folder go, so the next run may use the name."""
+    folder = Path(folder)
+    try:
+        if {p.name for p in folder.iterdir()} == {CLAIM}:
+            (folder / CLAIM).unlink()
+            folder.rmdir()
+    except OSError:
+        pass
 
 
 def mark_complete(folder: str | Path, files: Sequence[str]) -> Path:
