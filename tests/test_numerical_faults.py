@@ -74,3 +74,12 @@ def test_a_failing_vehicle_stops_with_reason_and_time_and_leaves_the_others_bit_
                         seeds=[7, 8], max_rate=50.0)
     assert mixed.exit_status(1)[0] == ExitStatus.DIVERGED and mixed.exit_status(1)[1] < 0.05
     assert np.array_equal(mixed.state[0], alone.state[0], equal_nan=True)
+
+
+def test_a_step_too_large_for_a_dynamic_motor_current_is_refused_not_flown():
+    v = V.replace(arms__rotor__motor__current="dynamic")          # L/R = 0.27 ms: RK4 needs dt < 0.75 ms
+    x0 = np.r_[HOVER, np.zeros(6)]
+    with pytest.raises(InputError, match="too large for a dynamic motor current"):
+        tc.simulate(v, 0.1, x0=x0)
+    res = tc.simulate(v, 0.1, x0=x0, dt=2.5e-4)
+    assert res.exit_status(0) == (ExitStatus.FINISHED, 0.1) and np.isfinite(res.state[0]).all()

@@ -336,6 +336,13 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         raise InputError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
     B = len(vs)
     dt = _positive(dt, "dt", "s")
+    from ..plant.motor import check_step, motor_params
+
+    for r in reps:      # a dynamic motor current RK4 cannot integrate at dt would blow up, not fly
+        try:
+            check_step(motor_params(r), dt)
+        except InputError as e:
+            raise InputError(f"vehicle {r.name!r}: {e}") from None
     bound, max_speed, max_rate = (_positive(x, n, u) for x, n, u in ((bound, "bound", "m"),
                                                                       (max_speed, "max_speed", "m/s"),
                                                                       (max_rate, "max_rate", "rad/s")))
