@@ -130,8 +130,9 @@ def _thrust_direction_rate(vehicle, alpha, beta, alpha_dot, beta_dot) -> np.ndar
     return np.einsum("nij,...nj->...ni", A.R_BA, dd)
 
 
-def as_rotor_array(x, N: int, name: str) -> np.ndarray:
-    """``x`` as finite floats ending in one entry per rotor (a scalar applies to every rotor)."""
+def as_rotor_array(x, N: int, name: str, bound: float = np.inf) -> np.ndarray:
+    """``x`` as finite floats ending in one entry per rotor (a scalar applies to every rotor),
+    each of magnitude at most ``bound``."""
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
@@ -140,6 +141,8 @@ def as_rotor_array(x, N: int, name: str) -> np.ndarray:
         raise InputError(f"{name} must end in an axis of {N} (one per rotor), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
         raise InputError(f"{name} holds NaN or infinite values; give finite numbers")
+    if np.any(np.abs(a) > bound):
+        raise InputError(f"{name} holds {float(np.max(np.abs(a))):.3g}, beyond the {bound:g} any rotor reaches")
     return a
 
 
@@ -161,8 +164,9 @@ def rotor_wrench(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
     F_B, M_B : arrays (..., 3) — N and N m, about the centre of mass.
     """
     N = vehicle.n_arms
-    alpha, beta, omega, omega_dot = (as_rotor_array(x, N, name) for x, name in (
-        (alpha, "alpha"), (beta, "beta"), (omega, "omega"), (omega_dot, "omega_dot")))
+    # speeds beyond the plausibility limit of a rotor's max_speed (1e5 rad/s) would overflow k w|w|
+    alpha, beta, omega, omega_dot = (as_rotor_array(x, N, name, bound) for x, name, bound in (
+        (alpha, "alpha", np.inf), (beta, "beta", np.inf), (omega, "omega", 1e5), (omega_dot, "omega_dot", 1e9)))
     try:
         np.broadcast_shapes(alpha.shape, beta.shape, omega.shape, omega_dot.shape)
     except ValueError:
