@@ -66,6 +66,8 @@ def _file(tmp_path, body):
     ("[arm.rotor]\nk = 8e-6\nmaxspeed = 900.0\n", ["arms.*.rotor.maxspeed", "unknown key (did you mean max_speed?)"]),
     ("[arm.alpha]\nmaximum_deg = 90.0\n", ["maximum_deg", "only angles"]),
     ("[body]\nmas = 1.0\n", ["body.mas", "unknown key (did you mean mass?)"]),
+    ("[body]\ninertia = [[1e-300, 0.0, 0.0], [0.0, 1e-300, 0.0], [0.0, 0.0, 1e-300]]\n",
+     ["body.inertia", "smallest principal moment 1e-300 kg m^2", "1e-09 kg m^2"]),
     ('[body]\nmass = "2.0"\n', ["body.mass", "expected a number, got '2.0'"]),    # no lax reading of text
     ("[body]\nmass = true\n", ["body.mass", "expected a number, got True"]),
     ("spin = [true, -1, 1, -1]\n", ["arms.0.rotor.spin", "expected a number"]),

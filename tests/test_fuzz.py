@@ -64,7 +64,8 @@ def fly(v: tc.Vehicle, kind: str) -> None:
         return
     status, t_exit = res.exit_status(0)
     assert status != ExitStatus.NON_FINITE, f"accepted vehicle went non-finite at t={t_exit}"
-    alive = res.t <= t_exit + 1e-12
+    # a stopped vehicle's samples are NaN from its exit on (the state past the envelope is not logged)
+    alive = res.t <= t_exit + 1e-12 if status == ExitStatus.FINISHED else res.t < t_exit - 1e-12
     for f in ("state", "servo", "motor", "commands", "wrench"):
         assert np.isfinite(getattr(res, f)[0, alive]).all(), f"accepted vehicle produced NaN in {f}"
     COUNTS[f"{kind}: accepted and flew ({status.name.lower()})"] += 1
@@ -277,6 +278,38 @@ def test_fuzz_plausible_vehicles_fly_without_nan(preset, changes):
     check_vehicle(lambda: v.replace(**_scaled(v, changes)), "scaled preset")
 
 
+PREFIX = {"Vehicle": "", "Body": "body__", "Arm": "arms__", "Joint": "arms__alpha__", "Servo": "arms__alpha__servo__",
+          "Rotor": "arms__rotor__", "DCMotor": "arms__rotor__motor__", "Aero": "aero__", "IMU": "sensors__imu__",
+          "PoseSensor": "sensors__pose__"}
+VECTORS = {"size", "azimuth", "rotation_rpy", "offset", "L", "l", "linear_drag"}
+
+
+@st.composite
+def at_the_limits(draw) -> dict:
+    """One to three fields of the double-tilt preset set to a bound of their plausibility range."""
+    from tiltcopter.vehicle import LIMITS
+
+    keys = [k for k in LIMITS if k[0] != "SpeedLag" and k[1] != "azimuth"]
+    changes = {}
+    for model, field in draw(st.lists(st.sampled_from(keys), min_size=1, max_size=3, unique=True)):
+        lo, hi, _ = LIMITS[(model, field)]
+        x = draw(st.sampled_from([lo, hi, lo + 0.01 * (hi - lo)]))
+        if field == "inertia":
+            x = tuple(tuple(x if i == j else 0.0 for j in range(3)) for i in range(3))
+        elif field in VECTORS:
+            x = (x,) * 3
+        changes[PREFIX[model] + field] = x
+    return changes
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=80)
+@given(changes=at_the_limits())
+def test_fuzz_vehicles_at_the_limits_fly_without_nan(changes):
+    v = tc.Vehicle.from_preset("double-tilt")
+    check_vehicle(lambda: v.replace(**changes), "preset at its limits")
+
+
 # ---- command lines ------------------------------------------------------------------------
 class Computed(BaseException):
     """The command line was accepted and would fly the manoeuvre (stopped here: the fuzz tests parsing)."""
@@ -379,7 +412,7 @@ def test_fuzz_public_api(call):
             COUNTS[f"api {name}: refused cleanly"] += 1
             return
     if name == "simulate":
-        alive = out.t <= out.exit_time[0] + 1e-12
+        alive = out.t < out.exit_time[0] - 1e-12 if out.status[0] != ExitStatus.FINISHED else out.t <= out.exit_time[0]
         assert out.status[0] != ExitStatus.NON_FINITE and np.isfinite(out.state[0, alive]).all()
     elif name == "rotor_wrench":
         assert all(np.isfinite(x).all() for x in out)

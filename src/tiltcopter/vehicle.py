@@ -43,6 +43,9 @@ MAX_FILE_BYTES = 1 << 20
 """Largest vehicle TOML file, bytes."""
 MAX_DEPTH = 8
 """Deepest nesting of tables and arrays in a vehicle description."""
+MIN_PRINCIPAL_INERTIA = 1e-9
+"""Smallest principal moment of the body's inertia, kg m^2: below it the body's angular
+acceleration overflows (1e-300 flew to NaN in one step)."""
 MAX_NAME = 200
 """Longest ``name``, characters (``source``: ten times that)."""
 
@@ -308,6 +311,9 @@ class Body(_Frozen):
         eig = np.linalg.eigvalsh(J)
         if eig.min() <= 0:
             raise InputError(f"inertia tensor is not positive definite (eigenvalues {eig.tolist()})")
+        if eig.min() < MIN_PRINCIPAL_INERTIA:
+            raise InputError(f"inertia tensor's smallest principal moment {eig.min():.3g} kg m^2 is below the plausible "
+                             f"{MIN_PRINCIPAL_INERTIA:g} kg m^2 (a gram at a millimetre)")
         a, b, c = np.sort(eig)
         if c > a + b + 1e-12 * c:
             raise InputError("inertia tensor violates the triangle inequality: no rigid body has it")

@@ -76,7 +76,8 @@ rotors' plus aerodynamic force and moment on the body, body axes."""
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Time series per vehicle; sample ``j`` is at ``t[j]``.  After a vehicle's exit its samples are NaN."""
+    """Time series per vehicle; sample ``j`` is at ``t[j]``.  A vehicle that stopped early (``status``
+    not FINISHED) has NaN samples from its ``exit_time`` on: the state that left the envelope is not logged."""
 
     t: np.ndarray
     """s, (T,)."""
