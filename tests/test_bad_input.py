@@ -139,3 +139,16 @@ def test_limits_enforced_and_documented():
             v.replace(**{key: hi * 1.001})
         with pytest.raises(tc.DescriptionError):
             v.replace(**{key: lo * 0.999})
+
+
+def test_models_built_directly_refuse_in_the_projects_errors():
+    from tiltcopter.control.config import AllocationConfig
+    from tiltcopter.plant.wind import Wind
+
+    with pytest.raises(tc.DescriptionError, match=r"^Body: mass: Input should be greater than 0 \(got -1\)$"):
+        tc.Body(mass=-1, inertia=((1, 0, 0), (0, 1, 0), (0, 0, 1)), size=(1, 1, 1))
+    with pytest.raises(tc.InputError, match="^Wind: turbulence: .*'dryden' \\(got 'x'\\)$"):
+        Wind(turbulence="x")
+    with pytest.raises(tc.InputError, match="^AllocationConfig: method"):
+        AllocationConfig(method="nope")
+    assert tc.Body(mass=1, inertia=((1, 0, 0), (0, 1, 0), (0, 0, 1)), size=(1, 1, 1)).mass == 1.0

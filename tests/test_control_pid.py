@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from pydantic import ValidationError
 
 from tiltcopter import Vehicle
 from tiltcopter.control import ControllerConfig, PIDGains, attitude_error, initial_state, pid_step
 from tiltcopter.control.pid import gain_arrays
 from tiltcopter.model.rotations import euler_to_quat, quat_mul
+import tiltcopter.errors as tc_errors
 
 ONE = np.ones(6)
 
@@ -88,7 +88,7 @@ def test_default_gains_place_a_triple_pole():
 
 
 def test_bad_settings_refused():
-    with pytest.raises(ValidationError, match="non-negative"):
+    with pytest.raises(tc_errors.InputError, match="PIDGains: .*non-negative"):
         PIDGains(kp=(-1, 0, 0), ki=(0, 0, 0), kd=(0, 0, 0), tau=0.01, integral_limit=(1, 1, 1))
     with pytest.raises(ValueError, match="position_bandwidth"):
         ControllerConfig.for_vehicle(Vehicle.from_preset("double-tilt"), position_bandwidth=0.0)

@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from .errors import DescriptionError, InputError
+from .validation import RefusingMeta
 
 __all__ = [
     "Body", "Joint", "Rotor", "Arm", "Vehicle", "DescriptionError", "presets",
@@ -125,8 +126,12 @@ def _show(value: float, unit: str, degrees: bool) -> str:
     return f"{value:.6g} {unit}"
 
 
-class _Frozen(BaseModel):
+class _Frozen(BaseModel, metaclass=RefusingMeta):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @classmethod
+    def _refusal(cls, e: ValidationError) -> DescriptionError:
+        return DescriptionError(_one_line(cls.__name__, e))
 
     @model_validator(mode="before")
     @classmethod

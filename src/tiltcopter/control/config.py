@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import InputError
+from ..validation import RefusingMeta
 
 __all__ = [
     "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "ControllerConfig", "TrimConfig",
@@ -33,7 +34,7 @@ DEFAULT_SERVO_RATE = math.radians(60.0) / 0.1
 """rad/s: a typical hobby servo's no-load speed, 0.1 s per 60 deg (assumed; no preset gives one)."""
 
 
-class _Frozen(BaseModel):
+class _Frozen(BaseModel, metaclass=RefusingMeta):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 

@@ -40,6 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from ..errors import InputError
+from ..validation import RefusingMeta
 
 __all__ = [
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
@@ -50,7 +51,7 @@ WIND_STATE_SIZE = 5
 FT = 0.3048
 
 
-class Wind(BaseModel):
+class Wind(BaseModel, metaclass=RefusingMeta):
     """Wind description (frozen): a mean and optional Dryden turbulence."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
