@@ -1,15 +1,72 @@
 """Command line: ``tiltcopter <command>``; every command prints JSON or a short table.
 
-Angles are degrees on the command line (``--roll-deg``), as everywhere at the edges.
+Angles are degrees on the command line (``--roll-deg``), as everywhere at the edges.  Bad input
+(an option, a file, a value) is refused on one line naming it, the value and what was expected,
+with exit status 2; an interrupted command exits with 130, a closed output pipe quietly with 1.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import math
+import os
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "SETUPS", "MAX_SETPOINTS", "MAX_EFFICIENCY_POINTS"]
+
+SETUPS = ("paper", "paper-level-mixer", "tuned", "tuned:exact", "tuned:constrained")
+"""Set-up names ``sweep --setups`` accepts (``tuned`` is ``tuned:exact``)."""
+MAX_SETPOINTS = 1000
+"""Most roll set-points one sweep flies (``2 max_deg / step_deg + 1``)."""
+MAX_EFFICIENCY_POINTS = 181
+"""Most rolls ``efficiency`` solves a hover for, per preset (1 deg steps over -90..90 deg)."""
+
+
+class _Usage(Exception):
+    """A command line argparse refused (its message is one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that refuses on one line (no usage block) and takes no abbreviated options:
+    ``--max`` is not read as ``--max-deg``."""
+
+    def __init__(self, *a, **kw):
+        kw.setdefault("allow_abbrev", False)
+        super().__init__(*a, **kw)
+
+    def error(self, message):
+        raise _Usage(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _number(lo: float, hi: float, unit: str, *, lo_open: bool = False):
+    """An argparse type: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``), in ``unit``."""
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number; expected {unit}") from None
+        if not math.isfinite(x) or x > hi or x < lo or (lo_open and x == lo):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number {'above' if lo_open else 'from'} "
+                                             f"{lo:g}{' and up' if lo_open else ''} to {hi:g} {unit}")
+        return x
+    parse.__name__ = "number"
+    return parse
+
+
+def _count(lo: int, hi: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; expected {what}") from None
+        if not lo <= n <= hi:
+            raise argparse.ArgumentTypeError(f"{n}: expected {what} from {lo} to {hi}")
+        return n
+    parse.__name__ = "integer"
+    return parse
+
+
+_SEED = _count(0, 2**63 - 1, "a seed")
 
 
 def _vehicle(args):
@@ -23,6 +80,40 @@ def _vehicle(args):
 def _add_vehicle(p, default="double-tilt"):
     p.add_argument("--preset", default=default, help=f"vehicle preset (default {default}; see `tiltcopter presets`)")
     p.add_argument("--toml", help="a vehicle TOML file instead of a preset")
+
+
+def _print_json(obj: dict) -> None:
+    """Strict JSON on stdout: a non-finite number is ``null``, and ``null_reasons`` says where and why."""
+    from .files import dumps, json_safe
+
+    obj, nulls = json_safe(obj)
+    if nulls:
+        obj["null_reasons"] = nulls
+    print(dumps(obj, indent=2))
+
+
+def _claim(args):
+    """The command's ``--out`` run folder claimed before any computing (so that a bad one costs
+    nothing), or None without ``--out``; given back if the command fails before writing (``_main``)."""
+    if not getattr(args, "out", None):
+        return None
+    from pathlib import Path
+
+    from .files import claim_run_folder
+
+    out, taken = claim_run_folder(Path(args.out))
+    if taken is not None:
+        print(f"{taken} holds another run: this one writes to {out}")
+    args.claimed = out
+    return out
+
+
+def _finish(out, files) -> None:
+    """The completion marker of a run folder, written last."""
+    from .files import mark_complete
+
+    mark_complete(out, files)
+    print(f"run folder: {out} ({', '.join(files)}, complete.json)")
 
 
 def _cmd_presets(args) -> int:
@@ -55,7 +146,7 @@ def _cmd_trim(args) -> int:
         "thrust_to_weight": t.total_thrust / v.weight, "power_W": t.power,
         "residual_force_N": t.residual_force.tolist(), "residual_torque_Nm": t.residual_torque.tolist(),
     }
-    print(json.dumps(out, indent=2))
+    _print_json(out)
     return 0 if t.feasible else 1
 
 
@@ -64,8 +155,16 @@ def _cmd_efficiency(args) -> int:
     from .efficiency import hover_cost
     from .vehicle import Vehicle
 
-    if not args.roll_step_deg > 0 or args.roll_max_deg < args.roll_min_deg:
-        raise ValueError("--roll-step-deg must be positive and --roll-max-deg at least --roll-min-deg")
+    from .errors import InputError
+
+    if args.roll_min_deg > args.roll_max_deg:
+        raise InputError(f"--roll-min-deg {args.roll_min_deg:g} is above --roll-max-deg {args.roll_max_deg:g}; "
+                         "give min <= max")
+    n = int(math.floor((args.roll_max_deg - args.roll_min_deg) / args.roll_step_deg + 1e-9)) + 1
+    if n > MAX_EFFICIENCY_POINTS:
+        raise InputError(f"--roll-min-deg {args.roll_min_deg:g} to --roll-max-deg {args.roll_max_deg:g} in steps of "
+                         f"{args.roll_step_deg:g} deg gives {n} rolls; at most {MAX_EFFICIENCY_POINTS} (a larger step)")
+    out = _claim(args)
     vs = [Vehicle.from_preset(n) for n in args.presets]
     rolls = np.arange(args.roll_min_deg, args.roll_max_deg + 1e-9, args.roll_step_deg)
     rows = hover_cost(vs, rolls)
@@ -73,17 +172,14 @@ def _cmd_efficiency(args) -> int:
     for r in rows:
         print(f"{r['vehicle']:14s} {r['roll_deg']:8.1f} {str(r['feasible']):>8s} "
               f"{r['thrust_to_weight']:8.4f} {r['power_W']:9.2f}")
-    if args.out:
-        from pathlib import Path
+    if out:
         from .figures import efficiency_figures
+        from .files import write_json
 
-        if not args.map_step_deg > 0:
-            raise ValueError("--map-step-deg must be positive")
-        out = Path(args.out)
         grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
         figs = efficiency_figures(out, vs, grid, grid)
-        (out / "efficiency.json").write_text(json.dumps(_jsonable({"hover_cost": rows, **figs["data"]}), indent=1, allow_nan=False))
-        print(f"run folder: {out} (efficiency.json, fig5.png, hover-maps.png)")
+        write_json(out / "efficiency.json", _jsonable({"hover_cost": rows, **figs["data"]}), indent=1)
+        _finish(out, ["efficiency.json", "fig5.png", "hover-maps.png"])
     return 0
 
 
@@ -112,24 +208,23 @@ def _cmd_passage(args) -> int:
     from .passage import tunnel_clearance
 
     v = _vehicle(args)
+    out = _claim(args)
     att = np.radians([args.roll_deg, args.pitch_deg, args.yaw_deg])
     t = trim(v, *att)
     res = tunnel_clearance(v, t.alpha, t.beta, args.width, args.height, roll=att[0], pitch=att[1], yaw=att[2])
-    res = {"vehicle": v.name, "hover_feasible": t.feasible, **res}
-    print(json.dumps(res, indent=2))
-    if args.out:
-        from pathlib import Path
+    units = {"width": "width_m", "height": "height_m", "width_margin": "width_margin_m", "height_margin": "height_margin_m"}
+    res = {"vehicle": v.name, "hover_feasible": t.feasible, **{units.get(k, k): val for k, val in res.items()}}
+    _print_json(res)
+    if out:
         from .figures import passage_figures
+        from .files import write_json
         from .vehicle import Vehicle
 
-        out = Path(args.out)
         vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
-        if not args.window_width > 0:
-            raise ValueError("--window-width must be positive, m")
         figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
                                window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
-        (out / "passage.json").write_text(json.dumps(_jsonable({"fit": res, **figs["data"]}), indent=1, allow_nan=False))
-        print(f"run folder: {out} (passage.json, fig8-tunnel-section.png, fig11-window.png, fig11-window-plan.png)")
+        write_json(out / "passage.json", _jsonable({"fit": res, **figs["data"]}), indent=1)
+        _finish(out, ["passage.json", "fig8-tunnel-section.png", "fig11-window.png", "fig11-window-plan.png"])
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -143,9 +238,7 @@ def _cmd_tunnel(args) -> int:
     from .scenario import RolledTunnel
     from .vehicle import Vehicle
 
-    if not (args.width > 0 and args.height > 0):
-        raise ValueError("--width and --height must be positive, m")
-    out = Path(args.out) if args.out else None
+    out = _claim(args)
     vs = [Vehicle.from_preset(n) for n in args.presets]
     kw = dict(tunnel_roll=float(np.radians(args.roll_deg)), yaw=float(np.radians(args.yaw_deg)))
     base = RolledTunnel(args.width, args.height, **kw)
@@ -174,8 +267,6 @@ def _cmd_tunnel(args) -> int:
     sweeps = []
     if args.sweep:
         step = args.sweep_step_mm / 1e3
-        if not step > 0:
-            raise ValueError("--sweep-step-mm must be positive")
         for v in vs:
             att, ctl = ("level", "cascade") if v.architecture == "traditional" else ("parallel", None)
             for dim, other in (("height", args.sweep_other), ("width", args.sweep_other)):
@@ -186,7 +277,8 @@ def _cmd_tunnel(args) -> int:
                 print(f"sweep {v.name:14s} {att:8s} {dim:6s}: narrowest {sw['narrowest']} m, exact geometry "
                       f"{sw['geometry'][dim]:.4f} m")
     if out:
-        out.mkdir(parents=True, exist_ok=True)
+        from .files import write_json
+
         every = [(flights, b, vs[b], tun[b], f"{vs[b].name} parallel") for b in range(len(vs))]
         every += [(lv, b, trad[b], level[b], f"{trad[b].name} level (cascade)") for b in range(len(trad))]
         cs, xs, labels = [], [], []
@@ -206,11 +298,9 @@ def _cmd_tunnel(args) -> int:
         if sweeps:
             figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
             files.append("tunnel-sweep.png")
-        (out / "tunnel.json").write_text(json.dumps(_jsonable({"width": args.width, "height": args.height,
-                                                              "roll_deg": args.roll_deg, "yaw_deg": args.yaw_deg,
-                                                              "flights": rows, "sweeps": sweeps}),
-                                                    indent=1, allow_nan=False))
-        print(f"run folder: {out} ({', '.join(files)})")
+        write_json(out / "tunnel.json", _jsonable({"width": args.width, "height": args.height, "roll_deg": args.roll_deg,
+                                                   "yaw_deg": args.yaw_deg, "flights": rows, "sweeps": sweeps}), indent=1)
+        _finish(out, files)
     return 0
 
 
@@ -223,8 +313,7 @@ def _cmd_window(args) -> int:
     from .obstacles import Scene, Window, clearance
 
     v = _vehicle(args)
-    if not (args.width > 0 and args.height > 0):
-        raise ValueError("--width and --height must be positive, m")
+    out = _claim(args)
     yaw = float(np.radians(args.yaw_deg))
     unfolded = window_passage(v, args.width, args.height, yaw, fold=False, step=0.005)["passes"]
     r = window_flight(v, args.width, yaw, height=args.height, seeds=args.seed)
@@ -233,10 +322,10 @@ def _cmd_window(args) -> int:
                "passes_unfolded": unfolded, "folds": [{"rotor": i, "x_from": a, "x_to": b}
                                                     for i, a, b in fold_intervals(r["plan"])],
                "hover_on_three": r["plan"]["hover_on_three"], **o.summary(0)}
-    print(json.dumps(_jsonable(summary), indent=2))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+    _print_json(_jsonable(summary))
+    if out:
+        from .files import write_json
+
         res = o.result
         st, sv = res.state[0], res.servo[0]
         ok = np.all(np.isfinite(st), axis=1)
@@ -249,8 +338,8 @@ def _cmd_window(args) -> int:
                                    title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
                                          f"{args.yaw_deg:g} deg yaw")
         figures.plot_window_passage(out / "window-plan.png", r["plan"])
-        (out / "window.json").write_text(json.dumps(_jsonable(summary), indent=1, allow_nan=False))
-        print(f"run folder: {out} (window.json, window-flight.png, window-plan.png)")
+        write_json(out / "window.json", _jsonable(summary), indent=1)
+        _finish(out, ["window.json", "window-flight.png", "window-plan.png"])
     return 0 if o.passed[0] else 1
 
 
@@ -264,23 +353,39 @@ def _setup(name: str, allocator: str):
     return tuned_setup(allocator)
 
 
+def _setup_of(text: str):
+    from .errors import InputError
+
+    if text not in SETUPS:
+        raise InputError(f"--setups: unknown set-up {text!r}; choose from {', '.join(SETUPS)}")
+    name, _, allocator = text.partition(":")
+    return _setup(name, allocator or "exact")
+
+
 def _cmd_run(args) -> int:
     import numpy as np
-    import math
     from pathlib import Path
 
     from . import figures
+    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, release_run_folder, write_json
+    from .metrics import json_record, unit_of
     from .replay import replay_data, write_replay
     from .scenario import PaperManoeuvre
     from .sweep import roll_sweep
 
     v = _vehicle(args)
     setup = _setup(args.setup, args.allocator)
-    recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
-                               servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic, return_results=True)
+    out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
+    if taken is not None:
+        print(f"{taken} holds another run: this one writes to {out}")
+    try:
+        recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
+                                   servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
+                                   return_results=True)
+    except BaseException:
+        release_run_folder(out)                        # nothing written: the name is free again
+        raise
     rec, res = recs[0], results[setup.name]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     m = PaperManoeuvre(math.radians(args.roll_deg))
     scenario = {"vehicle": v.name, "vehicle_source": v.source, "roll_deg": args.roll_deg, "setup": setup.name,
                 "allocator": setup.allocator, "noise": not args.no_noise, "seed": args.seed,
@@ -288,12 +393,18 @@ def _cmd_run(args) -> int:
                 "manoeuvre": {k: getattr(m, k) for k in ("roll_time", "hold_time", "move_time", "settle_time",
                                                           "distance", "heading", "start_W")},
                 "controller": setup.config(v).model_dump(mode="json")}
-    (out / "scenario.json").write_text(json.dumps(scenario, indent=2))
-    (out / "metrics.json").write_text(json.dumps(rec, indent=2, default=float))
+    scenario, nulls = json_safe(scenario)
+    if nulls:
+        scenario["null_reasons"] = nulls
+    write_json(out / "scenario.json", scenario)
+    metrics = json_record(rec)
+    metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
+    write_json(out / "metrics.json", metrics)
     table, units = res.to_table(), res.columns()
     header = ",".join(f"{k} [{u}]" for k, u in units.items())
-    np.savetxt(out / "timeseries.csv", np.column_stack([table[k] for k in units]), delimiter=",", header=header,
-               comments="", fmt="%.9g")
+    with atomic_path(out / "timeseries.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([table[k] for k in units]), delimiter=",", header=header, comments="",
+                   fmt="%.9g")
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     ref = m.sample(float(res.t[1] - res.t[0]))
@@ -303,6 +414,8 @@ def _cmd_run(args) -> int:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
+    files = ["scenario.json", "metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+    mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
           f"max attitude error {1e3 * rec['max_attitude_error_rad']:.2f} mrad")
@@ -311,40 +424,60 @@ def _cmd_run(args) -> int:
             print(f"  phase {ph:9s}: RMS roll/pitch/yaw "
                   + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in ("roll", "pitch", "yaw"))
                   + " mrad, RMS x/y/z " + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in "xyz") + " mm")
-    print(f"run folder: {out} (scenario.json, metrics.json, timeseries.csv, attitude.png, position.png, replay.html)")
+    print(f"run folder: {out} ({', '.join(files)}, complete.json)")
     return 0 if rec["stable"] else 1
 
 
 def _cmd_sweep(args) -> int:
     import numpy as np
-    from pathlib import Path
 
-    from .sweep import roll_sweep
+    from .errors import InputError
+    from .files import check_output_file
+    from .sweep import roll_sweep_to_file
 
+    n = int(math.floor(2 * args.max_deg / args.step_deg + 1e-9)) + 1
+    if n > MAX_SETPOINTS:
+        raise InputError(f"--max-deg {args.max_deg:g} with --step-deg {args.step_deg:g} gives {n} set-points; "
+                         f"a sweep flies at most {MAX_SETPOINTS} (give a larger --step-deg)")
+    setups = [_setup_of(s) for s in args.setups]
+    names = [s.name for s in setups]
+    if len(set(names)) != len(names):
+        raise InputError(f"--setups names a set-up twice ({', '.join(args.setups)}; tuned is tuned:exact); give each once")
+    out = check_output_file(args.out)                  # before any computing
     v = _vehicle(args)
     rolls = np.arange(-args.max_deg, args.max_deg + 1e-9, args.step_deg)
-    setups = [_setup(n, a) for n, a in (s.split(":") if ":" in s else (s, "exact") for s in args.setups)]
+    client = None
     if args.scheduler:
-        from .distributed import cluster_roll_sweep
-
-        recs = cluster_roll_sweep(args.scheduler, v, rolls, setups, noise=not args.no_noise, seed=args.seed)
-    else:
-        recs = roll_sweep(v, rolls, setups, noise=not args.no_noise, seed=args.seed)
-    Path(args.out).write_text(json.dumps(recs, indent=1, default=float))
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError("--scheduler needs dask.distributed: pip install 'tiltcopter[cluster]'") from None
+        try:
+            client = Client(args.scheduler, timeout=30)
+        except (OSError, TimeoutError, ValueError, TypeError) as e:
+            raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({_one_line(e)})") from None
+    try:
+        recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
+                                              noise=not args.no_noise, seed=args.seed, client=client)
+    finally:
+        if client is not None:
+            client.close()
+    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
     print(f"{'setup':18s} {'roll_deg':>8s} {'stable':>6s} {'max pos mm':>10s} {'max att mrad':>12s}")
     for r in recs:
-        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {1e3 * r['max_position_error_m']:10.2f} "
-              f"{1e3 * r['max_attitude_error_rad']:12.2f}")
-    print(f"{len(recs)} records in {args.out}")
+        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {mm(r['max_position_error_m']):>10s} "
+              f"{mm(r['max_attitude_error_rad']):>12s}")
+    chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
+    print(f"{len(recs)} records in {out}{chunks}")
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tiltcopter", description=__doc__.splitlines()[0])
+    p = _Parser(prog="tiltcopter", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     sp = sub.add_parser("run", help="fly the paper's manoeuvre (roll, then 1 m at 45 deg) and write a run folder")
     _add_vehicle(sp)
-    sp.add_argument("--roll-deg", type=float, default=45.0, help="roll set-point, deg (default 45)")
+    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
     sp.add_argument("--setup", choices=("tuned", "paper", "paper-level-mixer"), default="tuned",
                     help="our controller (default) or the paper's scheme")
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
@@ -354,20 +487,23 @@ def _parser() -> argparse.ArgumentParser:
                     help="the servos' reaction torque on the body (default on; off as the paper's analysis)")
     sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
                     help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="runs/paper-manoeuvre", help="run folder (default runs/paper-manoeuvre)")
+    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--out", default="runs/paper-manoeuvre",
+                    help="run folder (default runs/paper-manoeuvre; if it holds another run: <out>-2, ...)")
     sp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("sweep", help="the manoeuvre over roll set-points, per set-up (Figs. 15-16)")
     _add_vehicle(sp)
-    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"],
-                    help="set-ups: paper, paper-level-mixer, tuned:exact, tuned:constrained")
-    sp.add_argument("--step-deg", type=float, default=5.0)
-    sp.add_argument("--max-deg", type=float, default=90.0)
+    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
+    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0)
+    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
     sp.add_argument("--no-noise", action="store_true")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="sweep.json")
-    sp.add_argument("--scheduler", help="dask.distributed scheduler address: run the set-points on a cluster")
+    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--out", default="sweep.json",
+                    help="JSON file; finished chunks are kept in <out>.parts/ so that the same command resumes")
+    sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
+                    help="set-points flown (and saved) together (default 8)")
+    sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
     sp.set_defaults(func=_cmd_sweep)
 
     sp = sub.add_parser("warm", help="compile the engine's kernels for this machine now (once; then cached)")
@@ -378,67 +514,134 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("trim", help="least-power hover inputs at an attitude")
     _add_vehicle(sp)
     for a in ("roll", "pitch", "yaw"):
-        sp.add_argument(f"--{a}-deg", type=float, default=0.0)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0)
     sp.set_defaults(func=_cmd_trim)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
     sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--roll-min-deg", type=float, default=0.0)
-    sp.add_argument("--roll-max-deg", type=float, default=60.0)
-    sp.add_argument("--roll-step-deg", type=float, default=15.0)
+    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0)
+    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0)
+    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0)
     sp.add_argument("--out", help="run folder for Fig. 5, the roll x pitch hover maps and efficiency.json")
-    sp.add_argument("--map-max-deg", type=float, default=60.0, help="hover maps over +-this roll and pitch, deg")
-    sp.add_argument("--map-step-deg", type=float, default=5.0, help="grid step of the hover maps, deg")
+    sp.add_argument("--map-max-deg", type=_number(0, 90, "deg"), default=60.0,
+                    help="hover maps over +-this roll and pitch, deg")
+    sp.add_argument("--map-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="grid step of the hover maps, deg")
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
     _add_vehicle(sp)
-    sp.add_argument("--width", type=float, required=True, help="tunnel width, m")
-    sp.add_argument("--height", type=float, required=True, help="tunnel height, m")
+    sp.add_argument("--width", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel width, m")
+    sp.add_argument("--height", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
-        sp.add_argument(f"--{a}-deg", type=float, default=d)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d)
     sp.add_argument("--out", help="run folder for Figs. 8 (against tunnel roll; the cross-sections at --roll-deg, "
                                   "else 45) and 11, and passage.json")
     sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
                     help="presets drawn beside the vehicle in Fig. 8")
-    sp.add_argument("--window-width", type=float, default=0.43,
+    sp.add_argument("--window-width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.43,
                     help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m (default 0.43)")
-    sp.add_argument("--window-yaw-deg", type=float, default=40.0, help="yaw of that plan, deg (default 40)")
+    sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0,
+                    help="yaw of that plan, deg (default 40)")
     sp.set_defaults(func=_cmd_passage)
 
     sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
-    sp.add_argument("--width", type=float, default=0.5, help="tunnel width, m (default 0.5)")
-    sp.add_argument("--height", type=float, default=0.2, help="tunnel height, m (default 0.2)")
-    sp.add_argument("--roll-deg", type=float, default=45.0, help="tunnel roll about its axis, deg (default 45)")
-    sp.add_argument("--yaw-deg", type=float, default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="tunnel width, m (default 0.5)")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.2, help="tunnel height, m (default 0.2)")
+    sp.add_argument("--roll-deg", type=_number(-360, 360, "deg"), default=45.0, help="tunnel roll about its axis, deg (default 45)")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
     sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=_SEED, default=0)
     sp.add_argument("--sweep", action="store_true", help="also find the narrowest height and width each passes")
-    sp.add_argument("--sweep-step-mm", type=float, default=5.0, help="size step of the sweep, mm (default 5)")
-    sp.add_argument("--sweep-other", type=float, default=0.6, help="the dimension not swept, m (default 0.6)")
+    sp.add_argument("--sweep-step-mm", type=_number(0.1, 1000.0, "mm"), default=5.0, help="size step of the sweep, mm (default 5)")
+    sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6, help="the dimension not swept, m (default 0.6)")
     sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
     sp.set_defaults(func=_cmd_tunnel)
 
     sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
     _add_vehicle(sp)
-    sp.add_argument("--width", type=float, default=0.42, help="window width, m (default 0.42)")
-    sp.add_argument("--height", type=float, default=0.5, help="window height, m (default 0.5)")
-    sp.add_argument("--yaw-deg", type=float, default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.42, help="window width, m (default 0.42)")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="window height, m (default 0.5)")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
+    sp.add_argument("--seed", type=_SEED, default=0)
     sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
     sp.set_defaults(func=_cmd_window)
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)      # before any heavy import: --help answers at once
-    from .vehicle import DescriptionError
+def _quiet_stdout() -> None:
+    """After a closed pipe (``tiltcopter ... | head``): send what is left to /dev/null, so that
+    Python's flush at exit raises nothing either."""
+    try:
+        if sys.stdout is sys.__stdout__ and sys.stdout is not None:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns the exit status (0 done, 1 a negative answer, 2 refused input,
+    3 an internal error, 130 interrupted).  Never ends in a traceback."""
+    try:
+        code = _main(argv)
+        if sys.stdout is not None:
+            sys.stdout.flush()                 # a closed pipe shows here, not in Python's flush at exit
+        return code
+    except BrokenPipeError:
+        _quiet_stdout()
+        return 1
+    except KeyboardInterrupt:
+        print("tiltcopter: interrupted; a sweep run again with the same arguments resumes", file=sys.stderr)
+        return 130
+
+
+def _run(args) -> int:
+    """The command; a run folder it claimed is given back if it fails before writing."""
     try:
         return args.func(args)
-    except (DescriptionError, ValueError) as e:
-        print(f"tiltcopter {args.command}: {e}", file=sys.stderr)
+    except BaseException:
+        if getattr(args, "claimed", None) is not None:
+            from .files import release_run_folder
+
+            release_run_folder(args.claimed)       # nothing written: the name is free again
+        raise
+
+
+def _main(argv) -> int:
+    try:
+        args = _parser().parse_args(argv)      # before any heavy import: --help answers at once
+    except _Usage as e:
+        print(_one_line(e), file=sys.stderr)
         return 2
+    except SystemExit as e:                    # --help, --version
+        return int(e.code or 0)
+    from .errors import TiltcopterError
+
+    where = f"tiltcopter {args.command}"
+    try:
+        return _run(args)
+    except (TiltcopterError, ValueError) as e:
+        print(f"{where}: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"{where}: out of memory; ask for less (fewer set-points, a shorter flight)", file=sys.stderr)
+        return 2
+    except (BrokenPipeError, KeyboardInterrupt):
+        raise
+    except OSError as e:
+        print(f"{where}: {_one_line(e.strerror or e)}{f' ({e.filename})' if e.filename else ''}", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - the one place a bug is turned into a line, not a traceback
+        if os.environ.get("TILTCOPTER_DEBUG"):
+            raise
+        print(f"{where}: internal error ({type(e).__name__}: {_one_line(e)}); please report it "
+              "(TILTCOPTER_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["SingleTiltHover", "single_tilt_hover", "hover_cost", "momentum_power", "fig5_data", "hover_map",
            "opposed_force"]
 
@@ -44,7 +46,7 @@ def single_tilt_hover(phi, beta, mass: float = 1.0, gravity: float = 9.81) -> Si
     phi, beta = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(beta, dtype=float))
     cb = np.cos(beta)
     if np.any(np.abs(cb) < 1e-12):
-        raise ValueError("beta = +-90 deg leaves Eq. (25) without a solution at non-zero roll; choose another tilt")
+        raise InputError("beta = +-90 deg leaves Eq. (25) without a solution at non-zero roll; choose another tilt")
     w = mass * gravity
     F1 = w * np.sin(phi) / (2 * cb)
     F2 = w * np.cos(phi + beta) / (2 * cb)
@@ -59,9 +61,14 @@ def hover_cost(vehicles, roll_deg, pitch_deg=0.0) -> list[dict]:
     ``thrust_to_weight`` and ``power_W`` (momentum theory)."""
     from .control.trim import trim
 
+    try:
+        rolls = np.asarray(roll_deg, dtype=float).ravel()
+        pitch_deg = float(pitch_deg)
+    except (TypeError, ValueError):
+        raise InputError(f"roll_deg and pitch_deg must be numbers of degrees, got {roll_deg!r}, {pitch_deg!r}") from None
     out = []
     for v in vehicles:
-        for r in np.atleast_1d(roll_deg):
+        for r in rolls:
             t = trim(v, float(np.radians(r)), float(np.radians(pitch_deg)), 0.0)
             out.append({
                 "vehicle": v.name, "architecture": v.architecture, "roll_deg": float(r),

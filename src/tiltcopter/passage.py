@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model.kinematics import rotor_position, thrust_direction
+from .errors import InputError
+from .model.kinematics import as_rotor_array, rotor_position, thrust_direction
 from .model.rotations import R_X, euler_to_quat, quat_mul, quat_to_euler, quat_to_rot
 
 __all__ = ["Cones", "rotor_cones", "cone_support", "extent", "tunnel_clearance", "paper_width_bound",
@@ -86,7 +87,7 @@ def extent(vehicle, alpha, beta, direction_W, *, roll=0.0, pitch=0.0, yaw=0.0, r
     d = np.asarray(direction_W, dtype=float)
     norm = np.linalg.norm(d)
     if not np.isfinite(norm) or norm == 0:
-        raise ValueError(f"direction_W must be a non-zero finite vector, got {direction_W!r}")
+        raise InputError(f"direction_W must be a non-zero finite vector, got {direction_W!r}")
     R_WB = quat_to_rot(euler_to_quat(roll, pitch, yaw))
     n_B = R_WB.T @ (d / norm)
     cones = rotor_cones(vehicle, alpha, beta)
@@ -104,12 +105,22 @@ def tunnel_clearance(vehicle, alpha, beta, width: float, height: float, *, axis_
     Returns the vehicle's ``width`` and ``height`` occupancy across the tunnel (m), the margins
     (tunnel minus vehicle, m) and ``fits``.
     """
-    a = np.asarray(axis_W, dtype=float)
+    for name, x in (("width", width), ("height", height)):
+        if not (isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and np.isfinite(x)
+                and x > 0):
+            raise InputError(f"{name} must be a positive finite size in m, got {x!r}")
+    try:
+        a, u = np.asarray(axis_W, dtype=float), np.asarray(up_W, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("axis_W and up_W must be 3 numbers each") from None
+    if a.shape != (3,) or u.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(u))) \
+            or np.linalg.norm(a) == 0:
+        raise InputError(f"axis_W and up_W must be finite 3-vectors, axis_W not zero; got {axis_W!r}, {up_W!r}")
+    alpha, beta = as_rotor_array(alpha, vehicle.n_arms, "alpha"), as_rotor_array(beta, vehicle.n_arms, "beta")
     a = a / np.linalg.norm(a)
-    u = np.asarray(up_W, dtype=float)
     u = u - (u @ a) * a
     if np.linalg.norm(u) < 1e-12:
-        raise ValueError("up_W is parallel to the tunnel axis; give a height direction across the tunnel")
+        raise InputError("up_W is parallel to the tunnel axis; give a height direction across the tunnel")
     u /= np.linalg.norm(u)
     side = np.cross(u, a)
     kw = dict(roll=roll, pitch=pitch, yaw=yaw)

@@ -10,11 +10,14 @@ reference and the vehicle at every sample stay in view; dragging turns the view.
 
 from __future__ import annotations
 
-import json
+import html
+import re
 from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
+from .files import dumps, write_text
 from .model.kinematics import rotor_position, thrust_direction
 from .model.rotations import quat_to_rot
 
@@ -29,7 +32,7 @@ def replay_data(vehicle, t, state, alpha, beta, reference_p_W=None, *, max_frame
     ok = np.all(np.isfinite(state), axis=1)
     idx = np.flatnonzero(ok)
     if idx.size == 0:
-        raise ValueError("the flight has no finite sample to replay")
+        raise InputError("the flight has no finite sample to replay")
     idx = idx[np.unique(np.linspace(0, idx.size - 1, min(max_frames, idx.size)).round().astype(int))]
     R = quat_to_rot(state[idx, 3:7])
     p = state[idx, 0:3]
@@ -48,13 +51,21 @@ def replay_data(vehicle, t, state, alpha, beta, reference_p_W=None, *, max_frame
     return data
 
 
+def _script_json(data: dict) -> str:
+    """JSON safe inside a ``<script>`` element: strict (no NaN), and no ``<``, ``>`` or ``&``
+    left that could end the element or open a comment, whatever the strings hold."""
+    text = dumps(data, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def write_replay(path, data: dict, title: str = "tiltcopter replay") -> Path:
-    """Write the page to ``path`` (HTML) and return it."""
+    """Write the page to ``path`` (HTML, atomically) and return it.  ``title`` and every string
+    of ``data`` (the vehicle's name) are escaped: text on the page, never markup or script."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    path.write_text(_PAGE.replace("__TITLE__", title).replace("__DATA__", payload))
-    return path
+    parts = {"TITLE": html.escape(str(title), quote=True), "DATA": _script_json(data)}
+    page = re.sub(r"__(TITLE|DATA)__", lambda m: parts[m.group(1)], _PAGE)   # one pass: no part is re-read
+    return write_text(path, page)
 
 
 _PAGE = """<!doctype html>

@@ -15,19 +15,22 @@ Two families of set-ups:
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from .control.config import AllocationConfig, AllocationMethod, ControllerConfig
+from .errors import InputError
 from .metrics import phase_metrics
 from .plant.motor import electrical_power
 from .scenario import PaperManoeuvre
 
 __all__ = ["SweepSetup", "LevelMixerPaperAllocator", "paper_setup", "paper_level_setup", "tuned_setup", "default_setups", "roll_sweep", "STABILITY_LIMITS",
-           "PAPER_ROLLS_DEG", "EXTENDED_ROLLS_DEG"]
+           "PAPER_ROLLS_DEG", "EXTENDED_ROLLS_DEG", "roll_sweep_to_file"]
 
 PAPER_ROLLS_DEG = tuple(float(r) for r in range(-60, 61, 5))
 """The paper's sweep: -60 to 60 deg in 5 deg steps."""
@@ -35,6 +38,9 @@ EXTENDED_ROLLS_DEG = tuple(float(r) for r in range(-90, 91, 5))
 """The sweep carried on to +-90 deg."""
 COMPILED_ALLOCATORS = ("paper", "exact")
 """Allocators the engine runs compiled; the others fly through the Python-controller path."""
+GROUND_BELOW_START = 1.0
+"""The floor of the sweep's flights, m below the start: a vehicle that falls to it stops as
+``hit_ground`` (a fall is never reported as a finished flight)."""
 STABILITY_LIMITS = {"max_position_error_m": 0.25, "max_attitude_error_rad": 0.35}
 """A flight is *stable* when it finishes inside the envelope and its largest errors over the
 whole manoeuvre stay below these (m, rad): a vehicle that tumbles or drifts away fails."""
@@ -220,11 +226,16 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     setups = default_setups() if setups is None else list(setups)
     rolls = [float(r) for r in rolls_deg]
     if not rolls:
-        raise ValueError("rolls_deg is empty; give at least one roll set-point in deg")
+        raise InputError("rolls_deg is empty; give at least one roll set-point in deg")
     seeds = seed + np.arange(len(rolls)) if seeds is None else np.asarray(seeds, dtype=np.int64)
     if seeds.shape != (len(rolls),):
-        raise ValueError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
+        raise InputError(f"seeds must give one seed per set-point ({len(rolls)}), got shape {seeds.shape}")
     ms = [PaperManoeuvre(math.radians(r), **(manoeuvre or {})) for r in rolls]
+    from .memory import check_memory
+
+    # per set-point: the sampled reference (about 25 numbers a step) and its rows for the engine
+    check_memory(8.0 * 50 * len(rolls) * (ms[0].duration / dt + 1), f"the references of {len(rolls)} set-points",
+                 "give fewer set-points (a larger step) or a larger dt")
     refs = [m.sample(dt) for m in ms]
     x0 = np.array([np.r_[r.p_W[0], r.q_WB[0], np.zeros(6)] for r in refs])
     records, results = [], {}
@@ -241,7 +252,109 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
                        control_rate=cfg.rate if python else None,
                        sensors=sensors, noise=noise, seeds=seeds, log_rate=log_rate,
                        servo_reaction=servo_reaction, gyroscopic=gyroscopic,
-                       bound=10.0, max_rate=50.0)
+                       bound=10.0, max_rate=50.0, ground_z=ms[0].start_W[2] - GROUND_BELOW_START)
         records += _records(s, rolls, refs, res, vehicle, int(round(1.0 / (log_rate * dt))))
         results[s.name] = res
     return (records, results) if return_results else records
+
+
+# ---- a sweep into a file: each finished chunk kept, the same command resumes -------------
+def _parts_folder(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequence[SweepSetup], *, chunk_size: int = 8,
+                       noise: bool = True, seed: int = 0, client=None, progress=None) -> tuple[list[dict], int, int]:
+    """``roll_sweep`` into the JSON file ``out``, ``chunk_size`` set-points at a time, resumable.
+
+    Each finished chunk is written (atomically) into ``<out>.parts/`` as it completes, beside a
+    manifest of the sweep; run again with the same arguments after an interruption (Ctrl-C, a
+    kill, a crash) and the finished chunks are read back, not flown again.  Every set-point keeps
+    the seed it has in one whole run (``seed + index``), so the records do not depend on where the
+    sweep stopped.  At the end ``out`` is written (atomically, strict JSON: ``metrics.json_record``)
+    and the parts folder removed.  A parts folder of a different sweep is refused, and so is a
+    second process writing the same ``out`` (a lock held while the sweep runs, released by the
+    system however the process ends).  With a ``dask.distributed`` ``client`` the missing chunks
+    fly on the cluster and each is written as it comes back.  Returns ``(records, chunks read
+    back, chunks flown)``; ``progress(done, total)`` is called after each chunk.
+    """
+    import fcntl
+    import shutil
+
+    from .errors import OutputError
+    from .files import check_output_file, dumps, write_json
+    from .metrics import json_record
+
+    out = check_output_file(out)
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise InputError(f"chunk_size must be a whole number of set-points >= 1, got {chunk_size!r}")
+    rolls = [float(r) for r in rolls_deg]
+    if not rolls:
+        raise InputError("rolls_deg is empty; give at least one roll set-point in deg")
+    setups = list(setups)
+    manifest = {"format": 1, "vehicle": vehicle.model_dump(mode="json"), "rolls_deg": rolls,
+                "setups": [vars(s) for s in setups], "noise": bool(noise), "seed": int(seed), "chunk_size": chunk_size}
+    parts = _parts_folder(out)
+    try:
+        parts.mkdir(exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
+    lock = open(parts / "lock", "a")
+    try:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
+        mf = parts / "manifest.json"
+        if mf.exists():
+            try:
+                same = json.loads(mf.read_text()) == json.loads(dumps(manifest))
+            except (OSError, ValueError):
+                same = False
+            if not same:
+                raise OutputError(f"--out {out}: {parts} holds the chunks of a different sweep; remove it, or give "
+                                  "the arguments it was started with, or another --out")
+        else:
+            write_json(mf, manifest)
+        jobs = [(si, s, k, rolls[k:k + chunk_size]) for si, s in enumerate(setups)
+                for k in range(0, len(rolls), chunk_size)]
+        files = [parts / f"chunk-{si:03d}-{k // chunk_size:05d}.json" for si, _, k, _ in jobs]
+        done: dict[int, list] = {}
+        for n, ((si, s, k, chunk), f) in enumerate(zip(jobs, files)):
+            if f.exists():
+                try:
+                    recs = json.loads(f.read_text())
+                    if [r["roll_deg"] for r in recs] == chunk and all(r["setup"] == s.name for r in recs):
+                        done[n] = recs
+                except (OSError, ValueError, KeyError, TypeError):
+                    pass                         # a foreign file: fly the chunk again
+        resumed = len(done)
+        missing = [n for n in range(len(jobs)) if n not in done]
+
+        def finished(n: int, recs: list) -> None:
+            recs = [json_record(r) for r in recs]
+            write_json(files[n], recs, indent=None)
+            done[n] = recs
+            if progress is not None:
+                progress(len(done), len(jobs))
+
+        seeds_of = lambda k, chunk: seed + np.arange(k, k + len(chunk))  # noqa: E731 - as in one whole run
+        if client is None:
+            for n in missing:
+                _, s, k, chunk = jobs[n]
+                finished(n, roll_sweep(vehicle, chunk, [s], noise=noise, seeds=seeds_of(k, chunk)))
+        else:
+            from distributed import as_completed
+
+            from .distributed import _chunk
+
+            futures = {client.submit(_chunk, vehicle, jobs[n][3], [jobs[n][1]], seeds_of(jobs[n][2], jobs[n][3]),
+                                     {"noise": noise}, pure=False): n for n in missing}
+            for future, recs in as_completed(futures, with_results=True):
+                finished(futures[future], recs)
+        records = [r for n in range(len(jobs)) for r in done[n]]
+        write_json(out, records, indent=1)
+        shutil.rmtree(parts, ignore_errors=True)
+        return records, resumed, len(missing)
+    finally:
+        lock.close()

@@ -39,6 +39,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm, solve_continuous_lyapunov
 
+from ..errors import InputError
+from ..validation import RefusingMeta
+
 __all__ = [
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
     "wind_velocity_W", "WIND_STATE_SIZE",
@@ -48,7 +51,7 @@ WIND_STATE_SIZE = 5
 FT = 0.3048
 
 
-class Wind(BaseModel):
+class Wind(BaseModel, metaclass=RefusingMeta):
     """Wind description (frozen): a mean and optional Dryden turbulence."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
@@ -119,7 +122,7 @@ def _discretise(A, B, dt):
 def wind_filter(wind: Wind, dt: float) -> WindFilter:
     """Build the discrete filter of ``wind`` for step ``dt`` (s)."""
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"wind step dt must be a positive finite time in s, got {dt!r}")
+        raise InputError(f"wind step dt must be a positive finite time in s, got {dt!r}")
     mean = np.asarray(wind.mean_W, dtype=float)
     speed = float(np.linalg.norm(mean))
     psi = math.atan2(mean[1], mean[0]) if np.hypot(mean[0], mean[1]) > 0 else 0.0
