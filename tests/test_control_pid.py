@@ -84,7 +84,7 @@ def test_default_gains_place_a_triple_pole():
     for j in range(6):
         roots = np.roots([inertia[j], kd[j], kp[j], ki[j]])
         np.testing.assert_allclose(roots, -w[j], rtol=1e-4)
-    np.testing.assert_allclose(ki * i_max, np.r_[np.full(3, 0.25 * v.weight), np.full(3, cfg.attitude.integral_limit[0])])
+    np.testing.assert_allclose(ki * i_max, np.r_[cfg.position.integral_limit, cfg.attitude.integral_limit])
 
 
 def test_bad_settings_refused():

@@ -36,8 +36,9 @@ def close(a, b):
 
 
 def compare(vehicle, t_final, ref, *, method="exact", sensors=True, noise=True, wind=None, seed=5, ctl_rate=250.0,
-            gyroscopic=False, x0=X0):
-    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), rate=ctl_rate)
+            gyroscopic=False, x0=X0, disturbance=None):
+    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), rate=ctl_rate,
+                                       disturbance=disturbance)
     r = simulate(vehicle, t_final, reference=ref, gains=cfg, sensors=sensors, noise=noise, wind=wind, seeds=seed,
                  log_rate=1000, gyroscopic=gyroscopic, x0=x0)
     n = int(round(t_final / DT))
@@ -110,6 +111,17 @@ def test_full_loop_equals_reference_step_by_step_with_sensors_and_noise():
 def test_full_loop_equals_reference_with_turbulence_and_gyroscopic_term():
     wind = Wind(mean_W=(2.0, -1.0, 0.0), turbulence="dryden")
     compare(V, 0.15, tilted_ref(0.2), wind=wind, gyroscopic=True, seed=3)
+
+
+def test_disturbance_observer_force_and_torque_in_a_ramping_wind_equal_reference():
+    """The observer's force and torque parts (the default estimates only the force) with noisy
+    sensors, a mean wind ramping in and turbulence: the engine equals the reference step by step."""
+    from tiltcopter.control.config import DisturbanceConfig
+
+    wind = Wind(mean_W=(6.0, -3.0, 0.0), turbulence="dryden", ramp_time=0.1)
+    r = compare(V, 0.2, tilted_ref(0.2), wind=wind, seed=11,
+                disturbance=DisturbanceConfig(force_time_constant=0.02, torque_time_constant=0.03))
+    assert np.max(np.abs(r.commands[0, -1] - r.commands[0, 0])) > 0.01
 
 
 def test_paper_allocator_loop_equals_reference_along_the_manoeuvre():

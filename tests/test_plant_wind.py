@@ -96,3 +96,34 @@ def test_constant_wind_and_seeding():
     assert not np.allclose(batch[0], batch[1])
     with pytest.raises(ValueError, match="dt"):
         wind_filter(gusty, 0.0)
+
+
+def test_named_intensities_are_mil_f_8785c_w20_levels():
+    """light / moderate / severe = W20 of 15 / 30 / 45 kt (1 kt = 1852/3600 m/s); the filter of a
+    named level equals the one of its W20, and sigma_w = 0.1 W20."""
+    from tiltcopter.plant.wind import W20_LEVELS, dryden_low_altitude
+
+    kt = 1852.0 / 3600.0
+    assert W20_LEVELS == {"light": 15 * kt, "moderate": 30 * kt, "severe": 45 * kt}
+    for name, w20 in W20_LEVELS.items():
+        a = wind_filter(Wind(turbulence="dryden", intensity=name), 1e-3)
+        b = wind_filter(Wind(turbulence="dryden", w20=w20), 1e-3)
+        for f in ("Phi", "Gamma", "C", "P0"):
+            assert np.array_equal(getattr(a, f), getattr(b, f))
+        assert dryden_low_altitude(2.0, w20)[0][2] == pytest.approx(0.1 * w20)
+
+
+def test_turbulence_without_an_intensity_is_refused():
+    with pytest.raises(ValueError, match="needs its intensity"):
+        Wind(turbulence="dryden")
+    with pytest.raises(ValueError, match="not both"):
+        Wind(turbulence="dryden", w20=5.0, intensity="light")
+    assert Wind(turbulence="dryden", mean_W=(3.0, 4.0, 0.0)).turbulence_w20 == 5.0
+
+
+def test_mean_wind_ramps_in_linearly():
+    filt = wind_filter(Wind(mean_W=(6.0, -2.0, 1.0), ramp_time=2.0), 1e-3)
+    x = np.zeros(5)
+    for t, r in ((0.0, 0.0), (0.5, 0.25), (1.0, 0.5), (2.0, 1.0), (7.0, 1.0)):
+        np.testing.assert_allclose(wind_velocity_W(x, filt, t), r * np.array([6.0, -2.0, 1.0]), rtol=0, atol=1e-15)
+    assert np.array_equal(wind_velocity_W(x, filt), [6.0, -2.0, 1.0])

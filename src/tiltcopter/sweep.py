@@ -200,7 +200,7 @@ class _PythonController:
 def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, setups: Sequence[SweepSetup] | None = None,
                *, sensors: bool = True, noise: bool = True, seed: int = 0, seeds=None, dt: float = 1e-3,
                log_rate: float = 100.0, manoeuvre: dict | None = None, servo_reaction: bool = False,
-               gyroscopic: bool = False, return_results: bool = False):
+               gyroscopic: bool = False, wind=None, return_results: bool = False):
     """Fly the paper's manoeuvre for each roll set-point (deg) and set-up; one batch per set-up.
 
     Returns the records (one dict per set-up and set-point: ``setup``, ``allocator``,
@@ -210,7 +210,8 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     and rates (rad/s), thrust (N) and energy (J)), and with ``return_results`` also the
     ``SimulationResult`` per set-up.  Every vehicle gets seed ``seed + index`` (or ``seeds``, one
     per set-point) so a set-point's flight does not depend on the others in the sweep.
-    ``servo_reaction`` and ``gyroscopic`` switch on those plant effects (``simulate``).
+    ``servo_reaction`` and ``gyroscopic`` switch on those plant effects (``simulate``);
+    ``wind``: a ``plant.Wind`` for every set-point or a list of one per set-point (``simulate``).
     """
     from .engine import simulate
     from .vehicle import Vehicle
@@ -239,7 +240,7 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
                        controller=_PythonController(vehicle, cfg, refs, s.feedforward, s.level_mixer) if python else None,
                        control_rate=cfg.rate if python else None,
                        sensors=sensors, noise=noise, seeds=seeds, log_rate=log_rate,
-                       servo_reaction=servo_reaction, gyroscopic=gyroscopic,
+                       servo_reaction=servo_reaction, gyroscopic=gyroscopic, wind=wind,
                        bound=10.0, max_rate=50.0)
         records += _records(s, rolls, refs, res, vehicle, int(round(1.0 / (log_rate * dt))))
         results[s.name] = res

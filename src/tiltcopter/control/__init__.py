@@ -8,7 +8,8 @@ from .allocation import (
     RotorGeometry,
     make_allocator,
 )
-from .config import AllocationConfig, AllocationMethod, ControllerConfig, EstimatorConfig, PIDGains, TrimConfig
+from .config import (AllocationConfig, AllocationMethod, ControllerConfig, DisturbanceConfig, EstimatorConfig, PIDGains,
+                     TrimConfig)
 from .controller import Controller, ControllerState, Reference
 from .estimator import DelayEstimator
 from .pid import attitude_error, initial_state, pid_step
@@ -18,5 +19,5 @@ __all__ = [
     "Allocation", "ConstrainedAllocator", "ExactAllocator", "PaperAllocator", "RotorGeometry",
     "make_allocator", "AllocationConfig", "AllocationMethod", "ControllerConfig", "PIDGains",
     "TrimConfig", "attitude_error", "initial_state", "pid_step", "Controller", "ControllerState",
-    "Reference", "TrimResult", "trim", "EstimatorConfig", "DelayEstimator",
+    "Reference", "TrimResult", "trim", "EstimatorConfig", "DisturbanceConfig", "DelayEstimator",
 ]

@@ -9,7 +9,11 @@ integrator ``m e'' = u``, has a triple closed-loop pole at ``-bandwidth``:
 Model-based tracking terms (``control.controller``), each on by default in ``for_vehicle``
 and off in a bare ``ControllerConfig``: the servo-lag lead ``lead_time`` (s), the drag
 feed-forward ``drag_feedforward`` and the latency-compensating estimator ``estimator``
-(``control.estimator``) between the sensors and the controller.
+(``control.estimator``) between the sensors and the controller.  The disturbance observer
+``disturbance`` (``DisturbanceConfig``) is off in both: on the paper's manoeuvre in calm air
+with noisy sensors it costs millimetres (the accelerometer's bias estimate enters the force
+estimate), in wind it saves tens to hundreds (``benchmarks/wind.py``); turn it on with
+``disturbance=DisturbanceConfig.tuned()``.
 """
 
 from __future__ import annotations
@@ -21,8 +25,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 __all__ = [
-    "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "ControllerConfig", "TrimConfig",
-    "DEFAULT_SERVO_RATE", "servo_lag",
+    "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "DisturbanceConfig", "ControllerConfig",
+    "TrimConfig", "DEFAULT_SERVO_RATE", "servo_lag", "thrust_max",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -130,6 +134,52 @@ class EstimatorConfig(_Frozen):
                    accel_bias_gain=2e-2)
 
 
+class DisturbanceConfig(_Frozen):
+    """The disturbance observer of ``control.controller``: the external force and torque on the
+    body estimated from the sensors and subtracted from the wrench the allocator is given.
+
+    Per control step (period ``T``), from the accelerometer's specific force ``f_B`` (less the
+    estimator's bias estimate), the rotors' force ``F_rot_B`` at the measured servo angles and
+    motor speeds, the body rate ``w`` and the torque ``M_B`` commanded at the step before (the
+    sensor-based increments of incremental nonlinear dynamic inversion, Smeur, Chu and de Croon,
+    J. Guid. Control Dyn. 39(3), 2016, as a disturbance observer)::
+
+        d_W = a_F d_W + (1 - a_F) R_WB (m f_B - F_rot_B)
+        d_M = a_M d_M + (1 - a_M) (J (w - w_prev) / T + w x J w - M_B_prev)
+
+    first-order low-pass filters, ``a = tau / (tau + T)``.  ``None``: that part not estimated.
+    """
+
+    force_time_constant: float | None = Field(default=None, gt=0)
+    """s: the force estimate's filter (``None``: no force estimate)."""
+    torque_time_constant: float | None = Field(default=None, gt=0)
+    """s: the torque estimate's filter (``None``: no torque estimate)."""
+
+    @property
+    def enabled(self) -> bool:
+        return self.force_time_constant is not None or self.torque_time_constant is not None
+
+    def coefficients(self, period: float) -> tuple[float, float]:
+        """``(a_F, a_M)`` for the control period ``period`` (s); 1 for a part not estimated (its
+        estimate stays 0)."""
+        f, m = self.force_time_constant, self.torque_time_constant
+        return (1.0 if f is None else f / (f + period)), (1.0 if m is None else m / (m + period))
+
+    @classmethod
+    def tuned(cls) -> DisturbanceConfig:
+        """The force estimate at 15 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
+        and mean wind with noisy sensors (``benchmarks/wind.py``: 50 ms rejected gusts less, calm
+        air was the same); no torque estimate, as the plant's wind makes no moment and the
+        differentiated gyro only adds noise to the attitude loop."""
+        return cls(force_time_constant=0.015, torque_time_constant=None)
+
+
+def thrust_max(vehicle) -> float:
+    """Largest total thrust of the rotors, ``sum k_i w_max_i^2``, N."""
+    A = vehicle.arrays
+    return float(np.sum(A.k * A.max_speed ** 2))
+
+
 def servo_lag(vehicle) -> float:
     """Largest low-frequency lag of the vehicle's tilt servos, s: ``1 / (2 pi cutoff)`` for a
     first-order servo, ``2 zeta / w_n`` (its group delay at low frequency) for a second-order
@@ -151,13 +201,15 @@ def mean_lever(vehicle) -> float:
     return float(np.mean(np.linalg.norm(A.offset + np.einsum("nij,nj->ni", A.R_BA, A.L), axis=-1)))
 
 
-def default_pid_arrays(mass, J_diag, weight, lever, position_bandwidth: float = 2.0,
+def default_pid_arrays(mass, J_diag, weight, lever, thrust, n_rotors, position_bandwidth: float = 2.0,
                        attitude_bandwidth: float = 10.0) -> tuple[np.ndarray, ...]:
     """``ControllerConfig.for_vehicle``'s PID gains for B bodies at once: ``(kp, ki, kd,
     integral_limit)``, each (B, 6) (position x, y, z, then attitude), from masses (B,) kg,
-    principal inertias (B, 3) kg m^2, weights (B,) N and the arms' mean levers (B,) m.  A triple
-    pole at each bandwidth (rad/s); the integrators limited to a quarter of the weight (position)
-    and a twentieth of the weight times the lever (attitude)."""
+    principal inertias (B, 3) kg m^2, weights (B,) N, the arms' mean levers (B,) m, the largest
+    total thrusts (B,) N (``thrust_max``) and the rotor counts (B,).  A triple pole at each
+    bandwidth (rad/s); the integrators limited to the actuators' authority beyond hover: the
+    thrust margin ``T_max - m g`` (position, N) and two rotors' shares of it at the lever
+    (attitude, ``2 lever (T_max - m g) / N``, N m); 0 (no integral) for a vehicle that cannot hover."""
     m = np.asarray(mass, dtype=float)[:, None]
     J = np.asarray(J_diag, dtype=float)
     w = np.asarray(weight, dtype=float)[:, None]
@@ -167,7 +219,8 @@ def default_pid_arrays(mass, J_diag, weight, lever, position_bandwidth: float = 
     ki = np.concatenate([m * wp**3 * ones, J * wa**3], axis=1)
     kd = np.concatenate([3 * m * wp * ones, 3 * J * wa], axis=1)
     arm = np.maximum(np.asarray(lever, dtype=float), 1e-3)[:, None]
-    lim = np.concatenate([0.25 * w * ones, 0.05 * w * arm * ones], axis=1)
+    margin = np.maximum(np.asarray(thrust, dtype=float)[:, None] - w, 0.0)
+    lim = np.concatenate([margin * ones, 2.0 * margin * arm / np.asarray(n_rotors, dtype=float)[:, None] * ones], axis=1)
     return kp, ki, kd, lim
 
 
@@ -192,6 +245,8 @@ class ControllerConfig(_Frozen):
     (``D = aero.linear_drag``, body axes), to the body force."""
     estimator: EstimatorConfig = EstimatorConfig()
     """With sensors: what the controller sees (``control.estimator``)."""
+    disturbance: DisturbanceConfig = DisturbanceConfig()
+    """The disturbance observer (off in a bare config)."""
 
     @property
     def period(self) -> float:
@@ -202,13 +257,15 @@ class ControllerConfig(_Frozen):
     def for_vehicle(cls, vehicle, *, position_bandwidth: float = 2.0, attitude_bandwidth: float = 10.0,
                     rate: float = 250.0, allocation: AllocationConfig | None = None,
                     derivative_filter: float | None = None, lead_time: float | None = None,
-                    drag_feedforward: bool = True, estimator: EstimatorConfig | None = None) -> ControllerConfig:
+                    drag_feedforward: bool = True, estimator: EstimatorConfig | None = None,
+                    disturbance: DisturbanceConfig | None = None) -> ControllerConfig:
         """Gains from the vehicle's mass (kg) and principal inertia (kg m^2).
 
         ``*_bandwidth`` (rad/s) places a triple pole per axis (module docstring); the
         derivative filter defaults to four control periods, much faster than either loop.
         ``lead_time`` (s) defaults to the servos' lag (``servo_lag``), ``estimator`` to
-        ``EstimatorConfig.tuned()``; pass ``lead_time=0``, ``drag_feedforward=False`` and
+        ``EstimatorConfig.tuned()``, ``disturbance`` to off (``DisturbanceConfig()``, the module
+        docstring says why); pass ``lead_time=0``, ``drag_feedforward=False`` and
         ``estimator=EstimatorConfig()`` for plain PIDs on the raw measurement.
         """
         for name, w in (("position_bandwidth", position_bandwidth), ("attitude_bandwidth", attitude_bandwidth)):
@@ -218,8 +275,9 @@ class ControllerConfig(_Frozen):
             raise ValueError(f"rate must be a positive finite frequency in Hz, got {rate!r}")
         tau = 4.0 / rate if derivative_filter is None else derivative_filter
         kp, ki, kd, lim = default_pid_arrays(np.array([vehicle.mass]), np.diag(vehicle.arrays.J)[None],
-                                             np.array([vehicle.weight]), np.array([mean_lever(vehicle)]), position_bandwidth,
-                                             attitude_bandwidth)
+                                             np.array([vehicle.weight]), np.array([mean_lever(vehicle)]),
+                                             np.array([thrust_max(vehicle)]), np.array([vehicle.n_arms]),
+                                             position_bandwidth, attitude_bandwidth)
         position = PIDGains(kp=tuple(kp[0, :3].tolist()), ki=tuple(ki[0, :3].tolist()), kd=tuple(kd[0, :3].tolist()),
                             tau=tau, integral_limit=tuple(lim[0, :3].tolist()))
         attitude = PIDGains(kp=tuple(kp[0, 3:].tolist()), ki=tuple(ki[0, 3:].tolist()), kd=tuple(kd[0, 3:].tolist()),
@@ -228,7 +286,8 @@ class ControllerConfig(_Frozen):
                    allocation=allocation if allocation is not None else AllocationConfig(),
                    lead_time=servo_lag(vehicle) if lead_time is None else lead_time,
                    drag_feedforward=drag_feedforward,
-                   estimator=EstimatorConfig.tuned() if estimator is None else estimator)
+                   estimator=EstimatorConfig.tuned() if estimator is None else estimator,
+                   disturbance=DisturbanceConfig() if disturbance is None else disturbance)
 
 
 class TrimConfig(_Frozen):

@@ -30,6 +30,21 @@ Trajectory feed-forward, each term only where the reference carries it:
   difference of attitude errors, which a noisy pose sensor makes useless);
 * ``a_W`` (m/s^2): ``F_W += m a_ref_W``;
 * ``domega_B`` (rad/s^2): ``M_B += J domega_ref_B + omega_B x J omega_B`` (``omega_B`` of ``x``).
+
+Disturbance observer (``config.disturbance``, ``DisturbanceConfig``): with the accelerometer's
+specific force ``f_B`` (m/s^2, less its bias estimate) passed to ``step``, every step after the
+first updates the estimates of the external force ``d_W`` (world, N) and torque ``d_M`` (body,
+N m) from the rotors' force ``F_rot_B`` at the actuator state the allocator starts from
+(``model.kinematics.rotor_forces``, summed), the torque ``M_B`` of the step before and the
+body rate ``w`` of ``x``::
+
+    d_W = a_F d_W + (1 - a_F) R_WB (m f_B - F_rot_B + d)
+    d_M = a_M d_M + (1 - a_M) (J (w - w_prev) / dt + w x J w - M_B_prev)
+
+(``d`` the drag feed-forward of this step, 0 without it: the observer estimates what the
+feed-forward does not already cancel), and they are subtracted from the wrench: ``F_W -= d_W`` (before the lead rotation),
+``M_B -= d_M``; the allocator so makes the rotors cancel the disturbance.  The estimates stay
+where they are at a step without ``f_B``.
 """
 
 from __future__ import annotations
@@ -41,6 +56,7 @@ from typing import Callable
 import numpy as np
 
 from ..integrate import RotorInputs
+from ..model.kinematics import rotor_forces
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
 from .allocation import Allocation, make_allocator
 from .config import ControllerConfig
@@ -82,12 +98,15 @@ class Reference:
 
 @dataclass(frozen=True)
 class ControllerState:
-    """PID state (18,) (pid module layout) and the last command, per rotor (N,)."""
+    """PID state (18,) (pid module layout) and the last command, per rotor (N,); ``dob`` the
+    disturbance observer's ``d_W``, ``d_M``, body rate and body torque of the last step (12,),
+    ``None`` before the first step."""
 
     pid: np.ndarray
     alpha: np.ndarray
     beta: np.ndarray
     omega: np.ndarray
+    dob: np.ndarray | None = None
 
 
 class Controller:
@@ -117,8 +136,10 @@ class Controller:
                                np.array(A.beta_fixed if beta is None else beta, dtype=float),
                                np.zeros(n) if omega is None else np.array(omega, dtype=float))
 
-    def wrench(self, state: ControllerState, x, reference: Reference) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The PIDs and feed-forward only: ``(F_B (3,) N, M_B (3,) N m, new PID state (18,))``."""
+    def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The PIDs and feed-forward only: ``(F_B (3,) N, M_B (3,) N m, new PID state (18,))``;
+        ``disturbance``: the estimates ``(d_W, d_M)`` to subtract (module docstring)."""
         x = np.asarray(x, dtype=float)
         kp, ki, kd, tau, i_max = self.gains
         dt = self.config.period
@@ -146,25 +167,60 @@ class Controller:
             J = self.vehicle.arrays.J
             w = x[10:13]
             M_B = M_B + J @ np.asarray(reference.domega_B, dtype=float) + np.cross(w, J @ w)
-        u_lead = self.config.lead_time * x[10:13]
-        F_B = lead_rotate(R_WB.T @ F_W, u_lead)
-        if self.config.drag_feedforward and reference.v_W is not None:
-            F_B = F_B + self.drag * lead_rotate(R_WB.T @ np.asarray(reference.v_W, dtype=float), u_lead)
+        if disturbance is not None:
+            F_W = F_W - disturbance[0]
+            M_B = M_B - disturbance[1]
+        F_B = lead_rotate(R_WB.T @ F_W, self.config.lead_time * x[10:13])
+        drag = self.drag_feedforward(x, reference)
+        if drag is not None:
+            F_B = F_B + drag
         return F_B, M_B, pid
 
-    def step(self, state: ControllerState, x, reference: Reference, *, actuators=None
+    def drag_feedforward(self, x, reference: Reference) -> np.ndarray | None:
+        """The drag feed-forward ``D (R_pred^T v_ref_W)`` (3,) N (module docstring), or None without it."""
+        if not (self.config.drag_feedforward and reference.v_W is not None):
+            return None
+        x = np.asarray(x, dtype=float)
+        R_WB = quat_to_rot(x[3:7])
+        return self.drag * lead_rotate(R_WB.T @ np.asarray(reference.v_W, dtype=float), self.config.lead_time * x[10:13])
+
+    def disturbance(self, state: ControllerState, x, reference: Reference, specific_force, actuators
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The disturbance observer's update (module docstring): ``(d_W (3,) N, d_M (3,) N m)``
+        from the state ``x``, the specific force (m/s^2) and the actuators ``(alpha, beta, omega)``."""
+        if state.dob is None:
+            return np.zeros(3), np.zeros(3)
+        s = state.dob
+        if specific_force is None:
+            return s[0:3].copy(), s[3:6].copy()
+        x = np.asarray(x, dtype=float)
+        a_F, a_M = self.config.disturbance.coefficients(self.config.period)
+        m, J = self.vehicle.mass, self.vehicle.arrays.J
+        w = x[10:13]
+        f = m * np.asarray(specific_force, dtype=float) - rotor_forces(self.vehicle, *actuators).sum(axis=0)
+        drag = self.drag_feedforward(x, reference)
+        if drag is not None:
+            f = f + drag
+        d_W = a_F * s[0:3] + (1.0 - a_F) * (quat_to_rot(x[3:7]) @ f)
+        t = (J @ ((w - s[6:9]) / self.config.period) + np.cross(w, J @ w)) - s[9:12]
+        return d_W, a_M * s[3:6] + (1.0 - a_M) * t
+
+    def step(self, state: ControllerState, x, reference: Reference, *, actuators=None, specific_force=None
              ) -> tuple[Allocation, ControllerState]:
         """One control step (module docstring); returns the allocation and the new state.
 
         ``actuators``: the measured ``(alpha, beta, omega)`` (rad, rad, rad/s; (N,) each) the
-        allocator starts from; default the previous command.
+        allocator starts from; default the previous command.  ``specific_force``: the
+        accelerometer (m/s^2, body axes, bias removed) for the disturbance observer.
         """
         x = np.asarray(x, dtype=float)
-        F_B, M_B, pid = self.wrench(state, x, reference)
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
+        dist = self.disturbance(state, x, reference, specific_force, (a0, b0, w0)) if self.config.disturbance.enabled else None
+        F_B, M_B, pid = self.wrench(state, x, reference, dist)
         alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=self.active,
                                         up_B=quat_to_rot(x[3:7])[2, :])
-        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega)
+        dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_B])
+        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob)
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState
                     ) -> Callable[[float, np.ndarray], RotorInputs]:

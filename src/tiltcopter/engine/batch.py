@@ -207,6 +207,9 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         for off, arr in zip((k.V_KP, k.V_KI, k.V_KD, k.V_TAU, k.V_IMAX), gain_arrays(config)):
             r[off:off + 6] = arr
         r[k.V_LEAD], r[k.V_DFF] = config.lead_time, float(config.drag_feedforward)
+        dob = config.disturbance
+        r[k.V_DOB] = float(dob.enabled)
+        r[k.V_DOBF], r[k.V_DOBM] = dob.coefficients(config.period)
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,
@@ -360,6 +363,7 @@ def _wind_fields(r: np.ndarray, f) -> None:
     r[k.V_PHI:k.V_PHI + 25] = f.Phi.ravel()
     r[k.V_GAM:k.V_GAM + 25] = f.Gamma.ravel()
     r[k.V_RC:k.V_RC + 15] = (f.R_WA @ f.C).ravel()
+    r[k.V_WRAMP] = f.ramp_time
 
 
 @identity_cached(256)

@@ -18,7 +18,8 @@ site (most of the compile time).
 Per chunk: ``Z`` plant state (13 + 6N fields: rigid body, then per rotor alpha, alpha_dot,
 beta, beta_dot, omega, current), ``U`` held inputs (4N + 3: alpha_cmd, beta_cmd, omega_ref,
 voltage, wind_W), ``P`` parameters (NV vehicle fields, then NR rotor fields per rotor), ``S``
-PID state (18), ``Y`` measurement (16: p, q, gyro, accel, v_hat_W; then p of the previous
+controller state (30: the PIDs' 18, then the disturbance observer's ``d_W``, ``d_M``, the body
+rate and the body torque of the last update, 3 each), ``Y`` measurement (16: p, q, gyro, accel, v_hat_W; then p of the previous
 pose sample, 3; then the estimator's state, ``y_fields(D)`` in all), ``BIAS`` IMU biases (6),
 then the IMU sample's 12 normals, 16 scratch and for one vehicle a block of draws
 (``bias_fields(C)``), ``XW`` turbulence state (5), ``RING`` the last ``D + 1`` poses (7 each),
@@ -186,7 +187,7 @@ class _NoAliasCompiler(_Compiler):
 _LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
 
 NX = 13
-NPID = 18
+NPID = 30
 NREF = 19          # p (3), v (3), a (3), q (4), omega (3), domega (3)
 NWR = 6
 NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
@@ -231,7 +232,10 @@ V_LEAD, V_DFF, V_EST, V_KQ, V_KPOS, V_KVEL, V_KBG, V_KBA = range(132, 140)
 # feed-forward D, which a table vehicle keeps) and the offset of the vehicle's table in TAB (-1: none)
 V_PDRAG, V_TAB = 140, 143
 V_INVM = 144       # 1 / mass
-NV = 145
+# disturbance observer (control.config.DisturbanceConfig): on flag, filter coefficients a_F, a_M
+V_DOB, V_DOBF, V_DOBM = 145, 146, 147
+V_WRAMP = 148      # the mean wind's ramp time, s (0: none; plant.wind.Wind.ramp_time)
+NV = 149
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21
@@ -1274,12 +1278,30 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     # a helper compiled without reference counting must not return arrays to one that counts them
     W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
     oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
+    # the rotors' force at the plant's servo angles and motor speeds (``model.kinematics.rotor_forces``
+    # summed), for the disturbance observer; W6 is its scratch until the vehicle's wrench is written
+    for j in range(3):
+        for b in range(C):
+            W6[j * C + b] = 0.0
+    for i in range(NA):
+        Zi, Pi = _at(Z, i * C), _at(P, i * C)  # the rotor's slot (``_rotor``)
+        for b in range(C):
+            def pr(f):
+                return Pi[(NV + f * N) * C + b]
+            sa, ca = sincos(Zi[(13) * C + b])
+            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
+            w = Zi[(13 + 4 * N) * C + b]
+            T = pr(R_K) * w * abs(w)
+            W6[b] += T * (sb * (ca * pr(R_RBA + 1) + sa * pr(R_RBA + 2)) - cb * pr(R_RBA))
+            W6[C + b] += T * (sb * (ca * pr(R_RBA + 4) + sa * pr(R_RBA + 5)) - cb * pr(R_RBA + 3))
+            W6[2 * C + b] += T * (sb * (ca * pr(R_RBA + 7) + sa * pr(R_RBA + 8)) - cb * pr(R_RBA + 6))
     if k == 0:
         for j in range(6):
             for b in range(C):
                 run = status[b] == RUNNING
                 S[j * C + b] = 0.0 if run else S[j * C + b]
                 S[(12 + j) * C + b] = 0.0 if run else S[(12 + j) * C + b]
+                S[(18 + j) * C + b] = 0.0 if run else S[(18 + j) * C + b]
     for b in range(C):
         run = status[b] == RUNNING
         def ref(f):
@@ -1313,9 +1335,6 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         u4 = _pid(4, b, C, P, S, 2.0 * sgn * ey, ref(14) - wy, dt, run)
         u5 = _pid(5, b, C, P, S, 2.0 * sgn * ez, ref(15) - wz, dt, run)
         m = P[V_MASS * C + b]
-        FWx = (u0 + 0.0) + m * ref(6)
-        FWy = (u1 + 0.0) + m * ref(7)
-        FWz = (u2 + P[V_WEIGHT * C + b]) + m * ref(8)
         J = V_J * C + b
         d0, d1, d2 = ref(16), ref(17), ref(18)
         Jwx = P[J] * wx + P[J + C] * wy + P[J + 2 * C] * wz
@@ -1324,18 +1343,60 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         lead = P[V_LEAD * C + b]
         l0, l1, l2 = lead * wx, lead * wy, lead * wz
         ls, lc = _lead_coeffs(l0, l1, l2)
-        f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
-                                 R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
         vr0, vr1, vr2 = ref(3), ref(4), ref(5)
         g0, g1, g2 = _lead_apply(ls, lc, R00 * vr0 + R10 * vr1 + R20 * vr2, R01 * vr0 + R11 * vr1 + R21 * vr2,
                                  R02 * vr0 + R12 * vr1 + R22 * vr2, l0, l1, l2)
         dff = P[V_DFF * C + b] > 0.5
+        # disturbance observer (control.controller): the accelerometer (less the estimator's bias)
+        # against the rotors' force and the drag fed forward, the body rate's change against the
+        # last update's torque
+        dob = P[V_DOB * C + b] > 0.5
+        upd = dob & (k > 0) & run
+        aF, aM = P[V_DOBF * C + b], P[V_DOBM * C + b]
+        sx = m * (Y[10 * C + b] - Y[Y_EBA * C + b]) - W6[b]
+        sy = m * (Y[11 * C + b] - Y[(Y_EBA + 1) * C + b]) - W6[C + b]
+        sz = m * (Y[12 * C + b] - Y[(Y_EBA + 2) * C + b]) - W6[2 * C + b]
+        sx, sy, sz = ((sx + P[V_DRAG * C + b] * g0, sy + P[(V_DRAG + 1) * C + b] * g1,
+                       sz + P[(V_DRAG + 2) * C + b] * g2) if dff else (sx, sy, sz))
+        dWx = aF * S[18 * C + b] + (1.0 - aF) * (R00 * sx + R01 * sy + R02 * sz)
+        dWy = aF * S[19 * C + b] + (1.0 - aF) * (R10 * sx + R11 * sy + R12 * sz)
+        dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
+        ax, ay, az = (wx - S[24 * C + b]) / dt, (wy - S[25 * C + b]) / dt, (wz - S[26 * C + b]) / dt
+        tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - S[27 * C + b]
+        ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - S[28 * C + b]
+        tz = (P[J + 6 * C] * ax + P[J + 7 * C] * ay + P[J + 8 * C] * az + (wx * Jwy - wy * Jwx)) - S[29 * C + b]
+        dMx = aM * S[21 * C + b] + (1.0 - aM) * tx
+        dMy = aM * S[22 * C + b] + (1.0 - aM) * ty
+        dMz = aM * S[23 * C + b] + (1.0 - aM) * tz
+        dWx, dWy, dWz = (dWx, dWy, dWz) if upd else (S[18 * C + b], S[19 * C + b], S[20 * C + b])
+        dMx, dMy, dMz = (dMx, dMy, dMz) if upd else (S[21 * C + b], S[22 * C + b], S[23 * C + b])
+        FWx = (u0 + 0.0) + m * ref(6)
+        FWy = (u1 + 0.0) + m * ref(7)
+        FWz = (u2 + P[V_WEIGHT * C + b]) + m * ref(8)
+        FWx, FWy, FWz = (FWx - dWx, FWy - dWy, FWz - dWz) if dob else (FWx, FWy, FWz)
+        f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
+                                 R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
         W6[b] = f0 + P[V_DRAG * C + b] * g0 if dff else f0
         W6[C + b] = f1 + P[(V_DRAG + 1) * C + b] * g1 if dff else f1
         W6[2 * C + b] = f2 + P[(V_DRAG + 2) * C + b] * g2 if dff else f2
         W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
+        W6[3 * C + b] = W6[3 * C + b] - dMx if dob else W6[3 * C + b]
+        W6[4 * C + b] = W6[4 * C + b] - dMy if dob else W6[4 * C + b]
+        W6[5 * C + b] = W6[5 * C + b] - dMz if dob else W6[5 * C + b]
+        keep = run & dob
+        S[18 * C + b] = dWx if keep else S[18 * C + b]
+        S[19 * C + b] = dWy if keep else S[19 * C + b]
+        S[20 * C + b] = dWz if keep else S[20 * C + b]
+        S[21 * C + b] = dMx if keep else S[21 * C + b]
+        S[22 * C + b] = dMy if keep else S[22 * C + b]
+        S[23 * C + b] = dMz if keep else S[23 * C + b]
+        S[24 * C + b] = wx if keep else S[24 * C + b]
+        S[25 * C + b] = wy if keep else S[25 * C + b]
+        S[26 * C + b] = wz if keep else S[26 * C + b]
+        for j in range(3):
+            S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
@@ -1594,8 +1655,9 @@ def true_measurement(tag, Z, K1, P, Y):
 
 
 @nb.njit(**_LEAF)
-def wind_set(tag, P, U, XW):
-    """``U`` wind = ``mean_W + R_WA C x`` (twin of ``plant.wind.wind_velocity_W``)."""
+def wind_set(tag, P, U, XW, t):
+    """``U`` wind = ``r mean_W + R_WA C x`` at time ``t`` (s), ``r = min(t / ramp_time, 1)`` (1
+    without a ramp) (twin of ``plant.wind.wind_velocity_W``)."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -1604,7 +1666,9 @@ def wind_set(tag, P, U, XW):
             s = 0.0
             for j in range(5):
                 s += P[(V_RC + 5 * r + j) * C + b] * XW[j * C + b]
-            U[(4 * N + r) * C + b] = P[(V_WMEAN + r) * C + b] + s
+            ramp = P[V_WRAMP * C + b]
+            f = 1.0 if ramp <= 0.0 else min(t / ramp, 1.0)
+            U[(4 * N + r) * C + b] = f * P[(V_WMEAN + r) * C + b] + s
 
 
 @nb.njit(**_LEAF)
@@ -1725,7 +1789,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     for k in range(k0, kend):
         ref_row = ref_idx[k]
         if wind_on:
-            wind_set(tag, P, U, XW)
+            wind_set(tag, P, U, XW, k * dt)
         if sensors and not (presensed and k == k0):
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)

@@ -34,7 +34,9 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    when one was taken; its ``(p, q, v_W)`` replace ``(p_meas, q_meas, v_hat_W)`` below;
 3. controller, when ``k % ctl_every == 0``: ``Controller.step`` on the measurement
    ``y = (p_meas, q_meas, R(q_meas)^T v_hat_W, gyro)`` (the true state with sensors off), the
-   reference of step ``k`` and the plant's servo angles and motor speeds; ``omega_ref`` through
+   reference of step ``k``, the plant's servo angles and motor speeds and, for the disturbance
+   observer, the accelerometer sample before step 2's less the estimator's bias estimate (the
+   true specific force of step ``k - 1`` with sensors off); ``omega_ref`` through
    the E block gives the voltage; at ``k = 0`` the PIDs start from ``initial_state(e(y_0))``;
 4. log (``k % log_every == 0``), RK4 step, projection, envelope check.
 
@@ -179,12 +181,13 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     p_m = q_m = p_prev = None
     v_hat = np.zeros(3)
     gyro = accel = None
+    f_prev = None
     state = None
     status, t_exit = RUNNING, n_steps * dt
     ground, bound, vmax, wmax = opts.limits
     for k in range(n_steps + 1):
         x = z[:13]
-        u[4 * N:] = wind_velocity_W(xw, filt)
+        u[4 * N:] = wind_velocity_W(xw, filt, k * dt)
         hist.append(x[:7].copy())
         if opts.sensors:
             accel_before = accel
@@ -206,18 +209,20 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
                 p_y, q_y, v_y = est.update(k, gyro, accel_before, (p_m, q_m) if k % opts.pose_every == 0 else None)
             y = np.concatenate([p_y, q_y, quat_to_rot(q_y).T @ v_y, gyro])
             meas = np.concatenate([p_y, q_y, gyro, accel, v_y])
+            f_ctl = None if accel_before is None else accel_before - (est.b_a if est is not None else 0.0)
         else:
             y = x
             dz, _ = f(z, u)
             meas = np.concatenate([x[:7], x[10:13], specific_force(x, dz[:13], A.gravity),
                                    quat_to_rot(x[3:7]) @ x[7:10]])
+            f_ctl, f_prev = f_prev, meas[10:13]
         r = ref_rows[k]
         reference = Reference(r[0:3], r[9:13], *((r[3:6], r[6:9], r[13:16], r[16:19]) if ff else ()))
         if k % opts.ctl_every == 0:
             if k == 0:
                 state = ctl.initial_state(y, reference)
             ta, tb, w = z[13:13 + N], z[13 + 2 * N:13 + 3 * N], z[13 + 4 * N:13 + 5 * N]
-            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w))
+            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
             volt = np.where(is_dc, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
         if k % opts.log_every == 0:

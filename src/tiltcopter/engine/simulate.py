@@ -135,7 +135,7 @@ def _default_configs(vehicles, groups):
     feed-forward, estimator, allocation), and a function of ``body_arrays`` giving every vehicle's
     own PID gains (kp, ki, kd, i_max, (B, 6) each): ``ControllerConfig.for_vehicle`` of each
     vehicle, without a config object per vehicle (10,000 of them took seconds)."""
-    from ..control.config import default_pid_arrays, mean_lever
+    from ..control.config import default_pid_arrays, mean_lever, thrust_max
     from ..control.pid import integral_bound
 
     reps, group = groups
@@ -143,10 +143,13 @@ def _default_configs(vehicles, groups):
     configs = [made[0]] * len(vehicles) if len(reps) == 1 else [made[g] for g in group]
     lever = np.array([mean_lever(r) for r in reps])[group]
     gravity = np.array([r.gravity for r in reps])[group]
+    thrust = np.array([thrust_max(r) for r in reps])[group]
+    n_rotors = np.array([r.n_arms for r in reps])[group]
 
     def pids(bodies):
         mass, J, _ = bodies
-        kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever)
+        kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever, thrust,
+                                             n_rotors)
         return kp, ki, kd, integral_bound(ki, lim)
     return configs, pids
 
@@ -298,7 +301,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     seeds : int or (B,) non-negative ints — each vehicle's random streams
         (``engine.random``); default ``0..B-1``.  Pass them explicitly for results independent
         of a vehicle's position in the batch.
-    wind : ``tiltcopter.plant.Wind`` (mean and Dryden turbulence) for every vehicle; default still air.
+    wind : ``tiltcopter.plant.Wind`` (mean and Dryden turbulence) for every vehicle, or a list of B
+        (each vehicle its own; ``None`` in it: still air); default still air.
     log_rate : Hz — samples per second in the result (a whole divisor of ``1/dt``).
     gyroscopic : add the spinning rotors' gyroscopic torque.
     servo_reaction : add the servos' reaction torque on the body, ``-I theta_ddot`` about each
@@ -307,7 +311,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
     from ..control.config import AllocationMethod
-    from ..plant.wind import Wind, wind_filter, wind_initial_state
+    from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_velocity_W
     from ..vehicle import Vehicle
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
@@ -372,11 +376,16 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         pose_every = every(s0.pose.rate_hz, "sensors.pose.rate_hz")
         pose_dt = 1.0 / s0.pose.rate_hz
         D = int(math.ceil(s0.pose.latency / dt - 1e-9))
-    wind = Wind() if wind is None else wind
-    if not isinstance(wind, Wind):
-        raise ValueError("wind must be a tiltcopter.plant.Wind (or None for still air)")
-    filt = wind_filter(wind, dt)
-    wind_on = wind.turbulence != "none"
+    winds = [Wind() if w is None else w for w in (wind if isinstance(wind, (list, tuple)) else [wind])]
+    if len(winds) not in (1, B) or not all(isinstance(w, Wind) for w in winds):
+        raise ValueError(f"wind must be a tiltcopter.plant.Wind, None for still air, or a list of {B} of them "
+                         f"(one per vehicle)")
+    # one filter per distinct wind; vehicles beyond the first filter's get their own fields in P
+    made = {}
+    filts = [made[w] if w in made else made.setdefault(w, wind_filter(w, dt)) for w in winds]
+    filts = filts * B if len(filts) == 1 else filts
+    filt = filts[0]
+    wind_on = any(w.turbulence != "none" or w.ramp_time > 0 for w in winds)
 
     if x0 is None:
         x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -403,11 +412,13 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                         gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
+    if any(f is not filt for f in filts):
+        _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
     Z = to_chunks(widen(z0, 13, N), C)
     NZ = 13 + 6 * N
     NU = 4 * rotor_slots(N)
-    U0 = np.concatenate([widen(held, 0, N), np.tile(filt.mean_W, (B, 1))], axis=1)
+    U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
     U = to_chunks(U0, C)
     nc = Z.shape[0]
     S = np.zeros((nc, k.NPID * C))
@@ -426,8 +437,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if wind_on:
         n5 = np.empty((B, 5))
         normals_of_nb(keys[:, 2], 0, n5)
-        XW0[:] = wind_initial_state(filt, n5)
-        U0[:, NU:] = filt.mean_W + (filt.R_WA @ filt.C @ XW0.T).T
+        for b, f in enumerate(filts):
+            XW0[b] = wind_initial_state(f, n5[b])
+            U0[b, NU:] = wind_velocity_W(XW0[b], f, 0.0)
         U = to_chunks(U0, C)
     BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)
@@ -497,6 +509,17 @@ _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown
 
 
 @wraps(_simulate)
+def _wind_rows(P: np.ndarray, C: int, filts) -> None:
+    """Each vehicle's own wind filter into its chunk of ``P`` (``batch._wind_fields``'s fields)."""
+    from .batch import _wind_fields
+    row = np.zeros(k.NV)
+    for b, f in enumerate(filts):
+        _wind_fields(row, f)
+        c, j = divmod(b, C)
+        for lo, n in ((k.V_WMEAN, 3), (k.V_PHI, 25), (k.V_GAM, 25), (k.V_RC, 15), (k.V_WRAMP, 1)):
+            P[c, lo * C + j:(lo + n) * C + j:C] = row[lo:lo + n]
+
+
 def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     from ..vehicle import Vehicle
     from .compiling import compile_notice, mark_ready, start_helper

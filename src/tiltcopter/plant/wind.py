@@ -20,7 +20,8 @@ statistics therefore do not depend on the step.  The initial state is drawn from
 stationary distribution, ``x_0 = chol(P) n`` with ``A P + P A^T + B B^T = 0``.
 
 Low-altitude intensities and scales (MIL-F-8785C, ``h`` in ft, clamped to [10, 1000] ft,
-``W20`` the mean wind at 20 ft): ``sigma_w = 0.1 W20``,
+``W20`` the mean wind at 20 ft; its named intensities light, moderate and severe are W20 = 15,
+30 and 45 kt, ``W20_LEVELS``): ``sigma_w = 0.1 W20``,
 ``sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4``, ``L_w = h``,
 ``L_u = L_v = h / (0.177 + 0.000823 h)^1.2`` (:func:`dryden_low_altitude`, SI in and out).
 
@@ -36,16 +37,19 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 __all__ = [
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
-    "wind_velocity_W", "WIND_STATE_SIZE",
+    "wind_velocity_W", "WIND_STATE_SIZE", "W20_LEVELS",
 ]
 
 WIND_STATE_SIZE = 5
 FT = 0.3048
+KNOT = 1852.0 / 3600.0
+W20_LEVELS = {"light": 15.0 * KNOT, "moderate": 30.0 * KNOT, "severe": 45.0 * KNOT}
+"""m/s: MIL-F-8785C's low-altitude turbulence intensities, W20 = 15 / 30 / 45 kt (Sec. 3.7.3, Fig. 11)."""
 
 
 class Wind(BaseModel):
@@ -59,9 +63,31 @@ class Wind(BaseModel):
     altitude: float = Field(default=2.0, gt=0)
     """Height above ground for the low-altitude scales, m (clamped to 3.048-304.8 m)."""
     w20: float | None = Field(default=None, ge=0)
-    """Mean wind speed at 20 ft (6.1 m), m/s; ``None`` takes ``|mean_W|``."""
+    """Mean wind speed at 20 ft (6.1 m), m/s; ``None`` takes ``intensity``'s, else ``|mean_W|``."""
+    intensity: Literal["light", "moderate", "severe"] | None = None
+    """MIL-F-8785C's named turbulence intensity (``W20_LEVELS``), instead of ``w20``."""
     min_airspeed: float = Field(default=1.0, gt=0)
     """Floor of the advection speed ``V``, m/s (a hovering vehicle in still air)."""
+
+    @model_validator(mode="after")
+    def _intensity(self) -> Wind:
+        if self.intensity is not None and self.w20 is not None:
+            raise ValueError(f"give either w20 ({self.w20} m/s) or intensity ({self.intensity!r}), not both")
+        if self.turbulence == "dryden" and self.w20 is None and self.intensity is None and not any(self.mean_W):
+            raise ValueError("Dryden turbulence needs its intensity: give w20 (m/s), intensity (light, moderate, "
+                             "severe) or a mean wind mean_W")
+        return self
+
+    @property
+    def turbulence_w20(self) -> float:
+        """The W20 (m/s) the turbulence's intensities are scaled by: ``w20``, ``intensity``'s, or ``|mean_W|``."""
+        if self.w20 is not None:
+            return self.w20
+        if self.intensity is not None:
+            return W20_LEVELS[self.intensity]
+        return float(np.linalg.norm(self.mean_W))
+    ramp_time: float = Field(default=0.0, ge=0)
+    """s: the mean wind grows linearly from 0 at ``t = 0`` to ``mean_W`` at ``ramp_time`` (0: there from the start)."""
 
 
 def dryden_low_altitude(altitude, w20) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +117,8 @@ class WindFilter:
     mean_W: np.ndarray
     """(3,) m/s."""
     dt: float
+    ramp_time: float = 0.0
+    """s: the mean's ramp (``Wind.ramp_time``)."""
 
 
 def _blocks(T: float, sigma: float, order: int):
@@ -127,7 +155,7 @@ def wind_filter(wind: Wind, dt: float) -> WindFilter:
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     Phi, Gamma, C, P0 = (np.zeros((5, 5)), np.zeros((5, 5)), np.zeros((3, 5)), np.zeros((5, 5)))
     if wind.turbulence == "dryden":
-        w20 = speed if wind.w20 is None else wind.w20
+        w20 = wind.turbulence_w20
         sigma, L = dryden_low_altitude(wind.altitude, w20)
         V = max(speed, wind.min_airspeed)
         for axis, (sl, order) in enumerate(((slice(0, 1), 1), (slice(1, 3), 2), (slice(3, 5), 2))):
@@ -135,7 +163,7 @@ def wind_filter(wind: Wind, dt: float) -> WindFilter:
             Phi[sl, sl], Gamma[sl, sl] = _discretise(A, B, dt)
             C[axis, sl] = Ck[0]
             P0[sl, sl] = np.linalg.cholesky(P)
-    return WindFilter(Phi, Gamma, C, P0, R, mean, float(dt))
+    return WindFilter(Phi, Gamma, C, P0, R, mean, float(dt), float(wind.ramp_time))
 
 
 def wind_initial_state(filt: WindFilter, normals) -> np.ndarray:
@@ -149,7 +177,9 @@ def wind_step(x, normals, filt: WindFilter) -> np.ndarray:
     return np.einsum("ij,...j->...i", filt.Phi, x) + np.einsum("ij,...j->...i", filt.Gamma, np.asarray(normals, dtype=float))
 
 
-def wind_velocity_W(x, filt: WindFilter) -> np.ndarray:
-    """``mean_W + R_WA C x``, m/s, ``(..., 3)``."""
+def wind_velocity_W(x, filt: WindFilter, t: float | None = None) -> np.ndarray:
+    """``r mean_W + R_WA C x``, m/s, ``(..., 3)``, at time ``t`` (s): ``r = min(t / ramp_time, 1)``
+    with a ramp, else (or without ``t``) 1."""
     gust = np.einsum("ij,...j->...i", filt.C, np.asarray(x, dtype=float))
-    return filt.mean_W + np.einsum("ij,...j->...i", filt.R_WA, gust)
+    r = 1.0 if filt.ramp_time <= 0 or t is None else min(t / filt.ramp_time, 1.0)
+    return r * filt.mean_W + np.einsum("ij,...j->...i", filt.R_WA, gust)

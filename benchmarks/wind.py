@@ -1,0 +1,120 @@
+"""Flight in wind: the largest position and attitude errors of the paper's manoeuvre (55 deg) per
+wind level, 8 seeds each, noisy sensors, the tuned exact set-up (the defaults of ``simulate``).
+
+Levels: calm; Dryden turbulence of MIL-F-8785C at W20 = 15, 30, 45 kt (light, moderate, severe),
+alone and with a mean wind of W20 along world x.  Every level and seed is one vehicle of a
+single batch.  ``--start settled`` (default): the vehicle holds its start pose while the mean wind
+ramps in over 2 s, 2 s more, then flies the manoeuvre, and the errors are taken over the
+manoeuvre; ``--start step``: the manoeuvre from t = 0 with the whole mean wind there from the
+start (a step of wind on a vehicle at rest), the errors over the whole flight.  Prints one row per level: flights stable (finished) out of 8, then the mean and
+worst of the flights' maximum position error (mm) and attitude error (mrad); the last line is
+one JSON object of the same numbers.
+``--old-limits`` caps the integrators as before the authority-based limits (position m g / 4,
+attitude m g lever / 20): with ``--disturbance off`` the controller as it was.
+Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--old-limits]``.
+"""
+
+import argparse
+import json
+import os
+
+os.environ.setdefault("TILTCOPTER_HELPER", "1")
+
+import numpy as np  # noqa: E402
+
+import tiltcopter as tc  # noqa: E402
+from tiltcopter.control.config import AllocationConfig, AllocationMethod, ControllerConfig  # noqa: E402
+from tiltcopter.control.pid import attitude_error  # noqa: E402
+from tiltcopter.plant.wind import Wind  # noqa: E402
+from tiltcopter.scenario import PaperManoeuvre  # noqa: E402
+
+KT = 0.514444
+SEEDS = 8
+
+
+PRE = 4.0       # s before the manoeuvre with --start settled
+RAMP = 2.0      # s of the mean wind's ramp with --start settled
+
+
+def levels(ramp):
+    out = [("calm", None)]
+    for kt in (15, 30, 45):
+        out.append((f"turbulence W20 {kt} kt", Wind(turbulence="dryden", w20=kt * KT)))
+    for kt in (15, 30, 45):
+        out.append((f"turbulence + mean {kt} kt", Wind(mean_W=(kt * KT, 0.0, 0.0), turbulence="dryden",
+                                                        ramp_time=ramp)))
+    return out
+
+
+def rows_of(ref, pre):
+    """The manoeuvre's reference rows (K, 19) and times, after ``pre`` s holding its first pose."""
+    dw = ref.domega_B if ref.domega_B is not None else np.gradient(ref.omega_B, ref.t, axis=0)
+    rows = np.concatenate([ref.p_W, ref.v_W, ref.a_W, ref.q_WB, ref.omega_B, dw], axis=1)
+    if pre == 0:
+        return rows, ref.t
+    hold = np.r_[ref.p_W[0], np.zeros(6), ref.q_WB[0], np.zeros(6)]
+    return np.vstack([hold, rows]), np.r_[0.0, pre + ref.t]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--disturbance", choices=("default", "on", "off"), default="default")
+    ap.add_argument("--start", choices=("settled", "step"), default="settled")
+    ap.add_argument("--tau", type=float, default=None, help="the force estimate's time constant, s (with --disturbance on)")
+    ap.add_argument("--old-limits", action="store_true")
+    args = ap.parse_args()
+    pre = PRE if args.start == "settled" else 0.0
+    v = tc.Vehicle.from_preset("double-tilt")
+    ref = PaperManoeuvre(np.radians(55.0)).sample(1e-3)
+    x0 = np.r_[ref.p_W[0], ref.q_WB[0], np.zeros(6)]
+    kw = {}
+    if args.disturbance != "default":
+        from tiltcopter.control.config import DisturbanceConfig
+        dist = DisturbanceConfig.tuned() if args.disturbance == "on" else DisturbanceConfig()
+        if args.tau is not None and args.disturbance == "on":
+            dist = DisturbanceConfig(force_time_constant=args.tau)
+        kw["disturbance"] = dist
+    gains = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method=AllocationMethod.EXACT), **kw)
+    if args.old_limits:
+        from tiltcopter.control.config import mean_lever
+        lever = mean_lever(v)
+        gains = gains.model_copy(update={
+            "position": gains.position.model_copy(update={"integral_limit": (0.25 * v.weight,) * 3}),
+            "attitude": gains.attitude.model_copy(update={"integral_limit": (0.05 * v.weight * lever,) * 3})})
+    lv = levels(RAMP if pre > 0 else 0.0)
+    B = len(lv) * SEEDS
+    winds = [w for _, w in lv for _ in range(SEEDS)]
+    seeds = np.tile(np.arange(SEEDS), len(lv))
+    rows, times = rows_of(ref, pre)
+    res = tc.simulate([v] * B, pre + ref.t[-1], x0=np.tile(x0, (B, 1)), reference=np.tile(rows, (B, 1, 1)),
+                      reference_times=times, gains=[gains] * B, seeds=seeds, wind=winds)
+    keep = res.t >= pre - 1e-9
+    table = {}
+    print(f"{'level':28s} {'stable':>6s} {'pos mean':>9s} {'pos max':>8s} {'att mean':>9s} {'att max':>8s}")
+    for j, (name, _) in enumerate(lv):
+        pe, ae, ok = [], [], 0
+        for i in range(j * SEEDS, (j + 1) * SEEDS):
+            st, rf = res.state[i][keep], res.reference[i][keep]
+            fin = res.exit_status(i)[0].name == "FINISHED"
+            ok += fin
+            good = np.all(np.isfinite(st), axis=1)
+            e_p = np.linalg.norm(st[good, :3] - rf[good, :3], axis=1)
+            e_a = np.linalg.norm(attitude_error(st[good, 3:7], rf[good, 9:13]), axis=1)
+            pe.append(np.max(e_p) * 1e3 if fin else np.inf)
+            ae.append(np.max(e_a) * 1e3 if fin else np.inf)
+        fin_p = [p for p in pe if np.isfinite(p)]
+        fin_a = [a for a in ae if np.isfinite(a)]
+        row = dict(stable=ok, pos_mean_mm=float(np.mean(fin_p)) if fin_p else None,
+                   pos_max_mm=float(np.max(fin_p)) if fin_p else None,
+                   att_mean_mrad=float(np.mean(fin_a)) if fin_a else None,
+                   att_max_mrad=float(np.max(fin_a)) if fin_a else None)
+        table[name] = row
+        f = (lambda x: f"{x:9.1f}" if x is not None else "        -")
+        print(f"{name:28s} {ok:4d}/8 {f(row['pos_mean_mm'])} {f(row['pos_max_mm'])[1:]} "
+              f"{f(row['att_mean_mrad'])} {f(row['att_max_mrad'])[1:]}")
+    print(json.dumps({"disturbance": args.disturbance, "start": args.start, "tau": args.tau,
+                      "old_limits": args.old_limits, "levels": table}))
+
+
+if __name__ == "__main__":
+    main()
