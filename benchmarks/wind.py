@@ -11,7 +11,8 @@ worst of the flights' maximum position error (mm) and attitude error (mrad); the
 one JSON object of the same numbers.
 ``--old-limits`` caps the integrators as before the authority-based limits (position m g / 4,
 attitude m g lever / 20): with ``--disturbance off`` the controller as it was.
-Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--old-limits]``.
+Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--old-limits]
+[--position-bandwidth W]``.
 """
 
 import argparse
@@ -62,6 +63,7 @@ def main():
     ap.add_argument("--start", choices=("settled", "step"), default="settled")
     ap.add_argument("--tau", type=float, default=None, help="the force estimate's time constant, s (with --disturbance on)")
     ap.add_argument("--old-limits", action="store_true")
+    ap.add_argument("--position-bandwidth", type=float, default=2.0, help="rad/s (ControllerConfig.for_vehicle)")
     args = ap.parse_args()
     pre = PRE if args.start == "settled" else 0.0
     v = tc.Vehicle.from_preset("double-tilt")
@@ -74,7 +76,8 @@ def main():
         if args.tau is not None and args.disturbance == "on":
             dist = DisturbanceConfig(force_time_constant=args.tau)
         kw["disturbance"] = dist
-    gains = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method=AllocationMethod.EXACT), **kw)
+    gains = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method=AllocationMethod.EXACT),
+                                         position_bandwidth=args.position_bandwidth, **kw)
     if args.old_limits:
         from tiltcopter.control.config import mean_lever
         lever = mean_lever(v)
@@ -113,7 +116,7 @@ def main():
         print(f"{name:28s} {ok:4d}/8 {f(row['pos_mean_mm'])} {f(row['pos_max_mm'])[1:]} "
               f"{f(row['att_mean_mrad'])} {f(row['att_max_mrad'])[1:]}")
     print(json.dumps({"disturbance": args.disturbance, "start": args.start, "tau": args.tau,
-                      "old_limits": args.old_limits, "levels": table}))
+                      "old_limits": args.old_limits, "position_bandwidth": args.position_bandwidth, "levels": table}))
 
 
 if __name__ == "__main__":

@@ -122,3 +122,18 @@ def test_binding_joint_limits_still_hover_at_a_power_cost():
     assert np.max(r.alpha) > math.radians(100) - 1e-9  # a limit binds
     free = tiltcopter.trim(V["double-tilt"], roll, 0.0, 0.0)
     assert r.power > free.power * (1 + 1e-6)
+
+
+def test_trim_reports_its_servo_and_thrust_margins():
+    """Level hover: every rotor lifts a quarter of the weight, so the thrust margin is
+    ``k w_max^2 - m g / 4`` (closed form) and the joints sit away from their stops; at a roll of
+    90 deg trim is feasible only with a joint on its stop: no servo margin left."""
+    v = Vehicle.from_preset("double-tilt")
+    level = tiltcopter.trim(v, 0.0, 0.0)
+    k, w_max = float(v.arrays.k[0]), float(v.arrays.max_speed[0])
+    assert level.feasible
+    assert level.thrust_margin == pytest.approx(k * w_max ** 2 - v.weight / 4, rel=1e-6)
+    assert level.servo_margin > 0.1
+    edge = tiltcopter.trim(v, math.radians(90.0), 0.0)
+    assert edge.feasible and abs(edge.servo_margin) < 1e-6 < level.servo_margin
+    assert np.isfinite(edge.thrust_margin) and edge.thrust_margin > 0

@@ -54,6 +54,10 @@ class TrimResult:
     """Net torque in body axes, N m, (3,)."""
     message: str
     """How the result was reached, or why there is no hover."""
+    servo_margin: float = math.inf
+    """rad: the least distance of a tilting joint of a rotor in use from its stops (inf: no such joint)."""
+    thrust_margin: float = math.inf
+    """N: the least thrust a rotor in use has left, ``k w_max^2 - |T_i|`` (inf: no rotor in use)."""
 
 
 def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimConfig | None = None) -> TrimResult:
@@ -82,8 +86,14 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
         omega = g.speed(T)
         ok = bool(np.all(np.abs(rF) <= tol_F) and np.all(np.abs(rM) <= tol_M)
                   and g.within_limits(a, b, omega, active))
+        servo = [np.minimum(x - lo, hi - x)[tilt & active] for x, lo, hi, tilt in (
+            (a, g.alpha_min, g.alpha_max, g.alpha_tilt), (b, g.beta_min, g.beta_max, g.beta_tilt))]
+        servo = np.concatenate(servo)
+        left = (g.thrust_max - np.abs(T))[active]
         return TrimResult(ok, a, b, omega, T, float(np.sum(np.abs(T))), float(np.sum(kp * np.abs(T) ** 1.5)),
-                          rF, rM, message if ok else f"no hover within the limits: {message}")
+                          rF, rM, message if ok else f"no hover within the limits: {message}",
+                          float(np.min(servo)) if servo.size else math.inf,
+                          float(np.min(left)) if left.size else math.inf)
 
     rest_a, rest_b = g.alpha_fixed.copy(), g.beta_fixed.copy()
     if bool(np.all(g.planar)):
