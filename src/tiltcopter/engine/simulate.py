@@ -98,6 +98,9 @@ class SimulationResult:
     """(B,) ``ExitStatus`` codes."""
     exit_time: np.ndarray
     """(B,) s: when the vehicle stopped (``t_final`` when finished)."""
+    wind: np.ndarray | None = None
+    """(B, T, 3) m/s: the wind velocity in the world frame the plant flew in (mean, its ramp and
+    the turbulence), not in ``to_table``."""
 
     @property
     def n_vehicles(self) -> int:
@@ -501,14 +504,39 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if late.any():
         for a in (z, u, y, r, w):
             a[late] = np.nan
+    wl = _wind_log(filts, keys[:, 2], XW0, n_steps, log_every, dt, wind_on)
+    wl[late] = np.nan
     return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
-                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w)
+                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w, wind=wl)
 
 
 _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown in this process
 
 
-@wraps(_simulate)
+def _wind_log(filts, keys, XW0, n_steps: int, log_every: int, dt: float, wind_on: bool) -> np.ndarray:
+    """The wind of every logged step (B, T, 3), m/s: the kernels' turbulence recursion replayed
+    from the same draws (``wind_advance``: normals ``5 (k + 1) ..`` of each vehicle's wind stream)."""
+    B, T = len(filts), n_steps // log_every + 1
+    out = np.empty((B, T, 3))
+    if not wind_on:
+        out[:] = np.array([f.mean_W for f in filts])[:, None, :]
+        return out
+    Phi, Gam = np.array([f.Phi for f in filts]), np.array([f.Gamma for f in filts])
+    RC = np.array([f.R_WA @ f.C for f in filts])
+    mean = np.array([f.mean_W for f in filts])
+    ramp = np.array([f.ramp_time for f in filts])
+    x, n5 = XW0.copy(), np.empty((B, 5))
+    for kk in range(0, n_steps + 1):
+        if kk % log_every == 0:
+            r = np.where(ramp > 0, np.minimum(kk * dt / np.where(ramp > 0, ramp, 1.0), 1.0), 1.0)
+            out[:, kk // log_every] = r[:, None] * mean + np.einsum("bij,bj->bi", RC, x)
+        if kk == n_steps:
+            break
+        normals_of_nb(keys, 5 * (kk + 1), n5)
+        x = np.einsum("bij,bj->bi", Phi, x) + np.einsum("bij,bj->bi", Gam, n5)
+    return out
+
+
 def _wind_rows(P: np.ndarray, C: int, filts) -> None:
     """Each vehicle's own wind filter into its chunk of ``P`` (``batch._wind_fields``'s fields)."""
     from .batch import _wind_fields
@@ -520,6 +548,7 @@ def _wind_rows(P: np.ndarray, C: int, filts) -> None:
             P[c, lo * C + j:(lo + n) * C + j:C] = row[lo:lo + n]
 
 
+@wraps(_simulate)
 def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     from ..vehicle import Vehicle
     from .compiling import compile_notice, mark_ready, start_helper
