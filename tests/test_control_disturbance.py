@@ -125,3 +125,11 @@ def test_observer_peak_in_the_wind_step_is_below_the_integrators():
         r = simulate(V, 3.0, x0=x0, reference=ref, gains=cfg, sensors=False, wind=Wind(mean_W=(10.0, 0.0, 0.0)))
         peaks.append(np.max(np.linalg.norm(r.state[0, :, :3] - ref[:3], axis=1)))
     assert peaks[0] < 0.5 * peaks[1]
+
+
+def test_the_wind_set_up_is_the_observer_at_twice_the_position_bandwidth():
+    cfg = ControllerConfig.for_wind(V, allocation=EXACT)
+    assert cfg.disturbance == DisturbanceConfig.tuned() and cfg.disturbance.enabled
+    ref = ControllerConfig.for_vehicle(V, allocation=EXACT, position_bandwidth=4.0)
+    assert cfg.position == ref.position and cfg.attitude == ref.attitude
+    assert not ControllerConfig.for_vehicle(V).disturbance.enabled

@@ -10,10 +10,12 @@ Model-based tracking terms (``control.controller``), each on by default in ``for
 and off in a bare ``ControllerConfig``: the servo-lag lead ``lead_time`` (s), the drag
 feed-forward ``drag_feedforward`` and the latency-compensating estimator ``estimator``
 (``control.estimator``) between the sensors and the controller.  The disturbance observer
-``disturbance`` (``DisturbanceConfig``) is off in both: on the paper's manoeuvre in calm air
-with noisy sensors it costs millimetres (the accelerometer's bias estimate enters the force
-estimate), in wind it saves tens to hundreds (``benchmarks/wind.py``); turn it on with
-``disturbance=DisturbanceConfig.tuned()``.
+``disturbance`` (``DisturbanceConfig``) is off in both: at the default position bandwidth of
+2 rad/s it costs calm air on the paper's manoeuvre with noisy sensors 1.6 mm (the
+accelerometer's bias estimate enters the force estimate).  ``ControllerConfig.for_wind`` is the
+set-up for wind: the observer with a position bandwidth of 4 rad/s, as accurate in calm air
+once the bias estimate has settled and an order of magnitude better in wind
+(``benchmarks/wind.py``).
 """
 
 from __future__ import annotations
@@ -167,11 +169,11 @@ class DisturbanceConfig(_Frozen):
 
     @classmethod
     def tuned(cls) -> DisturbanceConfig:
-        """The force estimate at 15 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
-        and mean wind with noisy sensors (``benchmarks/wind.py``: 50 ms rejected gusts less, calm
-        air was the same); no torque estimate, as the plant's wind makes no moment and the
-        differentiated gyro only adds noise to the attitude loop."""
-        return cls(force_time_constant=0.015, torque_time_constant=None)
+        """The force estimate at 8 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
+        and mean wind with noisy sensors (``benchmarks/wind.py``: at 50 and 15 ms gusts were
+        rejected less, calm air the same); no torque estimate, as the plant's wind makes no
+        moment and the differentiated gyro only adds noise to the attitude loop."""
+        return cls(force_time_constant=0.008, torque_time_constant=None)
 
 
 def thrust_max(vehicle) -> float:
@@ -288,6 +290,14 @@ class ControllerConfig(_Frozen):
                    drag_feedforward=drag_feedforward,
                    estimator=EstimatorConfig.tuned() if estimator is None else estimator,
                    disturbance=DisturbanceConfig() if disturbance is None else disturbance)
+
+    @classmethod
+    def for_wind(cls, vehicle, **kwargs) -> ControllerConfig:
+        """``for_vehicle`` with the disturbance observer (``DisturbanceConfig.tuned()``) and a
+        position bandwidth of 4 rad/s (module docstring); ``kwargs`` as ``for_vehicle``'s."""
+        kwargs.setdefault("position_bandwidth", 4.0)
+        kwargs.setdefault("disturbance", DisturbanceConfig.tuned())
+        return cls.for_vehicle(vehicle, **kwargs)
 
 
 class TrimConfig(_Frozen):
