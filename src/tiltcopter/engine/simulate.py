@@ -102,6 +102,9 @@ class SimulationResult:
     """(B,) ``ExitStatus`` codes."""
     exit_time: np.ndarray
     """(B,) s: when the vehicle stopped (``t_final`` when finished)."""
+    wind: np.ndarray | None = None
+    """(B, T, 3) m/s: the wind velocity in the world frame the plant flew in (mean, its ramp and
+    the turbulence), not in ``to_table``."""
 
     @property
     def n_vehicles(self) -> int:
@@ -139,7 +142,7 @@ def _default_configs(vehicles, groups):
     feed-forward, estimator, allocation), and a function of ``body_arrays`` giving every vehicle's
     own PID gains (kp, ki, kd, i_max, (B, 6) each): ``ControllerConfig.for_vehicle`` of each
     vehicle, without a config object per vehicle (10,000 of them took seconds)."""
-    from ..control.config import default_pid_arrays, mean_lever
+    from ..control.config import default_pid_arrays, mean_lever, thrust_max
     from ..control.pid import integral_bound
 
     reps, group = groups
@@ -147,10 +150,13 @@ def _default_configs(vehicles, groups):
     configs = [made[0]] * len(vehicles) if len(reps) == 1 else [made[g] for g in group]
     lever = np.array([mean_lever(r) for r in reps])[group]
     gravity = np.array([r.gravity for r in reps])[group]
+    thrust = np.array([thrust_max(r) for r in reps])[group]
+    n_rotors = np.array([r.n_arms for r in reps])[group]
 
     def pids(bodies):
         mass, J, _ = bodies
-        kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever)
+        kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever, thrust,
+                                             n_rotors)
         return kp, ki, kd, integral_bound(ki, lim)
     return configs, pids
 
@@ -319,7 +325,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     seeds : int or (B,) non-negative ints — each vehicle's random streams
         (``engine.random``); default ``0..B-1``.  Pass them explicitly for results independent
         of a vehicle's position in the batch.
-    wind : ``tiltcopter.plant.Wind`` (mean and Dryden turbulence) for every vehicle; default still air.
+    wind : ``tiltcopter.plant.Wind`` (mean and Dryden turbulence) for every vehicle, or a list of B
+        (each vehicle its own; ``None`` in it: still air); default still air.
     log_rate : Hz — samples per second in the result (a whole divisor of ``1/dt``).
     gyroscopic : the spinning rotors' gyroscopic torque, of the body's rotation and of the
         tilting joints' (on by default; off is the paper's analysis, Sec. 2.2).
@@ -334,7 +341,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
     from ..control.config import AllocationMethod
-    from ..plant.wind import Wind, wind_filter, wind_initial_state
+    from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_velocity_W
     from ..vehicle import Vehicle
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
@@ -418,11 +425,16 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         pose_every = every(s0.pose.rate_hz, "sensors.pose.rate_hz")
         pose_dt = 1.0 / s0.pose.rate_hz
         D = int(math.ceil(s0.pose.latency / dt - 1e-9))
-    wind = Wind() if wind is None else wind
-    if not isinstance(wind, Wind):
-        raise InputError("wind must be a tiltcopter.plant.Wind (or None for still air)")
-    filt = wind_filter(wind, dt)
-    wind_on = wind.turbulence != "none"
+    winds = [Wind() if w is None else w for w in (wind if isinstance(wind, (list, tuple)) else [wind])]
+    if len(winds) not in (1, B) or not all(isinstance(w, Wind) for w in winds):
+        raise InputError(f"wind must be a tiltcopter.plant.Wind, None for still air, or a list of {B} of them "
+                         f"(one per vehicle)")
+    # one filter per distinct wind; vehicles beyond the first filter's get their own fields in P
+    made = {}
+    filts = [made[w] if w in made else made.setdefault(w, wind_filter(w, dt)) for w in winds]
+    filts = filts * B if len(filts) == 1 else filts
+    filt = filts[0]
+    wind_on = any(w.turbulence != "none" or w.ramp_time > 0 for w in winds)
 
     if x0 is None:
         x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -463,11 +475,13 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                         gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
+    if any(f is not filt for f in filts):
+        _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
     Z = to_chunks(widen(z0, 13, N), C)
     NZ = 13 + 6 * N
     NU = 4 * rotor_slots(N)
-    U0 = np.concatenate([widen(held, 0, N), np.tile(filt.mean_W, (B, 1))], axis=1)
+    U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
     U = to_chunks(U0, C)
     nc = Z.shape[0]
     S = np.zeros((nc, k.NPID * C))
@@ -486,8 +500,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if wind_on:
         n5 = np.empty((B, 5))
         normals_of_nb(keys[:, 2], 0, n5)
-        XW0[:] = wind_initial_state(filt, n5)
-        U0[:, NU:] = filt.mean_W + (filt.R_WA @ filt.C @ XW0.T).T
+        for b, f in enumerate(filts):
+            XW0[b] = wind_initial_state(f, n5[b])
+            U0[b, NU:] = wind_velocity_W(XW0[b], f, 0.0)
         U = to_chunks(U0, C)
     BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)
@@ -549,11 +564,48 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if late.any():
         for a in (z, u, y, r, w):
             a[late] = np.nan
+    wl = _wind_log(filts, keys[:, 2], XW0, n_steps, log_every, dt, wind_on)
+    wl[late] = np.nan
     return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
-                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w)
+                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w, wind=wl)
 
 
 _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown in this process
+
+
+def _wind_log(filts, keys, XW0, n_steps: int, log_every: int, dt: float, wind_on: bool) -> np.ndarray:
+    """The wind of every logged step (B, T, 3), m/s: the kernels' turbulence recursion replayed
+    from the same draws (``wind_advance``: normals ``5 (k + 1) ..`` of each vehicle's wind stream)."""
+    B, T = len(filts), n_steps // log_every + 1
+    out = np.empty((B, T, 3))
+    if not wind_on:
+        out[:] = np.array([f.mean_W for f in filts])[:, None, :]
+        return out
+    Phi, Gam = np.array([f.Phi for f in filts]), np.array([f.Gamma for f in filts])
+    RC = np.array([f.R_WA @ f.C for f in filts])
+    mean = np.array([f.mean_W for f in filts])
+    ramp = np.array([f.ramp_time for f in filts])
+    x, n5 = XW0.copy(), np.empty((B, 5))
+    for kk in range(0, n_steps + 1):
+        if kk % log_every == 0:
+            r = np.where(ramp > 0, np.minimum(kk * dt / np.where(ramp > 0, ramp, 1.0), 1.0), 1.0)
+            out[:, kk // log_every] = r[:, None] * mean + np.einsum("bij,bj->bi", RC, x)
+        if kk == n_steps:
+            break
+        normals_of_nb(keys, 5 * (kk + 1), n5)
+        x = np.einsum("bij,bj->bi", Phi, x) + np.einsum("bij,bj->bi", Gam, n5)
+    return out
+
+
+def _wind_rows(P: np.ndarray, C: int, filts) -> None:
+    """Each vehicle's own wind filter into its chunk of ``P`` (``batch._wind_fields``'s fields)."""
+    from .batch import _wind_fields
+    row = np.zeros(k.NV)
+    for b, f in enumerate(filts):
+        _wind_fields(row, f)
+        c, j = divmod(b, C)
+        for lo, n in ((k.V_WMEAN, 3), (k.V_PHI, 25), (k.V_GAM, 25), (k.V_RC, 15), (k.V_WRAMP, 1)):
+            P[c, lo * C + j:(lo + n) * C + j:C] = row[lo:lo + n]
 
 
 @wraps(_simulate)
