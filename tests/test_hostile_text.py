@@ -84,3 +84,27 @@ def test_names_keep_json_strict(name):
 def test_control_characters_in_names_refused(name):
     with pytest.raises(tc.DescriptionError, match="control character"):
         tc.Vehicle.from_preset("double-tilt").replace(name=name)
+
+
+def test_every_figure_shows_user_text_literally(tmp_path, monkeypatch):
+    """Whatever a figure function does with a name (title, legend, panel title), no text of the
+    saved figure starts mathtext; a figure's own log-axis tick labels keep theirs."""
+    seen = []
+    orig = figures._literal
+
+    def spy(fig):
+        orig(fig)
+        for ax in fig.axes:
+            for t in [ax.title, ax.xaxis.label, ax.yaxis.label, *(ax.get_legend().get_texts() if ax.get_legend() else [])]:
+                seen.append((t.get_text(), t._preprocess_math(t.get_text())[1]))
+        seen.extend((t.get_text(), t._preprocess_math(t.get_text())[1]) for t in fig.texts)
+    monkeypatch.setattr(figures, "_literal", spy)
+    name = "$\\frac{1}{2}$ quad"          # two dollars: mathtext unless neutralised
+    t = np.linspace(0, 1, 20)
+    figures.plot_clearance(tmp_path / "c.png", t, [0.01 + 0 * t], [name], [t], title=name)
+    figures.plot_rms_sweep(tmp_path / "r.png", [{"roll_deg": 10.0 * i, "stable": True, "setup": name,
+                                                 **{f"rms_{ph}_{k}": 1e-3 for ph in ("roll", "translate")
+                                                    for k in ("roll", "pitch", "yaw", "x", "y", "z")}}
+                                                for i in range(3)], ("roll", "pitch", "yaw"), "mrad", 1e3, title=name)
+    shown = [s for s, _ in seen if "frac" in s]
+    assert shown and all(not math for s, math in seen if "frac" in s)

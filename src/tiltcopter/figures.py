@@ -383,11 +383,30 @@ def plot_window_flight(path, t, x, clearance, omega, events, title="") -> Path:
     return _save(fig, path)
 
 
+def _literal(fig) -> None:
+    """Every title, axis label, legend entry and annotation of ``fig`` as literal text (``plain``
+    on each ``$`` not escaped yet): the figures use no mathtext, and vehicle names reach them in
+    many places.  Tick labels are left as the formatters make them (log axes use mathtext)."""
+    import re
+
+    texts = list(fig.texts)
+    for leg in fig.legends:
+        texts += leg.get_texts()
+    for ax in fig.axes:
+        texts += [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+        leg = ax.get_legend()
+        if leg is not None:
+            texts += leg.get_texts()
+    for t in texts:
+        t.set_text(re.sub(r"(?<!\\)\$", r"\\$", t.get_text()))
+
+
 def _save(fig, path) -> Path:
     from .files import atomic_path
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _literal(fig)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120)
