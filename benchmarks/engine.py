@@ -58,8 +58,9 @@ def best_of(n, run):
 
 def main():
     # compile time: a fresh process with an empty cache, then the cold start on the warm cache
+    base_env = {k: v for k, v in os.environ.items() if k != "TILTCOPTER_CACHE_DIR"}    # it would win over NUMBA_CACHE_DIR
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(base_env, NUMBA_CACHE_DIR=cache)
         t_first, _ = fresh(COLD + "; tc.simulate([tc.Vehicle.from_preset('double-tilt')] * 64, 0.01)", env)
         wait_for_helpers()
         t_cold, _ = fresh(COLD, env)
@@ -69,7 +70,7 @@ def main():
     print(f"cold start, warm cache (fresh process, 10 s of one vehicle): {t_cold:.2f} s   [target <= 2 s]")
     # the user's first command: `python -m tiltcopter` with an empty cache, in a scratch folder
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as work:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(base_env, NUMBA_CACHE_DIR=cache)
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "tiltcopter"], cwd=work, env=env, check=True, capture_output=True)
         first_flight = time.perf_counter() - t
