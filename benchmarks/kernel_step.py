@@ -1,0 +1,76 @@
+"""The compiled plant step alone: ``derivative`` then ``rk4_step`` of the engine's kernels, for
+one vehicle and for a chunk of 8, looped in a compiled driver on the arrays of a real flight
+(the double-tilt preset hovering, servo and motor models as flown, gyroscopic and reaction
+terms as simulate's defaults).  CPU time per step, best of 7: steadier than whole flights on a
+shared machine, and what kernel changes move.  The last line is one JSON object.
+Run: ``python benchmarks/kernel_step.py``.
+
+(A driver timing ``derivative`` alone measures nothing: its inputs do not change between
+iterations and its arrays are ``noalias``, so LLVM hoists the whole body out of the loop.)
+"""
+
+import json
+import time
+
+import numba as nb
+import numpy as np
+
+import tiltcopter as tc
+from tiltcopter.engine import kernels as k
+
+
+def arrays(C: int) -> dict:
+    """The arguments ``run_serial`` gets in a short flight of ``C`` vehicles (chunk 0)."""
+    import inspect
+
+    seen = {}
+    orig = k.run_serial
+
+    def spy(*a):
+        seen["a"] = a
+        return orig(*a)
+    k.run_serial = spy
+    try:
+        v = tc.Vehicle.from_preset("double-tilt")
+        tc.simulate([v] * C if C > 1 else v, 0.2, reference=[0.5, -0.2, 1.0, 0, 0, 0, 1], sensors=False,
+                    parallel=False)
+    finally:
+        k.run_serial = orig
+    return dict(zip(inspect.signature(orig.py_func).parameters, seen["a"]))
+
+
+@nb.njit
+def drive(m, tag, Z, P, U, K1, WR, FR, FW, mode, TAB):
+    n = Z.size
+    ZS, ZB, K2, K3, K4 = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    for _ in range(m):
+        k.derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
+        k.rk4_step(tag, Z, P, U, 1e-6, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
+
+
+def step_ns(C: int, m: int = 20000) -> float:
+    A = arrays(C)
+    tag, Z, P, U, TAB = A["tag"], A["Z"][0].copy(), A["P"][0], A["U"][0], A["TAB"]
+    N = len(tag[1])
+    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.NWR * N * C)
+    opt = A["opt"]
+    mode = k.chunk_mode(tag, P, opt[7] != 0, opt[9] != 0, 1e-3)
+    K1 = np.zeros(Z.size)
+    drive(1, tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
+    best = np.inf
+    for _ in range(7):
+        t = time.process_time()
+        drive(m, tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
+        best = min(best, time.process_time() - t)
+    return best / m * 1e9
+
+
+def main():
+    one, chunk = step_ns(1), step_ns(8)
+    print(f"plant step (derivative + RK4), one vehicle: {one:.0f} ns")
+    print(f"plant step, chunk of 8: {chunk:.0f} ns, {chunk / 8:.0f} ns per vehicle ({8 * one / chunk:.2f}x one vehicle's rate)")
+    print(json.dumps({"one_vehicle_step_ns": one, "chunk8_step_ns": chunk, "chunk_speedup": 8 * one / chunk}))
+
+
+if __name__ == "__main__":
+    main()
