@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from tiltcopter.errors import InputError
 import tiltcopter as tc
 from tiltcopter import figures
 from tiltcopter.cli import main
@@ -80,7 +81,7 @@ def test_hover_maps_per_architecture():
     off = np.ones((3, 3), bool)
     off[1, 1] = False
     assert np.all(m_st["thrust_to_weight"][off] > 1.01)
-    with pytest.raises(ValueError, match="roll_deg"):
+    with pytest.raises(InputError, match="roll_deg"):
         hover_map(DT, [np.nan], grid)
 
 

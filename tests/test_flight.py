@@ -4,6 +4,7 @@ against the exact geometry."""
 import numpy as np
 import pytest
 
+from tiltcopter.errors import InputError
 import tiltcopter as tc
 from tiltcopter.engine.simulate import ExitStatus
 from tiltcopter.flight import fly, tunnel_geometry, tunnel_sweep
@@ -54,9 +55,9 @@ def test_waypoints_at_any_attitude_with_rates_and_accelerations_filled_in():
         assert max(peak_v / 0.4, peak_w / 0.8) == pytest.approx(1.0, abs=1e-4) or d[k] > max(
             15 / 8 * dp / 0.4, 15 / 8 * th / 0.8)
     assert r.phases == ("move", "turn") and r.phase[-1] == 0 and r.phase[int(round(tk[2] / dt)) - 1] == 1
-    with pytest.raises(ValueError, match="two or more"):
+    with pytest.raises(InputError, match="two or more"):
         WaypointScenario((Waypoint((0, 0, 0)),))
-    with pytest.raises(ValueError, match="q_WB"):
+    with pytest.raises(InputError, match="q_WB"):
         Waypoint((0, 0, 0), q_WB=(0, 0, 0, 2))
 
 
@@ -177,5 +178,5 @@ def test_changing_rotor_weights_equals_an_allocator_built_with_them():
     a, b = alloc.allocate(F, M, rest, rest), fresh.allocate(F, M, rest, rest)
     np.testing.assert_array_equal(a.thrust, b.thrust)
     assert abs(a.thrust[3]) < 0.01 * abs(a.thrust[0])
-    with pytest.raises(ValueError, match="positive"):
+    with pytest.raises(InputError, match="positive"):
         alloc.set_rotor_weights((1.0, 1.0, 0.0, 1.0))

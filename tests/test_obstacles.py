@@ -4,6 +4,7 @@ hits and near-misses for every part, and contacts cut out of a simulated flight.
 import numpy as np
 import pytest
 
+from tiltcopter.errors import InputError
 import tiltcopter as tc
 from tiltcopter.engine.simulate import ExitStatus
 from tiltcopter.obstacles import (Box, Scene, Tunnel, Window, check_flight, clearance, part_distances, part_name,
@@ -110,11 +111,11 @@ def test_tunnel_and_window_walls_where_they_should_be():
                            ((0, half_w + 0.001, 0), 0.0)):
             pt = np.asarray(obj.center) + R @ np.asarray(local, float)
             assert min(point_box_distance(pt, b) for b in boxes) == pytest.approx(gap, abs=1e-12)
-    with pytest.raises(ValueError, match="frame"):
+    with pytest.raises(InputError, match="frame"):
         Window((0, 0, 0), 1.0, 0.5, frame=0.8)
-    with pytest.raises(ValueError, match="Box.size"):
+    with pytest.raises(InputError, match="Box.size"):
         Box((0, 0, 0), (0.1, -0.1, 0.1))
-    with pytest.raises(ValueError, match="Tunnel.width"):
+    with pytest.raises(InputError, match="Tunnel.width"):
         Tunnel((0, 0, 0), 1.0, 0.0, 0.2)
 
 

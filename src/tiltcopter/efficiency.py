@@ -113,7 +113,7 @@ def fig5_data(vehicle=None, roll_deg=np.arange(0.0, 61.0, 2.5), tilt_deg=(0.0, 1
     roll_deg = np.asarray(roll_deg, dtype=float)
     tilt_deg = np.asarray(tilt_deg, dtype=float)
     if roll_deg.ndim != 1 or tilt_deg.ndim != 1 or not (np.all(np.isfinite(roll_deg)) and np.all(np.isfinite(tilt_deg))):
-        raise ValueError("roll_deg and tilt_deg must be finite 1-D sequences of angles in deg")
+        raise InputError("roll_deg and tilt_deg must be finite 1-D sequences of angles in deg")
     phi, beta = np.meshgrid(np.radians(roll_deg), np.radians(tilt_deg))
     h = single_tilt_hover(phi, beta, mass=mass, gravity=gravity)
     d = v.arms[0].rotor.diameter
@@ -145,7 +145,7 @@ def hover_map(vehicle, roll_deg, pitch_deg, yaw_deg: float = 0.0) -> dict:
     roll_deg = np.asarray(roll_deg, dtype=float)
     pitch_deg = np.asarray(pitch_deg, dtype=float)
     if roll_deg.ndim != 1 or pitch_deg.ndim != 1 or not (np.all(np.isfinite(roll_deg)) and np.all(np.isfinite(pitch_deg))):
-        raise ValueError("roll_deg and pitch_deg must be finite 1-D sequences of angles in deg")
+        raise InputError("roll_deg and pitch_deg must be finite 1-D sequences of angles in deg")
     shape = (roll_deg.size, pitch_deg.size)
     ok = np.zeros(shape, dtype=bool)
     tw, pw = np.full(shape, np.nan), np.full(shape, np.nan)

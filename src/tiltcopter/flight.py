@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["FlightOutcome", "fly", "CascadeController", "tunnel_geometry", "tunnel_sweep", "folded_angles",
            "window_passage", "narrowest_window", "fold_intervals", "FoldController", "window_flight"]
 
@@ -55,10 +57,10 @@ def fly(vehicles, scenarios, *, dt: float = 1e-3, log_rate: float = 100.0, toler
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
     scs = [scenarios] * len(vs) if isinstance(scenarios, WaypointScenario) else list(scenarios)
     if len(scs) != len(vs) or not all(isinstance(s, WaypointScenario) for s in scs):
-        raise ValueError(f"give one WaypointScenario or {len(vs)} of them")
+        raise InputError(f"give one WaypointScenario or {len(vs)} of them")
     refs = [s.sample(dt) for s in scs]
     if len({r.t.size for r in refs}) != 1:
-        raise ValueError("the scenarios of a batch must last equally long; give their way-points the same durations")
+        raise InputError("the scenarios of a batch must last equally long; give their way-points the same durations")
     x0 = np.array([s.initial_state for s in scs])
     if simulate_kwargs.get("controller") == "cascade":
         simulate_kwargs["controller"] = CascadeController(vs, refs, dt)
@@ -152,10 +154,10 @@ def tunnel_sweep(vehicle, sizes, *, dimension: str = "height", other: float = 0.
     from .scenario import RolledTunnel
 
     if dimension not in ("height", "width"):
-        raise ValueError(f"dimension must be 'height' or 'width', got {dimension!r}")
+        raise InputError(f"dimension must be 'height' or 'width', got {dimension!r}")
     sizes = np.sort(np.asarray(sizes, dtype=float))
     if sizes.ndim != 1 or sizes.size == 0 or not np.all(sizes > 0):
-        raise ValueError("sizes must be positive tunnel dimensions in m")
+        raise InputError("sizes must be positive tunnel dimensions in m")
     base = RolledTunnel(width=other, height=other, attitude=attitude, **tunnel_kwargs).centred_for(vehicle)
     tunnels = [replace(base, **{dimension: float(s)}) for s in sizes]
     out = fly([vehicle] * len(sizes), [t.scenario() for t in tunnels], controller=controller)
@@ -191,7 +193,7 @@ def folded_angles(vehicle, rotor: int, yaw: float, across_W=(0.0, 1.0, 0.0)) -> 
                 d = R @ thrust_direction(vehicle, al, be)[rotor]
                 if abs(abs(d @ np.asarray(across_W, float)) - np.linalg.norm(across_W)) < 1e-9:
                     return a, b
-    raise ValueError(f"rotor {rotor}: its joints cannot turn its axis across the window")
+    raise InputError(f"rotor {rotor}: its joints cannot turn its axis across the window")
 
 
 def window_passage(vehicle, width: float, height: float, yaw: float, *, thickness: float = 0.02,
@@ -366,7 +368,7 @@ def window_flight(vehicle, width: float, yaw: float, *, height: float = 0.5, z: 
 
     plan = window_passage(vehicle, width, height, yaw, step=0.005)
     if not plan["passes"]:
-        raise ValueError(f"no rotor-by-rotor passage through a {width} m window at yaw {np.degrees(yaw):g} deg "
+        raise InputError(f"no rotor-by-rotor passage through a {width} m window at yaw {np.degrees(yaw):g} deg "
                          "in exact geometry; widen it or change the yaw")
     stretches = fold_intervals(plan)
     win = Window((0.0, 0.0, z), width, height, thickness=0.02, frame=max(2.0, 2 * max(width, height) + 0.1))

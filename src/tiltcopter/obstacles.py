@@ -24,6 +24,7 @@ from typing import Sequence
 import numba as nb
 import numpy as np
 
+from .errors import InputError
 from .model.kinematics import arm_joint_rotation, joint_angles, rotor_position, thrust_direction
 from .model.rotations import euler_to_quat, quat_to_rot
 
@@ -37,13 +38,13 @@ _W = 15         # floats per shape row
 def _vec3(x, name):
     a = np.asarray(x, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {x!r}")
+        raise InputError(f"{name} must be 3 finite numbers, got {x!r}")
     return a
 
 
 def _positive(x, name):
     if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be a positive length in m, got {x!r}")
+        raise InputError(f"{name} must be a positive length in m, got {x!r}")
 
 
 def _rotation(rpy) -> np.ndarray:
@@ -68,7 +69,7 @@ class Box:
         _vec3(self.center, "Box.center")
         s = _vec3(self.size, "Box.size")
         if np.any(s <= 0):
-            raise ValueError(f"Box.size must be positive lengths in m, got {self.size!r}")
+            raise InputError(f"Box.size must be positive lengths in m, got {self.size!r}")
         _vec3(self.rpy, "Box.rpy")
 
     def boxes(self) -> np.ndarray:
@@ -127,7 +128,7 @@ class Window:
         for n in ("width", "height", "thickness", "frame"):
             _positive(getattr(self, n), f"Window.{n}")
         if self.frame <= max(self.width, self.height):
-            raise ValueError(f"Window.frame ({self.frame} m) must exceed the hole ({self.width} x {self.height} m)")
+            raise InputError(f"Window.frame ({self.frame} m) must exceed the hole ({self.width} x {self.height} m)")
         _vec3(self.rpy, "Window.rpy")
 
     def boxes(self) -> np.ndarray:
@@ -152,7 +153,7 @@ class Scene:
     def __post_init__(self):
         obs = tuple(self.obstacles)
         if not all(isinstance(o, (Box, Tunnel, Window)) for o in obs):
-            raise ValueError("Scene.obstacles must be Box, Tunnel or Window objects")
+            raise InputError("Scene.obstacles must be Box, Tunnel or Window objects")
         object.__setattr__(self, "obstacles", obs)
         rows = [o.boxes() for o in obs]
         object.__setattr__(self, "boxes", np.vstack(rows) if rows else np.zeros((0, _W)))
@@ -457,7 +458,7 @@ def clearance(vehicle, scene: Scene, p_W, q_WB, alpha, beta, *, tol: float = 1e-
         scene = Scene(tuple(scene))
     kinds, rows, part = vehicle_parts(vehicle, p_W, q_WB, alpha, beta)
     if not np.all(np.isfinite(rows)):
-        raise ValueError("the poses and joint angles must be finite (cut a log at its exit before checking it)")
+        raise InputError("the poses and joint angles must be finite (cut a log at its exit before checking it)")
     T = rows.shape[0]
     dist = np.full(T, np.inf)
     wp, wb = np.full(T, -1, np.int64), np.full(T, -1, np.int64)
@@ -504,7 +505,7 @@ def check_flight(result, vehicles, scene):
         scenes = [scene if isinstance(scene, Scene) else Scene(tuple(scene))] * B
     vs = [vehicles] * B if isinstance(vehicles, Vehicle) else list(vehicles)
     if len(vs) != B or len(scenes) != B:
-        raise ValueError(f"give one vehicle and one scene, or {B} of each; got {len(vs)} and {len(scenes)}")
+        raise InputError(f"give one vehicle and one scene, or {B} of each; got {len(vs)} and {len(scenes)}")
     status, exit_time = result.status.copy(), result.exit_time.copy()
     arrays = {k: getattr(result, k).copy() for k in ("state", "servo", "motor", "commands", "measurement", "reference",
                                                     "wrench")}

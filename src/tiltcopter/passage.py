@@ -167,7 +167,7 @@ def tunnel_section(vehicle, tunnel_roll_deg, yaw_deg: float = 45.0) -> dict:
 
     g = np.radians(np.atleast_1d(np.asarray(tunnel_roll_deg, dtype=float)))
     if g.ndim != 1 or not np.all(np.isfinite(g)):
-        raise ValueError("tunnel_roll_deg must be finite angles in deg")
+        raise InputError("tunnel_roll_deg must be finite angles in deg")
     yaw = float(np.radians(yaw_deg))
     K, N = g.size, vehicle.n_arms
     out = {"vehicle": vehicle.name, "architecture": vehicle.architecture, "tunnel_roll_deg": np.degrees(g),

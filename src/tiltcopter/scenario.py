@@ -179,13 +179,13 @@ class Waypoint:
         for name, n in (("p_W", 3), ("rpy", 3)):
             a = np.asarray(getattr(self, name), dtype=float)
             if a.shape != (n,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"Waypoint.{name} must be {n} finite numbers, got {getattr(self, name)!r}")
+                raise InputError(f"Waypoint.{name} must be {n} finite numbers, got {getattr(self, name)!r}")
         if self.q_WB is not None:
             q = np.asarray(self.q_WB, dtype=float)
             if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1) > 1e-9:
-                raise ValueError(f"Waypoint.q_WB must be a unit quaternion (x, y, z, w), got {self.q_WB!r}")
+                raise InputError(f"Waypoint.q_WB must be a unit quaternion (x, y, z, w), got {self.q_WB!r}")
         if self.duration is not None and not (np.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"Waypoint.duration must be a positive time in s or None, got {self.duration!r}")
+            raise InputError(f"Waypoint.duration must be a positive time in s or None, got {self.duration!r}")
 
     @property
     def quaternion(self) -> np.ndarray:
@@ -228,13 +228,13 @@ class WaypointScenario:
     def __post_init__(self):
         wps = tuple(self.waypoints)
         if len(wps) < 2 or not all(isinstance(w, Waypoint) for w in wps):
-            raise ValueError("WaypointScenario.waypoints must be two or more Waypoint objects")
+            raise InputError("WaypointScenario.waypoints must be two or more Waypoint objects")
         object.__setattr__(self, "waypoints", wps)
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         for name in ("max_speed", "max_accel", "max_rate", "max_angular_accel", "min_duration"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"WaypointScenario.{name} must be positive, got {v!r}")
+                raise InputError(f"WaypointScenario.{name} must be positive, got {v!r}")
 
     def durations(self) -> np.ndarray:
         """Duration of each segment, s, (K - 1,)."""
@@ -267,7 +267,7 @@ class WaypointScenario:
         """The reference on the grid ``0, dt, ..., duration`` (s); each segment's samples are in
         the phase of the way-point it ends at (phases in order of first appearance)."""
         if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive step in s, got {dt!r}")
+            raise InputError(f"dt must be a positive step in s, got {dt!r}")
         tk = self.times()
         n = int(round(tk[-1] / dt))
         t = np.arange(n + 1) * dt
@@ -338,14 +338,14 @@ class RolledTunnel:
 
     def __post_init__(self):
         if not (len(self.offset) == 2 and np.all(np.isfinite(self.offset))):
-            raise ValueError(f"RolledTunnel.offset must be two finite lengths in m, got {self.offset!r}")
+            raise InputError(f"RolledTunnel.offset must be two finite lengths in m, got {self.offset!r}")
         if self.attitude not in ("parallel", "level"):
-            raise ValueError(f"RolledTunnel.attitude must be 'parallel' or 'level', got {self.attitude!r}")
+            raise InputError(f"RolledTunnel.attitude must be 'parallel' or 'level', got {self.attitude!r}")
         for name in ("width", "height", "length", "approach", "beyond", "turn_time", "hold_time", "pass_time",
                      "settle_time"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"RolledTunnel.{name} must be positive, got {v!r}")
+                raise InputError(f"RolledTunnel.{name} must be positive, got {v!r}")
 
     @property
     def q_WB(self) -> np.ndarray:

@@ -319,7 +319,7 @@ class _Allocator:
         e.g. to hand one rotor's share to the others gradually before it is switched off."""
         w = np.asarray(weights, dtype=float)
         if w.shape != (self.geo.n,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise ValueError(f"rotor weights must be {self.geo.n} positive finite numbers, got {weights!r}")
+            raise InputError(f"rotor weights must be {self.geo.n} positive finite numbers, got {weights!r}")
         self.rotor_weights = w
         getattr(self, "_cache", {}).clear()      # solvers cached per rotor subset hold the old weights
 
