@@ -1,7 +1,8 @@
 """The engine: the batched, compiled closed loop (Numba), the optimised twin of the NumPy reference.
 
 ``simulate(vehicles, t_final, ...)`` flies one vehicle or a heterogeneous batch and returns a
-``SimulationResult``; ``ExitStatus`` says why each vehicle stopped.  The loop is defined by
+``SimulationResult``; ``ExitStatus`` says why each vehicle stopped; ``start_flight`` gives a
+``Flight`` its caller advances one control period at a time.  The loop is defined by
 ``tiltcopter.engine.reference`` (NumPy); the kernels and their layout are in
 ``tiltcopter.engine.kernels`` and ``tiltcopter.engine.batch``; random streams in
 ``tiltcopter.engine.random``; where they are cached and how to warm them in
@@ -9,6 +10,6 @@
 """
 
 from . import compiling  # noqa: F401  (first: its cache locator must be in place before a kernel is defined)
-from .simulate import COLUMNS, ExitStatus, SimulationResult, simulate
+from .simulate import COLUMNS, ExitStatus, Flight, SimulationResult, simulate, start_flight
 
-__all__ = ["simulate", "SimulationResult", "ExitStatus", "COLUMNS"]
+__all__ = ["simulate", "start_flight", "Flight", "SimulationResult", "ExitStatus", "COLUMNS"]

@@ -400,7 +400,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         rate = cfgs[0].rate
         method = k.PAPER if cfgs[0].allocation.method == AllocationMethod.PAPER else k.EXACT
     else:
-        if not callable(controller):
+        if not callable(controller) and controller is not _STEPPED:
             raise InputError("controller must be a callable (t, y) -> u, or None for the built-in one")
         cfgs = [None] * B
         rate = control_rate if control_rate is not None else 1.0 / dt
@@ -532,42 +532,99 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                                 pose_dt, *(a[sl] for a in logs), limits, TAB)
         return sum(_pool(threads).map(part, range(threads)))
 
+    def finish() -> SimulationResult:
+        t_exit[status == k.RUNNING] = n_steps * dt
+        status[status == k.RUNNING] = k.FINISHED
+        t = np.arange(n_log) * log_every * dt
+        exits, stat = t_exit.reshape(-1)[:B].copy(), status.reshape(-1)[:B].copy()    # vehicle c C + b
+        # the logs are vehicle-major: per vehicle, a reshape; samples after a vehicle's exit go NaN in place
+        z, u, y, r, w = (a.reshape((nc * C,) + a.shape[2:])[:B] for a in (LZ, LU, LY, LR, LW))
+        late = t[None, :] > exits[:, None] + 1e-12
+        if late.any():
+            for a in (z, u, y, r, w):
+                a[late] = np.nan
+        wl = _wind_log(filts, keys[:, 2], XW0, n_steps, log_every, dt, wind_on)
+        wl[late] = np.nan
+        return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
+                                motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w, wind=wl)
+
     if builtin:
         run(0, n_steps, False, True)
-    else:
-        # in place: y and U are read and written by compiled code, one call per update on one thread
-        y = np.empty((B, k.NX))
-        k.py_sense(tag, 0, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
-        for k0 in range(0, n_steps + 1, ctl_every):
-            u = _floats(controller(k0 * dt, y.copy()), "the controller's commands")
-            if u.shape not in ((3 * N,), (B, 3 * N)):
-                raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
-                                 f"(alpha, beta, omega per rotor), got shape {u.shape}")
-            u = np.ascontiguousarray(u.reshape(-1, 3 * N))
-            k1 = min(k0 + ctl_every, n_steps)
-            if threads == 1:
-                alive = k.py_cycle(tag, u, *arrays, ref_idx, k0, k1, n_steps, opt, dt, pose_dt, *logs, limits, TAB, y)
-            else:
-                k.py_command(tag, u, Z, P, U)
-                alive = run(k0, k1, True, False)
-                if alive > 0 and k0 + ctl_every <= n_steps:
-                    k.py_sense(tag, k0 + ctl_every, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
-            if alive == 0:
-                break
-    t_exit[status == k.RUNNING] = n_steps * dt
-    status[status == k.RUNNING] = k.FINISHED
-    t = np.arange(n_log) * log_every * dt
-    exits, stat = t_exit.reshape(-1)[:B].copy(), status.reshape(-1)[:B].copy()    # vehicle c C + b
-    # the logs are vehicle-major: per vehicle, a reshape; samples after a vehicle's exit go NaN in place
-    z, u, y, r, w = (a.reshape((nc * C,) + a.shape[2:])[:B] for a in (LZ, LU, LY, LR, LW))
-    late = t[None, :] > exits[:, None] + 1e-12
-    if late.any():
-        for a in (z, u, y, r, w):
-            a[late] = np.nan
-    wl = _wind_log(filts, keys[:, 2], XW0, n_steps, log_every, dt, wind_on)
-    wl[late] = np.nan
-    return SimulationResult(t=t, status=stat, exit_time=exits, state=z[..., :13], servo=z[..., 13:13 + 4 * N],
-                            motor=z[..., 13 + 4 * N:], commands=u, measurement=y, reference=r, wrench=w, wind=wl)
+        return finish()
+    # in place: y and U are read and written by compiled code, one call per update on one thread
+    y = np.empty((B, k.NX))
+    k.py_sense(tag, 0, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
+
+    def advance(k0: int, u: np.ndarray) -> int:
+        """The commands ``u`` (B, 3N) held from step ``k0`` for one control period; the vehicles still running."""
+        k1 = min(k0 + ctl_every, n_steps)
+        if threads == 1:
+            return k.py_cycle(tag, u, *arrays, ref_idx, k0, k1, n_steps, opt, dt, pose_dt, *logs, limits, TAB, y)
+        k.py_command(tag, u, Z, P, U)
+        alive = run(k0, k1, True, False)
+        if alive > 0 and k0 + ctl_every <= n_steps:
+            k.py_sense(tag, k0 + ctl_every, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
+        return alive
+
+    flight = Flight(B, N, dt, ctl_every, n_steps, y, status, advance, finish)
+    if controller is _STEPPED:
+        return flight
+    while not flight.done:
+        flight.command(controller(flight.t, flight.measurement))
+    return flight.result()
+
+
+_STEPPED = object()      # ``controller`` of a flight the caller steps (``start_flight``)
+
+
+class Flight:
+    """A flight advanced one control period at a time by its caller, who gives each command:
+    the Python-controller path of ``simulate`` turned inside out (``start_flight``), for
+    reinforcement-learning environments and other loops that own the control step.
+
+    ``t`` (s) and ``measurement`` (B, 13: what a Python controller receives) are those of the
+    next command; ``command(u)`` holds ``u`` ((3N,) or (B, 3N): alpha, beta, omega per rotor)
+    over one control period; ``status`` (B,) is each vehicle's ``ExitStatus`` so far; ``done``
+    once every vehicle stopped or the flight reached ``t_final``; ``result()`` the
+    ``SimulationResult`` of what was flown (the same as ``simulate`` with a controller that gave
+    the same commands)."""
+
+    def __init__(self, B, N, dt, ctl_every, n_steps, y, status, advance, finish):
+        self.n_vehicles, self.n_arms, self.dt, self.period = B, N, dt, ctl_every * dt
+        self._every, self._n, self._y, self._status = ctl_every, n_steps, y, status
+        self._advance, self._finish, self._k, self._alive, self._result = advance, finish, 0, B, None
+
+    @property
+    def t(self) -> float:
+        return self._k * self.dt
+
+    @property
+    def measurement(self) -> np.ndarray:
+        return self._y.copy()
+
+    @property
+    def status(self) -> np.ndarray:
+        return self._status.reshape(-1)[:self.n_vehicles].copy()
+
+    @property
+    def done(self) -> bool:
+        return self._alive == 0 or self._k > self._n
+
+    def command(self, u) -> None:
+        if self.done:
+            raise InputError(f"the flight is over at t = {self.t:g} s; start another")
+        B, N = self.n_vehicles, self.n_arms
+        u = _floats(u, "the controller's commands")
+        if u.shape not in ((3 * N,), (B, 3 * N)):
+            raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
+                             f"(alpha, beta, omega per rotor), got shape {u.shape}")
+        self._alive = self._advance(self._k, np.ascontiguousarray(u.reshape(-1, 3 * N)))
+        self._k += self._every
+
+    def result(self) -> SimulationResult:
+        if self._result is None:
+            self._result = self._finish()
+        return self._result
 
 
 _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown in this process
@@ -629,3 +686,17 @@ def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
 
 
 simulate.__name__ = simulate.__qualname__ = "simulate"
+
+
+def start_flight(vehicles, t_final, **kwargs) -> Flight:
+    """A ``Flight`` its caller advances one control period at a time: ``simulate``'s arguments
+    (``control_rate`` the rate of the commands) without ``controller``, which the caller is.
+
+    >>> f = start_flight(Vehicle.from_preset("double-tilt"), 1.0, control_rate=250.0)  # doctest: +SKIP
+    >>> while not f.done:                                                             # doctest: +SKIP
+    ...     f.command(my_policy(f.t, f.measurement))
+    >>> f.result().state                                                              # doctest: +SKIP
+    """
+    if "controller" in kwargs:
+        raise InputError("start_flight takes no controller: its caller gives each command (Flight.command)")
+    return simulate(vehicles, t_final, controller=_STEPPED, **kwargs)
