@@ -82,14 +82,22 @@ def _add_vehicle(p, default="double-tilt"):
     p.add_argument("--toml", help="a vehicle TOML file instead of a preset")
 
 
-def _print_json(obj: dict) -> None:
-    """Strict JSON on stdout: a non-finite number is ``null``, and ``null_reasons`` says where and why."""
-    from .files import dumps, json_safe
+def _strict(obj: dict) -> dict:
+    """``obj`` for strict JSON: NumPy values as plain ones, a non-finite number ``null``, and
+    ``null_reasons`` saying where and what it was."""
+    from .files import json_safe
 
     obj, nulls = json_safe(obj)
     if nulls:
         obj["null_reasons"] = nulls
-    print(dumps(obj, indent=2))
+    return obj
+
+
+def _print_json(obj: dict) -> None:
+    """Strict JSON on stdout (``_strict``)."""
+    from .files import dumps
+
+    print(dumps(_strict(obj), indent=2))
 
 
 def _claim(args):
@@ -178,28 +186,9 @@ def _cmd_efficiency(args) -> int:
 
         grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
         figs = efficiency_figures(out, vs, grid, grid)
-        write_json(out / "efficiency.json", _jsonable({"hover_cost": rows, **figs["data"]}), indent=1)
+        write_json(out / "efficiency.json", _strict({"hover_cost": rows, **figs["data"]}), indent=1)
         _finish(out, ["efficiency.json", "fig5.png", "hover-maps.png"])
     return 0
-
-
-def _jsonable(x):
-    """Arrays to lists and non-finite floats to None (strict JSON)."""
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def _cmd_passage(args) -> int:
@@ -223,7 +212,7 @@ def _cmd_passage(args) -> int:
         vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
         figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
                                window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
-        write_json(out / "passage.json", _jsonable({"fit": res, **figs["data"]}), indent=1)
+        write_json(out / "passage.json", _strict({"fit": res, **figs["data"]}), indent=1)
         _finish(out, ["passage.json", "fig8-tunnel-section.png", "fig11-window.png", "fig11-window-plan.png"])
     return 0 if res["fits"] and t.feasible else 1
 
@@ -298,7 +287,7 @@ def _cmd_tunnel(args) -> int:
         if sweeps:
             figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
             files.append("tunnel-sweep.png")
-        write_json(out / "tunnel.json", _jsonable({"width": args.width, "height": args.height, "roll_deg": args.roll_deg,
+        write_json(out / "tunnel.json", _strict({"width": args.width, "height": args.height, "roll_deg": args.roll_deg,
                                                    "yaw_deg": args.yaw_deg, "flights": rows, "sweeps": sweeps}), indent=1)
         _finish(out, files)
     return 0
@@ -322,7 +311,7 @@ def _cmd_window(args) -> int:
                "passes_unfolded": unfolded, "folds": [{"rotor": i, "x_from": a, "x_to": b}
                                                     for i, a, b in fold_intervals(r["plan"])],
                "hover_on_three": r["plan"]["hover_on_three"], **o.summary(0)}
-    _print_json(_jsonable(summary))
+    _print_json(summary)
     if out:
         from .files import write_json
 
@@ -338,7 +327,7 @@ def _cmd_window(args) -> int:
                                    title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
                                          f"{args.yaw_deg:g} deg yaw")
         figures.plot_window_passage(out / "window-plan.png", r["plan"])
-        write_json(out / "window.json", _jsonable(summary), indent=1)
+        write_json(out / "window.json", _strict(summary), indent=1)
         _finish(out, ["window.json", "window-flight.png", "window-plan.png"])
     return 0 if o.passed[0] else 1
 
