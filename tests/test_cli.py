@@ -16,6 +16,9 @@ def test_trim_json(capsys):
     assert main(["trim", "--roll-deg", "45"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["feasible"] and out["thrust_to_weight"] == pytest.approx(1.0, rel=1e-6)
+    assert out["servo_margin_deg"] == pytest.approx(45.0, abs=1e-5) and len(out["servo_margins_deg"]) == 4
+    assert out["total_thrust_margin_N"] == pytest.approx(4 * out["thrust_margins_N"][0], rel=1e-5)
+    assert out["has_margin"] and out["margin_thresholds"]["servo_margin_deg"] == 5.0
     assert main(["trim", "--preset", "traditional", "--roll-deg", "10"]) == 1  # no tilted hover
 
 

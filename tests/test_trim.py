@@ -137,3 +137,34 @@ def test_trim_reports_its_servo_and_thrust_margins():
     edge = tiltcopter.trim(v, math.radians(90.0), 0.0)
     assert edge.feasible and abs(edge.servo_margin) < 1e-6 < level.servo_margin
     assert np.isfinite(edge.thrust_margin) and edge.thrust_margin > 0
+
+
+@pytest.mark.parametrize("roll_deg", [30.0, -70.0, 85.0])
+def test_servo_margin_of_a_pure_roll_is_the_travel_left_past_the_roll(roll_deg):
+    """Double tilt at roll phi: every rotor along gravity, so the joints of the rotors on the
+    roll axis turn by phi from their rest (pi/2, travel 0..pi): margin ``pi/2 - |phi|`` exactly;
+    the total thrust margin is ``N k w_max^2 - m g`` at any attitude (the thrust is m g)."""
+    v = Vehicle.from_preset("double-tilt")
+    r = tiltcopter.trim(v, math.radians(roll_deg), 0.0)
+    assert r.feasible
+    assert r.servo_margin == pytest.approx(math.radians(90.0 - abs(roll_deg)), abs=1e-7)
+    assert r.servo_margins.shape == (4,) and r.servo_margin == np.min(r.servo_margins)
+    k, w_max = float(v.arrays.k[0]), float(v.arrays.max_speed[0])
+    assert r.total_thrust_margin == pytest.approx(4 * k * w_max ** 2 - v.weight, rel=1e-7)
+    assert r.servo_rate_margin == 5.5116                       # the HS-311's rate: a hover needs none of it
+    assert r.has_margin() is (90.0 - abs(roll_deg) >= 5.0)     # 85 deg: exactly the 5 deg threshold
+
+
+def test_margin_threshold_refuses_with_the_reason():
+    v = Vehicle.from_preset("double-tilt")
+    r = tiltcopter.trim(v, math.radians(88.0), 0.0)
+    assert r.feasible and not r.has_margin()
+    assert "servo travel margin 2.00 deg" in r.margin_reason() and "below 5 deg" in r.margin_reason()
+    assert r.has_margin(servo=math.radians(1.0))
+    # a thrust threshold above what the rotors have left refuses even level hover, naming the rotor
+    level = tiltcopter.trim(v, 0.0, 0.0)
+    assert level.has_margin() and level.margin_reason() == ""
+    too_much = level.thrust_margin / level.weight_per_rotor + 0.01
+    assert not level.has_margin(thrust=too_much) and "thrust margin 3.551 N" in level.margin_reason(thrust=too_much)
+    trad = tiltcopter.trim(V["traditional"], 0.0, 0.0)
+    assert trad.servo_margin == math.inf and trad.servo_rate_margin == math.inf and trad.has_margin()

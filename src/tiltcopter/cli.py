@@ -135,7 +135,7 @@ def _cmd_warm(args) -> int:
 
 def _cmd_trim(args) -> int:
     import numpy as np
-    from .control.trim import trim
+    from .control.trim import SERVO_MARGIN_MIN, THRUST_MARGIN_MIN, trim
 
     v = _vehicle(args)
     t = trim(v, *np.radians([args.roll_deg, args.pitch_deg, args.yaw_deg]))
@@ -145,6 +145,15 @@ def _cmd_trim(args) -> int:
         "omega_rad_s": t.omega.round(6).tolist(), "total_thrust_N": t.total_thrust,
         "thrust_to_weight": t.total_thrust / v.weight, "power_W": t.power,
         "residual_force_N": t.residual_force.tolist(), "residual_torque_Nm": t.residual_torque.tolist(),
+        # margins: per rotor and the least; inf (no tilting joint, no rate limit) prints as null with its reason
+        "servo_margin_deg": math.degrees(t.servo_margin),
+        "servo_margins_deg": np.degrees(t.servo_margins).round(6).tolist(),
+        "servo_rate_margin_rad_s": t.servo_rate_margin,
+        "thrust_margin_N": t.thrust_margin, "thrust_margins_N": t.thrust_margins.round(6).tolist(),
+        "total_thrust_margin_N": t.total_thrust_margin,
+        "margin_thresholds": {"servo_margin_deg": math.degrees(SERVO_MARGIN_MIN),
+                              "thrust_margin_N": THRUST_MARGIN_MIN * t.weight_per_rotor},
+        "has_margin": t.has_margin(), "margin_reason": t.margin_reason(),
     }
     _print_json(out)
     return 0 if t.feasible else 1

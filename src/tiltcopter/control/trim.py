@@ -28,7 +28,15 @@ from ..model.rotations import euler_to_quat, quat_to_rot
 from .allocation import ConstrainedAllocator, ExactAllocator, RotorGeometry, recover_rotor
 from .config import AllocationConfig, TrimConfig
 
-__all__ = ["TrimResult", "trim"]
+__all__ = ["TrimResult", "trim", "SERVO_MARGIN_MIN", "THRUST_MARGIN_MIN"]
+
+SERVO_MARGIN_MIN = math.radians(5.0)
+"""rad: the least servo travel margin of "feasible with margin" (``TrimResult.has_margin``).
+The attitude loop corrects by moving the joints about trim: a joint on its stop can move one
+way only, and 5 deg is about 20 ms of travel at the presets' HS-311 rate (5.5 rad/s)."""
+THRUST_MARGIN_MIN = 0.1
+"""Fraction of the weight per rotor in use, ``0.1 m g / N``: the least thrust margin of
+"feasible with margin", the head-room a rotor keeps to correct attitude and position."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,40 @@ class TrimResult:
     """rad: the least distance of a tilting joint of a rotor in use from its stops (inf: no such joint)."""
     thrust_margin: float = math.inf
     """N: the least thrust a rotor in use has left, ``k w_max^2 - |T_i|`` (inf: no rotor in use)."""
+    servo_margins: np.ndarray | None = None
+    """rad, per rotor ``(N,)``: the least distance of its tilting joints from their stops (inf: a
+    rotor without tilting joints, or not in use); ``servo_margin`` is their least."""
+    thrust_margins: np.ndarray | None = None
+    """N, per rotor ``(N,)``: ``k w_max^2 - |T_i|`` (inf: not in use); ``thrust_margin`` is their least."""
+    total_thrust_margin: float = math.inf
+    """N: ``sum (k w_max^2 - |T_i|)`` over the rotors in use; level hover: ``T_max - m g``."""
+    servo_rate_margin: float = math.inf
+    """rad/s: the least rate limit of a tilting joint in use (inf: none, or unlimited).  A steady
+    hover needs no joint speed, so the whole rate limit is left to the loop."""
+    weight_per_rotor: float = math.nan
+    """N: ``m g`` over the rotors in use, the scale of ``THRUST_MARGIN_MIN``."""
+
+    def has_margin(self, servo: float = SERVO_MARGIN_MIN, thrust: float = THRUST_MARGIN_MIN) -> bool:
+        """Feasible with at least ``servo`` rad of travel on every tilting joint in use and
+        ``thrust`` (a fraction of ``m g / N``) of thrust left on every rotor in use."""
+        # 1e-9: a margin equal to the threshold (85 deg roll: 5 deg of travel) counts as met despite rounding
+        return (self.feasible and self.servo_margin >= servo - 1e-9
+                and self.thrust_margin >= thrust * self.weight_per_rotor - 1e-9)
+
+    def margin_reason(self, servo: float = SERVO_MARGIN_MIN, thrust: float = THRUST_MARGIN_MIN) -> str:
+        """Why ``has_margin`` is false (empty when it is true), one line."""
+        if not self.feasible:
+            return self.message
+        why = []
+        if self.servo_margin < servo - 1e-9:
+            rotor = int(np.argmin(self.servo_margins)) if self.servo_margins is not None else -1
+            why.append(f"servo travel margin {math.degrees(self.servo_margin):.2f} deg (rotor {rotor}) "
+                       f"below {math.degrees(servo):g} deg")
+        if self.thrust_margin < thrust * self.weight_per_rotor - 1e-9:
+            rotor = int(np.argmin(self.thrust_margins)) if self.thrust_margins is not None else -1
+            why.append(f"thrust margin {self.thrust_margin:.3f} N (rotor {rotor}) below "
+                       f"{thrust * self.weight_per_rotor:.3f} N ({thrust:g} m g / N)")
+        return "; ".join(why)
 
 
 def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimConfig | None = None) -> TrimResult:
@@ -84,6 +126,9 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
     kp = 1.0 / np.sqrt(2.0 * config.air_density * math.pi * diam**2 / 4.0)
     tol_F = config.tolerance * vehicle.weight
     tol_M = tol_F * g.l_ref
+    rates = [j.servo.rate_limit for arm, on in zip(vehicle.arms, active) if on for j in (arm.alpha, arm.beta)
+             if j.tilt and j.servo is not None and j.servo.rate_limit is not None]
+    rate = float(min(rates)) if rates else math.inf
 
     def finish(a, b, T, message):
         F, M = g.wrench(a, b, T)
@@ -91,14 +136,15 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
         omega = g.speed(T)
         ok = bool(np.all(np.abs(rF) <= tol_F) and np.all(np.abs(rM) <= tol_M)
                   and g.within_limits(a, b, omega, active))
-        servo = [np.minimum(x - lo, hi - x)[tilt & active] for x, lo, hi, tilt in (
-            (a, g.alpha_min, g.alpha_max, g.alpha_tilt), (b, g.beta_min, g.beta_max, g.beta_tilt))]
-        servo = np.concatenate(servo)
-        left = (g.thrust_max - np.abs(T))[active]
+        servo = np.full(g.n, math.inf)
+        for x, lo, hi, tilt in ((a, g.alpha_min, g.alpha_max, g.alpha_tilt), (b, g.beta_min, g.beta_max, g.beta_tilt)):
+            servo = np.where(tilt & active, np.minimum(servo, np.minimum(x - lo, hi - x)), servo)
+        left = np.where(active, g.thrust_max - np.abs(T), math.inf)
         return TrimResult(ok, a, b, omega, T, float(np.sum(np.abs(T))), float(np.sum(kp * np.abs(T) ** 1.5)),
                           rF, rM, message if ok else f"no hover within the limits: {message}",
-                          float(np.min(servo)) if servo.size else math.inf,
-                          float(np.min(left)) if left.size else math.inf)
+                          float(np.min(servo)), float(np.min(left)), servo, left,
+                          float(np.sum(left[active])) if active.any() else math.inf, rate,
+                          vehicle.weight / max(int(active.sum()), 1))
 
     rest_a, rest_b = g.alpha_fixed.copy(), g.beta_fixed.copy()
     if bool(np.all(g.planar)):
