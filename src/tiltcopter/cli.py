@@ -159,6 +159,36 @@ def _cmd_trim(args) -> int:
     return 0 if t.feasible else 1
 
 
+def _cmd_envelope(args) -> int:
+    from .envelope import MAX_POINTS, envelope_angles_deg, envelope_map
+    from .errors import InputError
+
+    v = _vehicle(args)
+    grid = envelope_angles_deg(args.step_deg, args.edge_deg, args.edge_step_deg)   # refused before the folder
+    if grid.size ** 2 > MAX_POINTS:
+        raise InputError(f"--step-deg {args.step_deg:g} / --edge-step-deg {args.edge_step_deg:g} give {grid.size ** 2} "
+                         f"attitudes; a map flies at most {MAX_POINTS} (a larger step)")
+    out = _claim(args)
+    emap = envelope_map(v, grid, grid, tilt_time=args.tilt_time, hold_time=args.hold_time, seed=args.seed)
+    pts = emap["points"]
+    count = {s: sum(q["status"] == s for q in pts) for s in ("held", "lost", "refused")}
+    refused_held = sum(q["status"] == "refused" and q["held"] for q in pts)
+    print(f"{'roll_deg':>8s} {'pitch_deg':>9s} {'servo_margin_deg':>16s} {'thrust_margin_N':>15s} {'status':>8s}  reason")
+    for q in pts:
+        print(f"{q['roll_deg']:8.1f} {q['pitch_deg']:9.1f} {q['servo_margin_deg']:16.2f} {q['thrust_margin_N']:15.3f} "
+              f"{q['status']:>8s}  {q['reason']}")
+    print(f"{v.name}: {len(pts)} attitudes: {count['held']} held with margin, {count['lost']} lost with margin, "
+          f"{count['refused']} refused (flown anyway: {refused_held} held)")
+    if out:
+        from .figures import plot_envelope
+        from .files import write_json
+
+        write_json(out / "envelope.json", _jsonable(emap), indent=1)
+        plot_envelope(out / "envelope.png", emap)
+        _finish(out, ["envelope.json", "envelope.png"])
+    return 0 if count["lost"] == 0 else 1
+
+
 def _cmd_efficiency(args) -> int:
     import numpy as np
     from .efficiency import hover_cost
@@ -525,6 +555,18 @@ def _parser() -> argparse.ArgumentParser:
     for a in ("roll", "pitch", "yaw"):
         sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0)
     sp.set_defaults(func=_cmd_trim)
+
+    sp = sub.add_parser("envelope", help="where trim has margin and a closed-loop hold holds, over roll x pitch")
+    _add_vehicle(sp)
+    sp.add_argument("--step-deg", type=_number(1, 90, "deg"), default=15.0, help="grid step over -90..90 deg (default 15)")
+    sp.add_argument("--edge-deg", type=_number(0, 90, "deg"), default=75.0,
+                    help="beyond +-this the grid is finer (default 75)")
+    sp.add_argument("--edge-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="the finer step, deg (default 5)")
+    sp.add_argument("--tilt-time", type=_number(0.1, 60, "s"), default=2.0, help="time to tilt from level, s (default 2)")
+    sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s (default 2)")
+    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--out", help="run folder: envelope.json and envelope.png")
+    sp.set_defaults(func=_cmd_envelope)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
     sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])

@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["plain", "plot_flight", "plot_attitude", "plot_position", "plot_rms_sweep", "plot_allocator_comparison",
            "plot_fig5", "plot_hover_maps", "plot_tunnel_section", "plot_window", "efficiency_figures", "passage_figures",
-           "plot_clearance", "plot_tunnel_sweep", "plot_window_passage", "plot_window_flight"]
+           "plot_clearance", "plot_tunnel_sweep", "plot_window_passage", "plot_window_flight", "plot_envelope"]
 
 
 def _pyplot():
@@ -380,6 +380,40 @@ def plot_window_flight(path, t, x, clearance, omega, events, title="") -> Path:
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_envelope(path, emap: Mapping, title="") -> Path:
+    """The attitude envelope (``envelope.envelope_map``'s result) over roll x pitch: left, trim's
+    servo travel margin (deg) with the points without margin ringed; right, each point's
+    status — held with margin, lost with margin, refused (flown anyway: held or not)."""
+    plt = _pyplot()
+    pts = emap["points"]
+    r = np.array([q["roll_deg"] for q in pts])
+    p = np.array([q["pitch_deg"] for q in pts])
+    sm = np.array([q["servo_margin_deg"] if np.isfinite(q["servo_margin_deg"]) else 90.0 for q in pts])
+    margin = np.array([q["has_margin"] for q in pts])
+    held = np.array([q["held"] for q in pts])
+    fig, axes = plt.subplots(1, 2, figsize=(13.5, 5.5))
+    sc = axes[0].scatter(p, r, c=sm, s=22, marker="s", cmap="viridis", vmin=0.0, vmax=max(1.0, float(sm.max())))
+    fig.colorbar(sc, ax=axes[0], label="trim servo travel margin [deg]")
+    axes[0].scatter(p[~margin], r[~margin], s=45, facecolors="none", edgecolors="r", lw=0.8,
+                    label=f"no margin (< {emap['thresholds']['servo_margin_deg']:g} deg or thrust)")
+    axes[0].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    kinds = ((margin & held, "s", "tab:green", "margin, held"), (margin & ~held, "X", "tab:red", "margin, lost"),
+             (~margin & held, "o", "tab:orange", "refused (flown: held)"), (~margin & ~held, "x", "k", "refused (flown: lost)"))
+    for m, mk, col, lab in kinds:
+        axes[1].scatter(p[m], r[m], marker=mk, c=col, s=22, label=f"{lab}: {int(m.sum())}")
+    axes[1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    lim = emap["hold_limits"]
+    axes[1].set_title(f"hold {emap['hold_time_s']:g} s after a {emap['tilt_time_s']:g} s tilt; held: errors below "
+                      f"{1e3 * lim['max_position_error_m']:g} mm, {1e3 * lim['max_attitude_error_rad']:g} mrad", fontsize=8)
+    for ax in axes:
+        ax.set_xlabel("pitch [deg]")
+        ax.set_ylabel("roll [deg]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{emap['vehicle']}: trim margin", fontsize=9)
+    fig.suptitle(title or f"{emap['vehicle']}: attitude envelope")
     return _save(fig, path)
 
 

@@ -139,6 +139,7 @@ def trim(vehicle, roll: float, pitch: float, yaw: float = 0.0, *, config: TrimCo
         servo = np.full(g.n, math.inf)
         for x, lo, hi, tilt in ((a, g.alpha_min, g.alpha_max, g.alpha_tilt), (b, g.beta_min, g.beta_max, g.beta_tilt)):
             servo = np.where(tilt & active, np.minimum(servo, np.minimum(x - lo, hi - x)), servo)
+        servo = np.where(np.abs(servo) < 1e-12, 0.0, servo)   # on a stop: 0, not a rounding's -0.0 or -1e-17
         left = np.where(active, g.thrust_max - np.abs(T), math.inf)
         return TrimResult(ok, a, b, omega, T, float(np.sum(np.abs(T))), float(np.sum(kp * np.abs(T) ** 1.5)),
                           rF, rM, message if ok else f"no hover within the limits: {message}",
