@@ -191,7 +191,7 @@ def _cmd_envelope(args) -> int:
         from .figures import plot_envelope
         from .files import write_json
 
-        write_json(out / "envelope.json", _jsonable(emap), indent=1)
+        write_json(out / "envelope.json", _strict(emap), indent=1)
         plot_envelope(out / "envelope.png", emap)
         _finish(out, ["envelope.json", "envelope.png"])
     return 0 if count["lost"] == 0 else 1
