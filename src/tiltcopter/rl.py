@@ -34,7 +34,7 @@ except ImportError as e:    # an optional extra
 
 from .engine.simulate import ExitStatus, start_flight
 from .errors import InputError
-from .model.rotations import euler_to_quat
+from .model.rotations import euler_to_quat, quat_mul
 from .vehicle import Vehicle
 
 __all__ = ["TiltcopterEnv"]
@@ -106,11 +106,7 @@ class TiltcopterEnv(gym.Env):
         axis = r.normal(size=3)
         axis /= max(np.linalg.norm(axis), 1e-12)
         ang = self.start_offset[1] * r.uniform()
-        dq = np.r_[axis * math.sin(ang / 2), math.cos(ang / 2)]
-        x, y, z, w = dq
-        qx, qy, qz, qw = self.target_q
-        q0 = np.array([w * qx + x * qw + y * qz - z * qy, w * qy - x * qz + y * qw + z * qx,
-                       w * qz + x * qy - y * qx + z * qw, w * qw - x * qx - y * qy - z * qz])
+        q0 = quat_mul(np.r_[axis * math.sin(ang / 2), math.cos(ang / 2)], self.target_q)
         x0 = np.r_[p0, q0 / np.linalg.norm(q0), np.zeros(6)]
         self.flight = start_flight(self.vehicle, self.episode_s, x0=x0, control_rate=self.control_rate,
                                    sensors=self.sensors, noise=self.noise, wind=self.wind,
