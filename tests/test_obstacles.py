@@ -137,3 +137,16 @@ def test_contact_is_an_exit_status_with_time_part_and_obstacle():
     assert out.exit_status(1) == (ExitStatus.CONTACT, 0.0)
     assert contacts[1].part == "hull" and contacts[1].obstacle == "ceiling 1" and contacts[1].time == 0.0
     assert least[1] == 0.0 and np.all(np.isnan(out.state[1, 1:])) and np.all(np.isfinite(out.state[0]))
+
+
+def test_clearance_without_obstacles_is_infinite_and_names_nothing():
+    import numpy as np
+
+    from tiltcopter import Vehicle
+    from tiltcopter.obstacles import Scene, clearance
+
+    v = Vehicle.from_preset("double-tilt")
+    A = v.arrays
+    c = clearance(v, Scene(()), np.zeros((3, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)),
+                  np.tile(A.alpha_fixed, (3, 1)), np.tile(A.beta_fixed, (3, 1)))
+    assert np.all(np.isinf(c.distance)) and np.all(c.part == -1) and np.all(c.obstacle == -1)

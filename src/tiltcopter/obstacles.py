@@ -464,6 +464,8 @@ def clearance(vehicle, scene: Scene, p_W, q_WB, alpha, beta, *, tol: float = 1e-
     wp, wb = np.full(T, -1, np.int64), np.full(T, -1, np.int64)
     if len(scene.boxes):
         _clearance_kernel(kinds, np.ascontiguousarray(rows), np.ascontiguousarray(scene.boxes), tol, dist, wp, wb)
+    if not len(scene.boxes):                 # nothing to index the owners with
+        return Clearance(dist, wp, wb)
     return Clearance(dist, np.where(wp >= 0, part[np.maximum(wp, 0)], -1),
                      np.where(wb >= 0, scene.owner[np.maximum(wb, 0)], -1))
 
