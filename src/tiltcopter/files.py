@@ -23,7 +23,8 @@ from typing import Any, Iterator, Sequence
 from .errors import InputError, OutputError
 
 __all__ = ["read_text", "atomic_path", "write_text", "write_json", "dumps", "json_safe", "check_output_file",
-           "claim_run_folder", "release_run_folder", "mark_complete", "CLAIM", "COMPLETE"]
+           "claim_run_folder", "release_run_folder", "mark_complete", "read_toml", "extends_chain", "CLAIM", "COMPLETE",
+           "MAX_EXTENDS"]
 
 CLAIM = ".tiltcopter-run"
 """File that claims a run folder: created exclusively before the run starts."""
@@ -70,6 +71,59 @@ def read_text(path: str | Path, *, what: str, max_bytes: int, suffixes: Sequence
     if "\x00" in text:
         raise InputError(f"{p}: holds NUL bytes, so it is binary, not a {what}")
     return text
+
+
+MAX_EXTENDS = 8
+"""Longest chain of ``extends`` between files."""
+
+
+def read_toml(path: Path, what: str, max_bytes: int) -> dict:
+    """A TOML file's table, read through :func:`read_text` (kind and size checked)."""
+    import tomllib
+
+    text = read_text(path, what=what, max_bytes=max_bytes, suffixes=(".toml",))
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: not valid TOML ({e})") from None
+    except RecursionError:
+        raise InputError(f"{path}: nested too deeply") from None
+
+
+def extends_chain(data: dict, path: Path | None, *, what: str, max_bytes: int, merge, preset=None,
+                  localise=None, folder: Path | None = None, _seen: tuple = ()) -> dict:
+    """``data`` (read from ``path``, or None) with its ``extends`` resolved and ``merge(base, data)``d.
+
+    ``extends`` names a file, relative to the folder of the file that names it (read as ``what``,
+    at most ``max_bytes``), or with ``preset`` a shipped name (a name without ``/`` or ``.toml``):
+    ``preset(name)`` gives its table.  ``localise(base, folder)`` makes the names inside a base file
+    relative to its own folder.  Without ``path`` names resolve in ``folder`` (default the working
+    folder).  Cycles and chains longer than ``MAX_EXTENDS`` are refused."""
+    if "extends" not in data:
+        return data
+    data = dict(data)
+    name = data.pop("extends")
+    where = str(path) if path is not None else "description"
+    if not isinstance(name, str) or not name or len(name) > 4096:
+        raise InputError(f"{where}: extends names a file (text), got {repr(name)[:40]}")
+    if name.endswith(".toml") or "/" in name or preset is None:
+        visited = _seen or ((str(path.resolve()),) if path is not None else ())
+        if len(visited) > MAX_EXTENDS:
+            raise InputError(f"{where}: extends chain longer than {MAX_EXTENDS} files")
+        base_dir = path.parent if path is not None else (Path.cwd() if folder is None else Path(folder))
+        target = Path(name) if Path(name).is_absolute() else base_dir / name
+        key = str(target.resolve())
+        if key in visited:
+            raise InputError(f"{where}: extends {name!r} makes a cycle (a file extends itself through it)")
+        base = read_toml(target, what, max_bytes)
+        chain = visited + (key,)
+        if localise is not None:
+            base = localise(base, target.parent)
+        base = extends_chain(base, target, what=what, max_bytes=max_bytes, merge=merge, preset=preset,
+                             localise=localise, _seen=chain)
+    else:
+        base = preset(name)
+    return merge(base, data)
 
 
 def _mode() -> int:

@@ -61,6 +61,8 @@ class SweepSetup:
     measures the controller and the allocator."""
     level_mixer: bool = False
     """Paper allocator only: solve the speeds with the level vehicle's mixer (``LevelMixerPaperAllocator``)."""
+    rate: float = 250.0
+    """Hz: the controller's rate."""
     feedforward: bool = True
     """Give the controller the trajectory's derivatives (velocity, acceleration, rates) for its
     feed-forward; ``False`` gives it the pose set-points only, as plain PIDs see them."""
@@ -68,7 +70,7 @@ class SweepSetup:
     def config(self, vehicle) -> ControllerConfig:
         extra = {} if self.model_terms else {"lead_time": 0.0, "drag_feedforward": False}
         return ControllerConfig.for_vehicle(vehicle, position_bandwidth=self.position_bandwidth,
-                                            attitude_bandwidth=self.attitude_bandwidth,
+                                            attitude_bandwidth=self.attitude_bandwidth, rate=self.rate,
                                             allocation=AllocationConfig(method=AllocationMethod(self.allocator)),
                                             **extra)
 

@@ -463,8 +463,8 @@ class Vehicle(_Frozen):
 
     # ---- construction -----------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, origin: str = "description", base_dir: str | Path | None = None
-                  ) -> Vehicle:
+    def from_dict(cls, data: dict[str, Any], *, origin: str = "description", base_dir: str | Path | None = None,
+                  _path: Path | None = None) -> Vehicle:
         """Build from a nested dict as written in a TOML file (degrees under ``*_deg`` keys).
 
         A frame of identical arms may give ``n_arms``, one ``[arm]`` table and a list
@@ -477,9 +477,12 @@ class Vehicle(_Frozen):
             if not isinstance(data, dict):
                 raise ValueError(f"a vehicle description is a table of fields, got {type(data).__name__}")
             _check_depth(data)
+            base = Path.cwd() if base_dir is None else Path(base_dir)
+            data = resolve_extends(data, _path, base)
+            _check_depth(data)
             _check_angle_keys(data)
-            data = _resolve_files(data, Path.cwd() if base_dir is None else Path(base_dir))
-            d = _expand_arms(_degrees_to_radians(_resolve_extends(data)))
+            data = _resolve_files(data, base)
+            d = _expand_arms(_degrees_to_radians(data))
             return cls.model_validate(d, context={"degrees": True})
         except ValidationError as e:
             raise DescriptionError(_one_line(origin, e, degrees=True)) from None
@@ -504,7 +507,7 @@ class Vehicle(_Frozen):
             raise DescriptionError(f"{path}: not valid TOML ({e})") from None
         except RecursionError:
             raise DescriptionError(f"{path}: nested more than {MAX_DEPTH} levels deep") from None
-        return cls.from_dict(data, origin=str(path), base_dir=path.parent)
+        return cls.from_dict(data, origin=str(path), base_dir=path.parent, _path=path)
 
     @classmethod
     def from_preset(cls, name: str) -> Vehicle:
@@ -606,6 +609,17 @@ def _preset_data(name: str) -> dict[str, Any]:
     if name not in presets():
         raise InputError(f"unknown preset {name!r}; choose one of {', '.join(presets())}")
     return tomllib.loads(resources.files("tiltcopter.vehicles").joinpath(f"{name}.toml").read_text())
+
+
+def resolve_extends(data: dict[str, Any], path: Path | None = None, folder: Path | None = None) -> dict[str, Any]:
+    """``data`` with its ``extends`` chain resolved: a preset by name, or a vehicle file (``.toml``,
+    relative to the file ``path`` that names it, else to ``folder``), whose own ``aero.table`` stays
+    relative to its folder; cycles and chains of more than ``files.MAX_EXTENDS`` files refused."""
+    from .files import extends_chain
+
+    return extends_chain(data, path, what="vehicle TOML file", max_bytes=MAX_FILE_BYTES, merge=_deep_merge,
+                         preset=lambda name: _resolve_extends(_preset_data(name), 1), localise=_resolve_files,
+                         folder=folder)
 
 
 def _resolve_extends(data: dict[str, Any], depth: int = 0) -> dict[str, Any]:

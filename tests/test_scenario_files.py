@@ -1,0 +1,138 @@
+"""Scenario files: validated like vehicle files, resolved into a self-contained file that flies the
+same run bit for bit, swept over any field; every shipped example flies (shortened)."""
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from tiltcopter import scenariofile as sf
+from tiltcopter.errors import InputError
+
+
+def shortened(name: str) -> dict:
+    """A shipped scenario as a table, its flight cut to about a second (and a sweep to two points)."""
+    d = sf.load_scenario(sf.shipped_path(name)).model_dump(mode="json")
+    r = d["reference"]
+    if r["kind"] == "paper":
+        r.update(roll_time=0.3, hold_time=0.1, move_time=0.4, settle_time=0.2)
+    elif r["kind"] == "tunnel":
+        r.update(turn_time=0.5, hold_time=0.2, pass_time=1.0, settle_time=0.2, length=0.2)
+    else:
+        for w in r["waypoints"][1:]:
+            w["duration"] = 0.25
+    if d["sweep"]:
+        d["sweep"]["axes"]["reference.roll_deg"] = [-30.0, 30.0]
+    return d
+
+
+def test_shipped_examples_cover_each_capability():
+    names = sf.shipped_scenarios()
+    assert {"paper-manoeuvre", "roll-sweep", "waypoints-at-attitude", "rolled-tunnel", "wind"} <= set(names)
+    kinds = {n: sf.load_scenario(sf.shipped_path(n)) for n in names}
+    assert kinds["roll-sweep"].sweep is not None and kinds["wind"].wind.ramp_time > 0
+    assert kinds["rolled-tunnel"].reference.kind == "tunnel" and kinds["rolled-tunnel"].obstacles
+    assert any(w.rpy_deg != (0.0, 0.0, 0.0) for w in kinds["waypoints-at-attitude"].reference.waypoints)
+
+
+@pytest.mark.parametrize("name", ["paper-manoeuvre", "roll-sweep", "waypoints-at-attitude", "rolled-tunnel", "wind"])
+def test_each_shipped_example_flies(name):
+    sc = sf.scenario_from_dict(shortened(name))
+    points = sf.sweep_points(sc)
+    runs = sf.run_points([p for _, p in points])
+    assert len(runs) == (4 if name == "roll-sweep" else 1)
+    for run in runs:
+        assert run.record["status"] == "finished"
+        assert np.all(np.isfinite(run.result.state[0]))
+        # one vehicle per run, on its own time grid
+        assert run.result.state.shape[0] == 1 and run.result.state.shape[1] == run.result.t.size
+    if name == "rolled-tunnel":
+        assert runs[0].record["least_clearance_m"] > 0 and runs[0].record["contact"] is None
+    if name == "wind":
+        assert np.ptp(runs[0].result.wind[0, :, 0]) > 0.5       # the mean wind ramps in
+
+
+def test_sweep_point_flies_as_its_own_scenario():
+    sc = sf.scenario_from_dict(shortened("roll-sweep"))
+    points = sf.sweep_points(sc)
+    assert [p for p, _ in points] == [{"controller.setup": s, "reference.roll_deg": r}
+                                      for s in ("paper", "tuned") for r in (-30.0, 30.0)]
+    batch = sf.run_points([p for _, p in points])
+    alone = sf.run_scenario(points[3][1])
+    assert np.array_equal(batch[3].result.state, alone.result.state, equal_nan=True)
+    assert batch[3].record["roll_deg"] == 30.0 and batch[3].record["setup"] == "tuned-exact"
+    assert batch[0].record["setup"] == "paper"
+
+
+def test_range_axis_is_inclusive_and_bounded():
+    sc = sf.load_scenario(sf.shipped_path("roll-sweep"))
+    rolls = sorted({p["reference.roll_deg"] for p, _ in sf.sweep_points(sc)})
+    assert rolls == [float(r) for r in range(-60, 61, 5)]
+    d = shortened("roll-sweep")
+    d["sweep"]["axes"]["reference.roll_deg"] = {"start": 0.0, "stop": 90.0, "step": 0.01}
+    with pytest.raises(InputError, match="at most 1000"):
+        sf.sweep_points(sf.scenario_from_dict(d))
+    d["sweep"]["axes"] = {"reference.rol_deg": [1.0]}
+    with pytest.raises(InputError, match="did you mean roll_deg"):
+        sf.sweep_points(sf.scenario_from_dict(d))
+
+
+def test_resolved_scenario_reads_back_equal_and_flies_the_same_bits(tmp_path):
+    sc = sf.scenario_from_dict(shortened("wind"))
+    res = sf.resolve(sc)
+    assert res.vehicle.inline is not None and res.vehicle.preset is None
+    f = tmp_path / "scenario.toml"
+    f.write_text(sf.scenario_toml(res))
+    back = sf.load_scenario(f)
+    assert back == res
+    assert sf.scenario_toml(sf.resolve(back)) == f.read_text()         # resolving is idempotent
+    a, b = sf.run_scenario(sc), sf.run_scenario(back)
+    for field in ("state", "servo", "motor", "commands", "wind"):
+        assert np.array_equal(getattr(a.result, field), getattr(b.result, field), equal_nan=True)
+    assert json.dumps(a.record, sort_keys=True, default=str) == json.dumps(b.record, sort_keys=True, default=str)
+
+
+def test_toml_writer_round_trips_numbers_bit_for_bit():
+    d = {"a": 0.1 + 0.2, "b": [1e-300, -2.5e17, 3], "s": "quote \" and \\ and ü", "t": {"x y": True, "z": [[1.0, 2.0]]},
+         "l": [{"k": 1}, {"k": 2.0000000000000004}]}
+    assert tomllib.loads(sf.dumps_toml(d)) == d
+    with pytest.raises(InputError, match="non-finite"):
+        sf.dumps_toml({"x": float("nan")})
+
+
+@pytest.mark.parametrize("table, match", [
+    ({"referense": {}}, r"x\.toml: referense: unknown key \(did you mean reference\?\)"),
+    ({"reference": {"kind": "paper", "rol_deg": 3}}, r"reference\.rol_deg: unknown key \(did you mean roll_deg\?\)"),
+    ({"reference": {"kind": "paper", "roll_deg": "45"}}, r"reference\.roll_deg: expected a number, got '45'"),
+    ({"reference": {"kind": "paper", "roll_deg": 145}}, r"reference\.roll_deg: .*less than or equal to 90 \(got 145\)"),
+    ({"wind": {"mean": [1, 0, 0]}}, r"wind\.mean: unknown key \(did you mean mean_W\?\)"),
+    ({"obstacles": [{"kind": "box", "center": [0, 0, 0], "size": [1, 1, 1], "nme": "a"}]},
+     r"obstacles\.0\.nme: unknown key \(did you mean name\?\)"),
+    ({"rates": {"log_hz": 300.0}}, r"log_hz = 300 Hz must divide"),
+    ({"vehicle": {"preset": "double-tilt", "file": "v.toml"}}, r"vehicle: give exactly one of preset, file or inline"),
+    ({"controller": {"setup": "paper", "allocator": "constrained"}}, r"the paper set-up has its own"),
+])
+def test_bad_scenarios_are_refused_on_one_line(table, match):
+    with pytest.raises(InputError, match=match) as e:
+        sf.scenario_from_dict(table, origin="x.toml")
+    assert "\n" not in str(e.value) and str(e.value).startswith("x.toml: ")
+
+
+def test_scenario_file_read_with_limits_and_vehicle_file_relative_to_it(tmp_path, monkeypatch):
+    (tmp_path / "big.toml").write_text("x = 1\n" * 300000)
+    with pytest.raises(InputError, match="more than the 1048576"):
+        sf.load_scenario(tmp_path / "big.toml")
+    (tmp_path / "s.json").write_text("{}")
+    with pytest.raises(InputError, match="must be a .toml file"):
+        sf.load_scenario(tmp_path / "s.json")
+    sub = tmp_path / "cfg"
+    sub.mkdir()
+    (sub / "heavy.toml").write_text('extends = "double-tilt"\n[body]\nmass = 1.2\n')
+    (sub / "s.toml").write_text('[vehicle]\nfile = "heavy.toml"\n[vehicle.overrides]\nname = "heavier"\n'
+                                '[reference]\nkind = "paper"\n')
+    monkeypatch.chdir(tmp_path)
+    sc = sf.load_scenario(sub / "s.toml")
+    v = sf.build_vehicle(sc)
+    assert v.mass == 1.2 and v.name == "heavier"
+    assert sf.build_vehicle(sf.resolve(sc)) == v
