@@ -136,3 +136,53 @@ def test_scenario_file_read_with_limits_and_vehicle_file_relative_to_it(tmp_path
     v = sf.build_vehicle(sc)
     assert v.mass == 1.2 and v.name == "heavier"
     assert sf.build_vehicle(sf.resolve(sc)) == v
+
+
+def write(tmp_path, name: str, table: dict):
+    f = tmp_path / f"{name}.toml"
+    f.write_text(sf.dumps_toml(table))
+    return f
+
+
+def test_cli_run_file_then_its_folder_scenario_repeats_the_run_bit_for_bit(tmp_path, capsys):
+    from tiltcopter.cli import main
+
+    f = write(tmp_path, "tunnel", shortened("rolled-tunnel"))
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["run", str(f), "--out", str(a)]) in (0, 1)
+    assert main(["run", str(a / "scenario.toml"), "--out", str(b)]) in (0, 1)
+    for name in ("scenario.toml", "metrics.json", "timeseries.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    done = json.loads((a / "complete.json").read_text())["files"]
+    assert {"scenario.toml", "metrics.json", "timeseries.csv", "replay.html", "attitude.png"} <= set(done)
+    # the time series holds every bit: read back it equals the flight
+    header = (a / "timeseries.csv").read_text().splitlines()[0].split(",")
+    table = np.loadtxt(a / "timeseries.csv", delimiter=",", skiprows=1)
+    run = sf.run_scenario(sf.load_scenario(a / "scenario.toml"))
+    x = header.index("p_x [m]")
+    assert np.array_equal(table[:, x:x + 13], run.result.state[0], equal_nan=True)
+    out = capsys.readouterr().out
+    assert "run folder:" in out
+
+
+def test_cli_sweep_file_writes_one_record_per_point(tmp_path, capsys):
+    from tiltcopter.cli import main
+
+    f = write(tmp_path, "rolls", shortened("roll-sweep"))
+    assert main(["sweep", str(f), "--out", str(tmp_path / "s")]) == 0
+    recs = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert [(r["point"]["controller.setup"], r["point"]["reference.roll_deg"], r["roll_deg"]) for r in recs] == \
+        [("paper", -30.0, -30.0), ("paper", 30.0, 30.0), ("tuned", -30.0, -30.0), ("tuned", 30.0, 30.0)]
+    assert sf.load_scenario(tmp_path / "s" / "scenario.toml").sweep is not None
+    assert "4 points" in capsys.readouterr().out
+
+
+def test_cli_refuses_a_file_with_options_and_a_sweep_file_to_run(tmp_path, capsys):
+    from tiltcopter.cli import main
+
+    f = write(tmp_path, "rolls", shortened("roll-sweep"))
+    assert main(["run", str(f), "--out", str(tmp_path / "r")]) == 2
+    assert "has sweep axes" in capsys.readouterr().err
+    assert main(["run", str(f), "--roll-deg", "10"]) == 2
+    assert "give --roll-deg in it" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()                 # a refused run leaves no folder behind

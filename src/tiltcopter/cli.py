@@ -362,7 +362,140 @@ def _setup_of(text: str):
     return _setup(name, allocator or "exact")
 
 
+def _file_only(args, command: str) -> None:
+    """With a scenario file every setting is the file's: an option besides ``--out`` is refused."""
+    from .errors import InputError
+
+    defaults = vars(_parser().parse_args([command]))
+    given = [k for k, v in vars(args).items() if k not in ("file", "out", "func", "command", "claimed")
+             and defaults.get(k) != v]
+    if given:
+        raise InputError(f"{args.file}: the scenario file sets the flight; give --{given[0].replace('_', '-')} in it "
+                         "(only --out goes with a file)")
+
+
+def _default_out(args) -> str:
+    from pathlib import Path
+
+    return args.out or f"runs/{Path(args.file).stem}"
+
+
+def _write_flight(out, run, title: str) -> list[str]:
+    """A flown scenario's files in its run folder: metrics, time series, figures, replay."""
+    import numpy as np
+
+    from . import figures
+    from .files import atomic_path, write_json
+    from .metrics import json_record, unit_of
+    from .replay import replay_data, write_replay
+
+    rec, res, v = run.record, run.result, run.vehicle
+    metrics = json_record({k: val for k, val in rec.items() if k != "contact"})
+    if "contact" in rec:
+        metrics["contact"] = rec["contact"]
+    units = {}
+    for k, val in rec.items():
+        if isinstance(val, (int, float)) and not isinstance(val, bool):
+            try:
+                units[k] = unit_of(k)
+            except KeyError:
+                units[k] = "m" if k.endswith("_m") else ("s" if k.endswith("_s") else "1")
+    metrics["units"] = units
+    write_json(out / "metrics.json", metrics)
+    table, cols = res.to_table(), res.columns()
+    header = ",".join(f"{k} [{u}]" for k, u in cols.items())
+    with atomic_path(out / "timeseries.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([table[k] for k in cols]), delimiter=",", header=header, comments="",
+                   fmt="%.17g")                    # every bit of every float
+    st = res.state[0]
+    ok = np.all(np.isfinite(st), axis=1)
+    every = int(round(float(res.t[1] - res.t[0]) / float(run.reference.t[1] - run.reference.t[0])))
+    ref = run.reference.every(every)
+    figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title)
+    N = v.n_arms
+    write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
+                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
+                 title=title)
+    return ["metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+
+
+def _cmd_run_file(args) -> int:
+    from pathlib import Path
+
+    from .errors import InputError
+    from .files import claim_run_folder, mark_complete, write_text
+    from .scenariofile import load_scenario, resolve, run_scenario, scenario_toml
+
+    _file_only(args, "run")
+    sc = load_scenario(args.file)
+    if sc.sweep is not None:
+        raise InputError(f"{args.file}: has sweep axes ({', '.join(sc.sweep.axes)}); fly it with tiltcopter sweep "
+                         f"{args.file}")
+    text = scenario_toml(resolve(sc))
+    out, taken = claim_run_folder(Path(_default_out(args)))
+    args.claimed = out
+    if taken is not None:
+        print(f"{taken} holds another run: this one writes to {out}")
+    run = run_scenario(sc, origin=str(args.file))
+    write_text(out / "scenario.toml", text)
+    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}")
+    mark_complete(out, files)
+    rec = run.record
+    mm = lambda x: "-" if x is None or x != x or x in (float("inf"),) else f"{1e3 * x:.2f}"  # noqa: E731
+    print(f"{run.vehicle.name}, {sc.name}: {rec['status']}"
+          + (f", stable={rec['stable']}" if "stable" in rec else f", passed={rec['passed']}"))
+    print(f"max position error {mm(rec.get('max_position_error_m'))} mm, "
+          f"max attitude error {mm(rec.get('max_attitude_error_rad'))} mrad")
+    print(f"run folder: {out} ({', '.join(files)}, complete.json)")
+    return 0 if rec.get("stable", rec.get("passed")) else 1
+
+
+def _cmd_sweep_file(args) -> int:
+    from pathlib import Path
+
+    from .errors import InputError
+    from .files import claim_run_folder, mark_complete, write_json, write_text
+    from .metrics import json_record
+    from .scenariofile import load_scenario, resolve, run_points, scenario_toml, sweep_points
+
+    _file_only(args, "sweep")
+    sc = load_scenario(args.file)
+    if sc.sweep is None:
+        raise InputError(f"{args.file}: has no [sweep.axes]; fly it with tiltcopter run {args.file}, or add axes")
+    points = sweep_points(sc, str(args.file))
+    text = scenario_toml(resolve(sc))
+    out, taken = claim_run_folder(Path(_default_out(args)))
+    args.claimed = out
+    if taken is not None:
+        print(f"{taken} holds another run: this one writes to {out}")
+    runs = run_points([p for _, p in points], str(args.file))
+    recs = []
+    for (point, _), run in zip(points, runs):
+        rec = json_record({k: val for k, val in run.record.items() if k != "contact"})
+        if "contact" in run.record:
+            rec["contact"] = run.record["contact"]
+        recs.append({"point": point, **rec})
+    write_text(out / "scenario.toml", text)
+    write_json(out / "sweep.json", recs, indent=1)
+    mark_complete(out, ["scenario.toml", "sweep.json"])
+    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
+    names = list(points[0][0])
+    print("  ".join(f"{n:>20s}" for n in names) + f" {'status':>10s} {'max pos mm':>10s} {'max att mrad':>12s}")
+    for r in recs:
+        print("  ".join(f"{str(r['point'][n]):>20s}" for n in names) + f" {r['status']:>10s} "
+              f"{mm(r.get('max_position_error_m')):>10s} {mm(r.get('max_attitude_error_rad')):>12s}")
+    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, complete.json)")
+    return 0
+
+
 def _cmd_run(args) -> int:
+    if args.file:
+        return _cmd_run_file(args)
+    args.out = args.out or "runs/paper-manoeuvre"
+    return _cmd_run_manoeuvre(args)
+
+
+def _cmd_run_manoeuvre(args) -> int:
     import numpy as np
     from pathlib import Path
 
@@ -429,6 +562,13 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    if args.file:
+        return _cmd_sweep_file(args)
+    args.out = args.out or "sweep.json"
+    return _cmd_roll_sweep(args)
+
+
+def _cmd_roll_sweep(args) -> int:
     import numpy as np
 
     from .errors import InputError
@@ -475,7 +615,10 @@ def _cmd_sweep(args) -> int:
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tiltcopter", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
-    sp = sub.add_parser("run", help="fly the paper's manoeuvre (roll, then 1 m at 45 deg) and write a run folder")
+    sp = sub.add_parser("run", help="fly a scenario file, or the paper's manoeuvre (roll, then 1 m at 45 deg), "
+                                    "and write a run folder")
+    sp.add_argument("file", nargs="?", help="a scenario TOML file (see `tiltcopter schema scenario`); without it the "
+                                            "options below set the paper's manoeuvre")
     _add_vehicle(sp)
     sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
     sp.add_argument("--setup", choices=("tuned", "paper", "paper-level-mixer"), default="tuned",
@@ -488,19 +631,22 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
                     help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
     sp.add_argument("--seed", type=_SEED, default=0)
-    sp.add_argument("--out", default="runs/paper-manoeuvre",
-                    help="run folder (default runs/paper-manoeuvre; if it holds another run: <out>-2, ...)")
+    sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
+                                  "holds another run: <out>-2, ...)")
     sp.set_defaults(func=_cmd_run)
 
-    sp = sub.add_parser("sweep", help="the manoeuvre over roll set-points, per set-up (Figs. 15-16)")
+    sp = sub.add_parser("sweep", help="a scenario file's sweep axes, or the manoeuvre over roll set-points, per "
+                                      "set-up (Figs. 15-16)")
+    sp.add_argument("file", nargs="?", help="a scenario TOML file with [sweep.axes]; without it the options below "
+                                            "set the roll sweep")
     _add_vehicle(sp)
     sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
     sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0)
     sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
     sp.add_argument("--no-noise", action="store_true")
     sp.add_argument("--seed", type=_SEED, default=0)
-    sp.add_argument("--out", default="sweep.json",
-                    help="JSON file; finished chunks are kept in <out>.parts/ so that the same command resumes")
+    sp.add_argument("--out", help="JSON file (default sweep.json); finished chunks are kept in <out>.parts/ so "
+                                  "that the same command resumes; with a file, a run folder (default runs/<its name>)")
     sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
                     help="set-points flown (and saved) together (default 8)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
