@@ -125,6 +125,20 @@ def _cmd_presets(args) -> int:
     return 0
 
 
+def _cmd_schema(args) -> int:
+    from .files import check_output_file, dumps, write_text
+    from .schema import scenario_schema, vehicle_schema
+
+    out = check_output_file(args.out) if args.out else None
+    text = dumps(vehicle_schema() if args.kind == "vehicle" else scenario_schema(), indent=2) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        write_text(out, text)
+        print(f"{args.kind} file schema: {out}")
+    return 0
+
+
 def _cmd_warm(args) -> int:
     from .engine.compiling import cache_dir, warm
 
@@ -651,6 +665,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="set-points flown (and saved) together (default 8)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
     sp.set_defaults(func=_cmd_sweep)
+
+    sp = sub.add_parser("schema", help="print the JSON Schema of vehicle or scenario files")
+    sp.add_argument("kind", choices=("vehicle", "scenario"), help="which files")
+    sp.add_argument("--out", help="write it to this .json file instead of printing it")
+    sp.set_defaults(func=_cmd_schema)
 
     sp = sub.add_parser("warm", help="compile the engine's kernels for this machine now (once; then cached)")
     sp.set_defaults(func=_cmd_warm)
