@@ -75,3 +75,26 @@ def test_window_run_folder(tmp_path, capsys):
     assert data["least_clearance_m"] > 0.002 and data["contact"] is None
     assert (tmp_path / "window-flight.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["window", "--width", "0.3"]) == 2            # no rotor-by-rotor passage that narrow
+
+
+def test_tiltcopter_alone_runs_the_main_job_like_python_m(monkeypatch):
+    """The console script (``tiltcopter.cli:main``, no argv) and ``python -m tiltcopter`` both run
+    ``run`` with its defaults when given no command."""
+    import runpy
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    from tiltcopter import cli
+
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts == {"tiltcopter": "tiltcopter.cli:main"}
+    seen = []
+    monkeypatch.setattr(cli, "_cmd_run", lambda args: seen.append((args.command, args.file, args.roll_deg)) or 0)
+    monkeypatch.setattr(sys, "argv", ["tiltcopter"])
+    assert cli.main() == 0
+    monkeypatch.setattr(sys, "argv", ["python -m tiltcopter"])
+    with pytest.raises(SystemExit) as e:
+        runpy.run_module("tiltcopter", run_name="__main__", alter_sys=True)
+    assert e.value.code == 0
+    assert seen == [("run", None, 45.0), ("run", None, 45.0)]

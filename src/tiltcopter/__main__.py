@@ -1,8 +1,7 @@
-"""``python -m tiltcopter``: the command line; with no command, ``run`` (the paper's manoeuvre)."""
-
-import sys
+"""``python -m tiltcopter``: the command line, as the ``tiltcopter`` script; with no command,
+``run`` (the paper's manoeuvre)."""
 
 from .cli import main
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:] or ["run"]))
+    raise SystemExit(main())

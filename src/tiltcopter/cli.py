@@ -749,9 +749,15 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+DEFAULT_COMMAND = ["run"]
+"""What ``tiltcopter`` alone does (the console script and ``python -m tiltcopter`` alike): the paper's manoeuvre."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns the exit status (0 done, 1 a negative answer, 2 refused input,
-    3 an internal error, 130 interrupted).  Never ends in a traceback."""
+    """Run one command (``sys.argv[1:]`` by default; none given: ``DEFAULT_COMMAND``); returns the
+    exit status (0 done, 1 a negative answer, 2 refused input, 3 an internal error, 130
+    interrupted).  Never ends in a traceback."""
+    argv = list(sys.argv[1:] if argv is None else argv) or list(DEFAULT_COMMAND)
     try:
         code = _main(argv)
         if sys.stdout is not None:
