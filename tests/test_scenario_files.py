@@ -186,3 +186,18 @@ def test_cli_refuses_a_file_with_options_and_a_sweep_file_to_run(tmp_path, capsy
     assert main(["run", str(f), "--roll-deg", "10"]) == 2
     assert "give --roll-deg in it" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()                 # a refused run leaves no folder behind
+
+
+def test_readme_scenario_example_is_a_valid_scenario():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    d = tomllib.loads(re.search(r"```toml\n(.*?)```", text, re.S).group(1))
+    assert d.pop("extends") == "base.toml"
+    sc = sf.scenario_from_dict(d, origin="README.md")
+    points = sf.sweep_points(sc)
+    assert len(points) == 10 and points[-1][1].seed == 4
+    assert points[1][1].seed == 1 and points[5][1].reference.waypoints[1].rpy_deg == (30.0, 0.0, 0.0)  # last axis fastest
+    assert sf.build_vehicle(sc).mass == 1.2
+    assert sf.waypoint_scenario(sc, sf.build_vehicle(sc)).duration == pytest.approx(12.0)
