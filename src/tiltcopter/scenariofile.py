@@ -22,7 +22,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 import typing
 from importlib import resources
 from pathlib import Path
@@ -392,7 +391,6 @@ def vehicle_data(spec: VehicleSpec) -> tuple[dict, Path | None]:
     """The vehicle's description as a vehicle file writes it (``extends`` resolved, overrides
     merged), and the folder its relative names resolve in."""
     from .vehicle import MAX_FILE_BYTES as VEHICLE_BYTES
-    from .vehicle import _preset_data
 
     if spec.preset is not None:
         data, base = {"extends": spec.preset}, None
