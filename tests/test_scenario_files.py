@@ -112,6 +112,7 @@ def test_toml_writer_round_trips_numbers_bit_for_bit():
     ({"rates": {"log_hz": 300.0}}, r"log_hz = 300 Hz must divide"),
     ({"vehicle": {"preset": "double-tilt", "file": "v.toml"}}, r"vehicle: give exactly one of preset, file or inline"),
     ({"controller": {"setup": "paper", "allocator": "constrained"}}, r"the paper set-up has its own"),
+    ({"vehicle": {"preset": "double-tilts"}}, r"vehicle: unknown preset 'double-tilts' \(did you mean double-tilt\?\)"),
 ])
 def test_bad_scenarios_are_refused_on_one_line(table, match):
     with pytest.raises(InputError, match=match) as e:

@@ -53,6 +53,10 @@ def test_scenario_schema_refuses_unknown_keys_and_tags():
     assert not v.is_valid({"reference": {"kind": "circle"}})
     assert not v.is_valid({"wind": {"mean": [1.0, 0.0, 0.0]}})
     assert v.is_valid({"extends": "base.toml", "seed": 3})
+    # the vehicle's overrides and an inline vehicle are checked as vehicle files
+    assert v.is_valid({"vehicle": {"preset": "double-tilt", "overrides": {"body": {"mass": 1.2}}}})
+    assert not v.is_valid({"vehicle": {"preset": "double-tilt", "overrides": {"bodyy": {"mass": 1.2}}}})
+    assert not v.is_valid({"vehicle": {"inline": {"arm": {"alpha": {"max": 3.0}}}}})
 
 
 def test_schema_prints_json(capsys):

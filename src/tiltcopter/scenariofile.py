@@ -81,6 +81,13 @@ class VehicleSpec(_Model):
         given = [k for k in ("preset", "file", "inline") if getattr(self, k) is not None]
         if len(given) != 1:
             raise ValueError(f"give exactly one of preset, file or inline (got {', '.join(given) or 'none'})")
+        if self.preset is not None:
+            from .vehicle import presets
+
+            if self.preset not in presets():
+                near = difflib.get_close_matches(self.preset, presets(), n=1, cutoff=0.6)
+                raise ValueError(f"unknown preset {_short(self.preset)}{f' (did you mean {near[0]}?)' if near else ''}; "
+                                 f"choose one of {', '.join(presets())}, or give file = \"<vehicle>.toml\"")
         return self
 
 

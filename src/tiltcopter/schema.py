@@ -73,6 +73,18 @@ def scenario_schema() -> dict:
     from .scenariofile import Scenario
 
     s = copy.deepcopy(Scenario.model_json_schema())
+    # the vehicle given inline or as overrides is (part of) a vehicle file: checked by its schema
+    v = vehicle_schema()
+    vdefs = v.pop("$defs")
+    clash = set(vdefs) & set(s["$defs"])
+    if clash:                                    # a model renamed into a clash: a bug, not bad input
+        raise RuntimeError(f"schema names defined by both files' models: {sorted(clash)}")
+    s["$defs"].update(vdefs)
+    s["$defs"]["VehicleFile"] = {k: val for k, val in v.items() if k not in ("$schema", "title")}
+    spec = s["$defs"]["VehicleSpec"]["properties"]
+    spec["inline"] = {"anyOf": [{"$ref": "#/$defs/VehicleFile"}, {"type": "null"}], "default": None,
+                      "description": "a vehicle description as a vehicle file writes it"}
+    spec["overrides"] = {"$ref": "#/$defs/VehicleFile", "description": "tables merged over the vehicle"}
     s["properties"]["extends"] = {"type": "string", "description": "a scenario file (relative to this one) whose "
                                                                     "tables this file overrides"}
     s = _relax(s)
