@@ -124,6 +124,21 @@ def _finish(out, files) -> None:
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
 
 
+def _write_timeseries(out, res, fmt: str) -> None:
+    """A run's time series: ``timeseries.parquet`` (units in its schema, ``tables``) and the same
+    columns as ``timeseries.csv`` (units in the header), both written atomically."""
+    import numpy as np
+
+    from .files import atomic_path
+    from .tables import write_timeseries
+
+    write_timeseries(out / "timeseries.parquet", res)
+    table, cols = res.to_table(), res.columns()
+    header = ",".join(f"{k} [{u}]" for k, u in cols.items())
+    with atomic_path(out / "timeseries.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([table[k] for k in cols]), delimiter=",", header=header, comments="", fmt=fmt)
+
+
 def _cmd_presets(args) -> int:
     from .vehicle import Vehicle, presets
 
@@ -444,11 +459,7 @@ def _write_flight(out, run, title: str) -> list[str]:
                 units[k] = "m" if k.endswith("_m") else ("s" if k.endswith("_s") else "1")
     metrics["units"] = units
     write_json(out / "metrics.json", metrics)
-    table, cols = res.to_table(), res.columns()
-    header = ",".join(f"{k} [{u}]" for k, u in cols.items())
-    with atomic_path(out / "timeseries.csv") as tmp:
-        np.savetxt(tmp, np.column_stack([table[k] for k in cols]), delimiter=",", header=header, comments="",
-                   fmt="%.17g")                    # every bit of every float
+    _write_timeseries(out, res, "%.17g")          # every bit of every float
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     every = int(round(float(res.t[1] - res.t[0]) / float(run.reference.t[1] - run.reference.t[0])))
@@ -458,7 +469,7 @@ def _write_flight(out, run, title: str) -> list[str]:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
                  title=title)
-    return ["metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+    return ["metrics.json", "timeseries.parquet", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
 
 
 def _cmd_run_file(args) -> int:
@@ -519,14 +530,17 @@ def _cmd_sweep_file(args) -> int:
         recs.append({"point": point, **rec})
     write_text(out / "scenario.toml", text)
     write_json(out / "sweep.json", recs, indent=1)
-    mark_complete(out, ["scenario.toml", "sweep.json"])
+    from .tables import write_records
+
+    write_records(out / "sweep.parquet", recs)
+    mark_complete(out, ["scenario.toml", "sweep.json", "sweep.parquet"])
     mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
     names = list(points[0][0])
     print("  ".join(f"{n:>20s}" for n in names) + f" {'status':>10s} {'max pos mm':>10s} {'max att mrad':>12s}")
     for r in recs:
         print("  ".join(f"{str(r['point'][n]):>20s}" for n in names) + f" {r['status']:>10s} "
               f"{mm(r.get('max_position_error_m')):>10s} {mm(r.get('max_attitude_error_rad')):>12s}")
-    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, complete.json)")
+    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, sweep.parquet, complete.json)")
     return 0
 
 
@@ -575,11 +589,7 @@ def _cmd_run_manoeuvre(args) -> int:
     metrics = json_record(rec)
     metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
     write_json(out / "metrics.json", metrics)
-    table, units = res.to_table(), res.columns()
-    header = ",".join(f"{k} [{u}]" for k, u in units.items())
-    with atomic_path(out / "timeseries.csv") as tmp:
-        np.savetxt(tmp, np.column_stack([table[k] for k in units]), delimiter=",", header=header, comments="",
-                   fmt="%.9g")
+    _write_timeseries(out, res, "%.9g")
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     ref = m.sample(float(res.t[1] - res.t[0]))
@@ -589,7 +599,8 @@ def _cmd_run_manoeuvre(args) -> int:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-    files = ["scenario.json", "metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+    files = ["scenario.json", "metrics.json", "timeseries.parquet", "timeseries.csv", "attitude.png", "position.png",
+             "replay.html"]
     mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
@@ -650,7 +661,10 @@ def _cmd_roll_sweep(args) -> int:
         print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {mm(r['max_position_error_m']):>10s} "
               f"{mm(r['max_attitude_error_rad']):>12s}")
     chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
-    print(f"{len(recs)} records in {out}{chunks}")
+    from .tables import write_records
+
+    table = write_records(out.with_suffix(".parquet" if out.suffix != ".parquet" else ".records.parquet"), recs)
+    print(f"{len(recs)} records in {out} and {table}{chunks}")
     return 0
 
 
