@@ -36,7 +36,7 @@ def test_bad_preset_is_one_line(capsys):
 
 def test_run_writes_a_run_folder(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["run", "--roll-deg", "30", "--out", str(out)])
+    code = main(["run", "--roll-deg", "30", "--csv", "--out", str(out)])
     text = capsys.readouterr().out
     assert code == 0 and "stable=True" in text
     for name in ("scenario.json", "metrics.json", "timeseries.csv", "attitude.png", "position.png", "replay.html"):

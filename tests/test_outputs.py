@@ -58,7 +58,7 @@ def _env():
 
 def test_two_runs_into_one_folder_get_a_folder_each(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--out", str(out)]
+    cmd = [sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--csv", "--out", str(out)]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
              for _ in range(2)]
     results = [p.communicate(timeout=300) for p in procs]
@@ -76,7 +76,7 @@ def test_two_runs_into_one_folder_get_a_folder_each(tmp_path):
 
 def test_a_run_killed_while_writing_leaves_no_torn_file_and_no_completion_marker(tmp_path):
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--out", str(out)],
+    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", "run", "--roll-deg", "20", "--csv", "--out", str(out)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and p.poll() is None and not (out / "scenario.json").exists():
@@ -90,6 +90,9 @@ def test_a_run_killed_while_writing_leaves_no_torn_file_and_no_completion_marker
             json.loads(f.read_text())
         if f.name == "timeseries.csv":
             assert len(f.read_text().splitlines()) == 902
+        if f.name == "timeseries.parquet":
+            import pyarrow.parquet as pq
+            assert pq.read_table(f).num_rows == 901
     again, taken = claim_run_folder(out)
     assert taken == out and again.name == "run-2"   # the killed run's folder is not reused
 

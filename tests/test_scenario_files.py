@@ -150,8 +150,8 @@ def test_cli_run_file_then_its_folder_scenario_repeats_the_run_bit_for_bit(tmp_p
 
     f = write(tmp_path, "tunnel", shortened("rolled-tunnel"))
     a, b = tmp_path / "a", tmp_path / "b"
-    assert main(["run", str(f), "--out", str(a)]) in (0, 1)
-    assert main(["run", str(a / "scenario.toml"), "--out", str(b)]) in (0, 1)
+    assert main(["run", str(f), "--csv", "--out", str(a)]) in (0, 1)
+    assert main(["run", str(a / "scenario.toml"), "--csv", "--out", str(b)]) in (0, 1)
     for name in ("scenario.toml", "metrics.json", "timeseries.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     done = json.loads((a / "complete.json").read_text())["files"]

@@ -34,7 +34,7 @@ def read_elsewhere(path):
 
 def test_run_folder_time_series_as_parquet(tmp_path):
     out = tmp_path / "run"
-    main(["run", "--roll-deg", "20", "--no-noise", "--out", str(out)])
+    main(["run", "--roll-deg", "20", "--no-noise", "--csv", "--out", str(out)])
     r = read_elsewhere(out / "timeseries.parquet")
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     names = [h.split(" [")[0] for h in header]

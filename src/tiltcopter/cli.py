@@ -124,19 +124,22 @@ def _finish(out, files) -> None:
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
 
 
-def _write_timeseries(out, res, fmt: str) -> None:
-    """A run's time series: ``timeseries.parquet`` (units in its schema, ``tables``) and the same
-    columns as ``timeseries.csv`` (units in the header), both written atomically."""
+def _write_timeseries(out, res, fmt: str, csv: bool) -> list[str]:
+    """A run's time series: ``timeseries.parquet`` (units in its schema, ``tables``) and, with
+    ``csv``, the same columns as ``timeseries.csv`` (units in the header); the names written."""
     import numpy as np
 
     from .files import atomic_path
     from .tables import write_timeseries
 
     write_timeseries(out / "timeseries.parquet", res)
+    if not csv:
+        return ["timeseries.parquet"]
     table, cols = res.to_table(), res.columns()
     header = ",".join(f"{k} [{u}]" for k, u in cols.items())
     with atomic_path(out / "timeseries.csv") as tmp:
         np.savetxt(tmp, np.column_stack([table[k] for k in cols]), delimiter=",", header=header, comments="", fmt=fmt)
+    return ["timeseries.parquet", "timeseries.csv"]
 
 
 def _cmd_presets(args) -> int:
@@ -424,11 +427,11 @@ def _file_only(args, command: str) -> None:
     from .errors import InputError
 
     defaults = vars(_parser().parse_args([command]))
-    given = [k for k, v in vars(args).items() if k not in ("file", "out", "func", "command", "claimed")
+    given = [k for k, v in vars(args).items() if k not in ("file", "out", "csv", "func", "command", "claimed")
              and defaults.get(k) != v]
     if given:
         raise InputError(f"{args.file}: the scenario file sets the flight; give --{given[0].replace('_', '-')} in it "
-                         "(only --out goes with a file)")
+                         "(only --out and --csv go with a file)")
 
 
 def _default_out(args) -> str:
@@ -437,7 +440,7 @@ def _default_out(args) -> str:
     return args.out or f"runs/{Path(args.file).stem}"
 
 
-def _write_flight(out, run, title: str) -> list[str]:
+def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
     """A flown scenario's files in its run folder: metrics, time series, figures, replay."""
     import numpy as np
 
@@ -459,7 +462,7 @@ def _write_flight(out, run, title: str) -> list[str]:
                 units[k] = "m" if k.endswith("_m") else ("s" if k.endswith("_s") else "1")
     metrics["units"] = units
     write_json(out / "metrics.json", metrics)
-    _write_timeseries(out, res, "%.17g")          # every bit of every float
+    series = _write_timeseries(out, res, "%.17g", csv)          # every bit of every float
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     every = int(round(float(res.t[1] - res.t[0]) / float(run.reference.t[1] - run.reference.t[0])))
@@ -469,7 +472,7 @@ def _write_flight(out, run, title: str) -> list[str]:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
                  title=title)
-    return ["metrics.json", "timeseries.parquet", "timeseries.csv", "attitude.png", "position.png", "replay.html"]
+    return ["metrics.json", *series, "attitude.png", "position.png", "replay.html"]
 
 
 def _cmd_run_file(args) -> int:
@@ -491,7 +494,7 @@ def _cmd_run_file(args) -> int:
         print(f"{taken} holds another run: this one writes to {out}")
     run = run_scenario(sc, origin=str(args.file))
     write_text(out / "scenario.toml", text)
-    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}")
+    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv)
     mark_complete(out, files)
     rec = run.record
     mm = lambda x: "-" if x is None or x != x or x in (float("inf"),) else f"{1e3 * x:.2f}"  # noqa: E731
@@ -589,7 +592,7 @@ def _cmd_run_manoeuvre(args) -> int:
     metrics = json_record(rec)
     metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
     write_json(out / "metrics.json", metrics)
-    _write_timeseries(out, res, "%.9g")
+    series = _write_timeseries(out, res, "%.9g", args.csv)
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     ref = m.sample(float(res.t[1] - res.t[0]))
@@ -599,8 +602,7 @@ def _cmd_run_manoeuvre(args) -> int:
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-    files = ["scenario.json", "metrics.json", "timeseries.parquet", "timeseries.csv", "attitude.png", "position.png",
-             "replay.html"]
+    files = ["scenario.json", "metrics.json", *series, "attitude.png", "position.png", "replay.html"]
     mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
@@ -689,6 +691,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=_SEED, default=0)
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")
+    sp.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (Parquet always)")
     sp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("sweep", help="a scenario file's sweep axes, or the manoeuvre over roll set-points, per "
