@@ -14,7 +14,8 @@ import sys
 
 __all__ = ["main", "SETUPS", "MAX_SETPOINTS", "MAX_EFFICIENCY_POINTS"]
 
-SETUPS = ("paper", "paper-level-mixer", "tuned", "tuned:exact", "tuned:constrained")
+SETUPS = ("paper", "paper-level-mixer", "tuned", "tuned:exact", "tuned:constrained", "wind", "wind:exact",
+          "wind:constrained")
 """Set-up names ``sweep --setups`` accepts (``tuned`` is ``tuned:exact``)."""
 MAX_SETPOINTS = 1000
 """Most roll set-points one sweep flies (``2 max_deg / step_deg + 1``)."""
@@ -404,13 +405,35 @@ def _cmd_window(args) -> int:
 
 
 def _setup(name: str, allocator: str):
-    from .sweep import paper_level_setup, paper_setup, tuned_setup
+    from .sweep import paper_level_setup, paper_setup, tuned_setup, wind_setup
 
     if name == "paper":
         return paper_setup()
     if name == "paper-level-mixer":
         return paper_level_setup()
+    if name == "wind":
+        return wind_setup(allocator)
     return tuned_setup(allocator)
+
+
+def _wind(args):
+    """The ``--wind`` options as a ``plant.Wind``, or None for still air."""
+    if args.wind == "calm" and not any(args.wind_mean_mps) and args.wind_ramp_s == 0:
+        return None
+    from .plant.wind import Wind
+
+    level = None if args.wind == "calm" else args.wind
+    return Wind(mean_W=tuple(args.wind_mean_mps), turbulence="none" if level is None else "dryden", intensity=level,
+                ramp_time=args.wind_ramp_s)
+
+
+def _add_wind(sp) -> None:
+    sp.add_argument("--wind", choices=("calm", "light", "moderate", "severe"), default="calm",
+                    help="Dryden turbulence of MIL-F-8785C at W20 = 15 / 30 / 45 kt (default calm)")
+    sp.add_argument("--wind-mean-mps", type=_number(-100, 100, "m/s"), nargs=3, default=[0.0, 0.0, 0.0],
+                    metavar=("X", "Y", "Z"), help="mean wind in the world frame, m/s (default 0 0 0)")
+    sp.add_argument("--wind-ramp-s", type=_number(0, 1e4, "s"), default=0.0,
+                    help="time over which the mean wind grows in from 0, s (default 0: there from the start)")
 
 
 def _setup_of(text: str):
@@ -567,13 +590,14 @@ def _cmd_run_manoeuvre(args) -> int:
 
     v = _vehicle(args)
     setup = _setup(args.setup, args.allocator)
+    wind = _wind(args)
     out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
     try:
         recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
                                    servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
-                                   return_results=True)
+                                   wind=wind, return_results=True)
     except BaseException:
         release_run_folder(out)                        # nothing written: the name is free again
         raise
@@ -582,6 +606,7 @@ def _cmd_run_manoeuvre(args) -> int:
     scenario = {"vehicle": v.name, "vehicle_source": v.source, "roll_deg": args.roll_deg, "setup": setup.name,
                 "allocator": setup.allocator, "noise": not args.no_noise, "seed": args.seed,
                 "servo_reaction": args.servo_reaction, "gyroscopic": args.gyroscopic,
+                "wind": None if wind is None else wind.model_dump(mode="json"),
                 "manoeuvre": {k: getattr(m, k) for k in ("roll_time", "hold_time", "move_time", "settle_time",
                                                           "distance", "heading", "start_W")},
                 "controller": setup.config(v).model_dump(mode="json")}
@@ -653,7 +678,7 @@ def _cmd_roll_sweep(args) -> int:
             raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({_one_line(e)})") from None
     try:
         recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
-                                              noise=not args.no_noise, seed=args.seed, client=client)
+                                              noise=not args.no_noise, seed=args.seed, wind=_wind(args), client=client)
     finally:
         if client is not None:
             client.close()
@@ -679,8 +704,8 @@ def _parser() -> argparse.ArgumentParser:
                                             "options below set the paper's manoeuvre")
     _add_vehicle(sp)
     sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
-    sp.add_argument("--setup", choices=("tuned", "paper", "paper-level-mixer"), default="tuned",
-                    help="our controller (default) or the paper's scheme")
+    sp.add_argument("--setup", choices=("tuned", "wind", "paper", "paper-level-mixer"), default="tuned",
+                    help="our controller (default), ours for wind (its disturbance observer on), or the paper's scheme")
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
                     help="allocator of the tuned set-up (default exact)")
     sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
@@ -692,6 +717,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")
     sp.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (Parquet always)")
+    _add_wind(sp)
     sp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("sweep", help="a scenario file's sweep axes, or the manoeuvre over roll set-points, per "
@@ -709,6 +735,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
                     help="set-points flown (and saved) together (default 8)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
+    _add_wind(sp)
     sp.set_defaults(func=_cmd_sweep)
 
     sp = sub.add_parser("schema", help="print the JSON Schema of vehicle or scenario files")

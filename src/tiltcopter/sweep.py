@@ -66,9 +66,15 @@ class SweepSetup:
     feedforward: bool = True
     """Give the controller the trajectory's derivatives (velocity, acceleration, rates) for its
     feed-forward; ``False`` gives it the pose set-points only, as plain PIDs see them."""
+    disturbance: bool = False
+    """The disturbance observer (``DisturbanceConfig.tuned()``): the set-up for wind."""
 
     def config(self, vehicle) -> ControllerConfig:
+        from .control.config import DisturbanceConfig
+
         extra = {} if self.model_terms else {"lead_time": 0.0, "drag_feedforward": False}
+        if self.disturbance:
+            extra["disturbance"] = DisturbanceConfig.tuned()
         return ControllerConfig.for_vehicle(vehicle, position_bandwidth=self.position_bandwidth,
                                             attitude_bandwidth=self.attitude_bandwidth, rate=self.rate,
                                             allocation=AllocationConfig(method=AllocationMethod(self.allocator)),
@@ -83,6 +89,12 @@ def paper_setup() -> SweepSetup:
 def tuned_setup(allocator: str = "exact") -> SweepSetup:
     """Our controller with the given allocator."""
     return SweepSetup(f"tuned-{allocator}", allocator)
+
+
+def wind_setup(allocator: str = "exact") -> SweepSetup:
+    """Our controller for wind: the disturbance observer and a position bandwidth of 4 rad/s
+    (``ControllerConfig.for_wind``)."""
+    return SweepSetup(f"wind-{allocator}", allocator, position_bandwidth=4.0, disturbance=True)
 
 
 def paper_level_setup() -> SweepSetup:
@@ -267,7 +279,8 @@ def _parts_folder(out: Path) -> Path:
 
 
 def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequence[SweepSetup], *, chunk_size: int = 8,
-                       noise: bool = True, seed: int = 0, client=None, progress=None) -> tuple[list[dict], int, int]:
+                       noise: bool = True, seed: int = 0, wind=None, client=None,
+                       progress=None) -> tuple[list[dict], int, int]:
     """``roll_sweep`` into the JSON file ``out``, ``chunk_size`` set-points at a time, resumable.
 
     Each finished chunk is written (atomically) into ``<out>.parts/`` as it completes, beside a
@@ -296,7 +309,8 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
         raise InputError("rolls_deg is empty; give at least one roll set-point in deg")
     setups = list(setups)
     manifest = {"format": 1, "vehicle": vehicle.model_dump(mode="json"), "rolls_deg": rolls,
-                "setups": [vars(s) for s in setups], "noise": bool(noise), "seed": int(seed), "chunk_size": chunk_size}
+                "setups": [vars(s) for s in setups], "noise": bool(noise), "seed": int(seed), "chunk_size": chunk_size,
+                "wind": None if wind is None else wind.model_dump(mode="json")}
     parts = _parts_folder(out)
     try:
         parts.mkdir(exist_ok=True)
@@ -345,14 +359,14 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
         if client is None:
             for n in missing:
                 _, s, k, chunk = jobs[n]
-                finished(n, roll_sweep(vehicle, chunk, [s], noise=noise, seeds=seeds_of(k, chunk)))
+                finished(n, roll_sweep(vehicle, chunk, [s], noise=noise, seeds=seeds_of(k, chunk), wind=wind))
         else:
             from distributed import as_completed
 
             from .distributed import _chunk
 
             futures = {client.submit(_chunk, vehicle, jobs[n][3], [jobs[n][1]], seeds_of(jobs[n][2], jobs[n][3]),
-                                     {"noise": noise}, pure=False): n for n in missing}
+                                     {"noise": noise, "wind": wind}, pure=False): n for n in missing}
             for future, recs in as_completed(futures, with_results=True):
                 finished(futures[future], recs)
         records = [r for n in range(len(jobs)) for r in done[n]]
