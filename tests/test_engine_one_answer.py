@@ -110,6 +110,42 @@ def test_no_compile_after_the_first_calls():
     assert _signatures() == before
 
 
+def test_the_compile_helper_compiles_what_flights_call():
+    """``leaf_kernels`` (what the first flight's helper process compiles ahead) names exactly the
+    signatures the loop calls: a stale one would compile a useless specialisation, or fail in the
+    helper (whose errors go nowhere) and leave the main process to compile everything.  The loop
+    is compiled afresh (uncached) on a real flight's arguments, so that it types its calls."""
+    import inspect
+
+    import numba as nb
+
+    from tiltcopter.engine.compiling import leaf_kernels
+
+    V = Vehicle.from_preset("double-tilt")
+    seen = []
+    orig = k.run_serial
+
+    def spy(*a):
+        seen.append(a)
+        return orig(*a)
+
+    k.run_serial = spy
+    try:
+        for n in (1, 9):
+            simulate([V] * n, 0.01, reference=[0, 0, 0, 0, 0, 0, 1])
+    finally:
+        k.run_serial = orig
+    names = list(inspect.signature(orig.py_func).parameters)
+    fresh = nb.njit(**dict(k._OPT, cache=False))(k.run_chunk.py_func)
+    for a in seen:
+        args = [x[0] if isinstance(x, np.ndarray) and names[i] not in ("ref_idx", "opt", "limits", "TAB")
+                else x for i, x in enumerate(a)]
+        fresh.compile(tuple(nb.typeof(x) for x in args))
+        C = len(a[0][0])
+        for disp, sig in leaf_kernels(C, V.n_arms):
+            assert sig in disp.signatures, (C, disp.py_func.__name__, disp.signatures)
+
+
 def test_importing_and_flying_leave_numba_and_the_environment_alone():
     """No process-wide side effects: importing tiltcopter and flying leaves ``os.environ``'s
     Numba variables and Numba's vectoriser settings as they were; the engine's chunk kernels

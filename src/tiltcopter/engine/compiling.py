@@ -244,7 +244,7 @@ def leaf_kernels(C: int, N: int) -> list:
     KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
     WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(6 * NM * C), z(6 + 5 * NM + 7 * C), z(4)
     i, x, b = 1, 1.0, True
-    calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.wind_set, (tag, P, U, XW)),
+    calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.wind_set, (tag, P, U, XW, x)),
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
              (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
              (k.paper_update, (tag, Z, P, U, status, CW)), (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
