@@ -8,6 +8,7 @@ import pytest
 from tiltcopter import Vehicle, simulate
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
 from tiltcopter.engine import kernels as k
+from tiltcopter.engine import plugins
 from tiltcopter.engine import random as engine_random
 from tiltcopter.plant import Wind
 
@@ -28,8 +29,10 @@ def _same(a, b, i: int, j: int) -> None:
 
 
 def _signatures() -> dict:
-    return {f"{mod.__name__}.{name}": len(obj.signatures) for mod in (k, engine_random)
-            for name, obj in vars(mod).items() if hasattr(obj, "signatures") and hasattr(obj, "py_func")}
+    out = {f"{mod.__name__}.{name}": len(obj.signatures) for mod in (k, engine_random)
+           for name, obj in vars(mod).items() if hasattr(obj, "signatures") and hasattr(obj, "py_func")}
+    out["plug-ins"] = plugins.compiled()
+    return out
 
 
 def test_a_vehicle_alone_equals_itself_anywhere_in_any_batch():
@@ -140,10 +143,16 @@ def test_the_compile_helper_compiles_what_flights_call():
     for a in seen:
         args = [x[0] if isinstance(x, np.ndarray) and names[i] not in ("ref_idx", "opt", "limits", "TAB")
                 else x for i, x in enumerate(a)]
-        fresh.compile(tuple(nb.typeof(x) for x in args))
+        sig = tuple(nb.typeof(x) for x in args)
+        fresh.compile(sig)
         C = len(a[0][0])
-        for disp, sig in leaf_kernels(C, V.n_arms):
-            assert sig in disp.signatures, (C, disp.py_func.__name__, disp.signatures)
+        for disp, leaf_sig in leaf_kernels(C, V.n_arms):
+            assert leaf_sig in disp.signatures, (C, disp.py_func.__name__, disp.signatures)
+        # the features of plug-ins (engine.plugins) are not in the loop's own code
+        ir = fresh.inspect_llvm(sig)
+        assert "control_update" in ir
+        for name in ("paper_update", "allocate_paper", "tables_add", "table_lookup"):
+            assert name not in ir, name
 
 
 def test_importing_and_flying_leave_numba_and_the_environment_alone():

@@ -158,8 +158,8 @@ class TablePack:
     ``plant.aero.load_aero_table`` returns for one file name) is packed once."""
 
     def __init__(self):
-        self._parts: list = []
-        self._size = 0
+        self._parts: list = [np.zeros(1)]     # TAB[0]: the address of the tables' plug-in
+        self._size = 1
         self._at: dict = {}
 
     def offset(self, table) -> int:
@@ -178,8 +178,9 @@ class TablePack:
         return self._at[id(table)][0]
 
     def array(self) -> np.ndarray:
-        """Every table packed, float64 (a single 0 when there is none)."""
-        return np.concatenate(self._parts) if self._parts else np.zeros(1)
+        """Every table packed, float64, after ``TAB[0]``: the place of the address of the kernels'
+        plug-in for tables (``engine.plugins``; ``simulate`` writes it), 0 here."""
+        return np.concatenate(self._parts)
 
 
 def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool, wind_filter,

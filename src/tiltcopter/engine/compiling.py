@@ -117,12 +117,23 @@ class _Notice(event.Listener):
             sys.stderr.flush()
 
 
+_ACTIVE: list = []
+
+
 @contextlib.contextmanager
 def compile_notice(what: str = "the engine's kernels"):
-    """While the block runs, a line on stderr whenever the engine compiles for more than a second."""
+    """While the block runs, a line on stderr whenever the engine compiles for more than a second
+    (within an outer block, the outer one's line counts for both)."""
+    if _ACTIVE:
+        yield _ACTIVE[-1]
+        return
     notice = _Notice(what)
     with notice, event.install_listener("numba:compile", notice):
-        yield notice
+        _ACTIVE.append(notice)
+        try:
+            yield notice
+        finally:
+            _ACTIVE.pop()
 
 
 _WARMING: list = []      # non-empty while warm() runs: it compiles everything itself, no helper
@@ -247,7 +258,7 @@ def leaf_kernels(C: int, N: int) -> list:
     calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.wind_set, (tag, P, U, XW, x)),
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
              (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
-             (k.paper_update, (tag, Z, P, U, status, CW)), (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
+             (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
              (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
              (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),
              (k.wind_advance, (tag, i, P, XW, KEY, z(10))), (k._check_exit, (tag, Z, Z, status, z(C), x, lim))]

@@ -177,6 +177,33 @@ def _fma(typingctx, a, b, c):
     return types.float64(a, b, c), codegen
 
 
+PLUG_ARRAYS = 6
+
+
+@intrinsic
+def _plug(typingctx, addr, na, a1, a2, a3, a4, a5, a6):
+    """Call the plug-in kernel at address ``addr`` (``engine.plugins``: a feature off the default
+    path, compiled on first use) with the arm count and six arrays, each as its data pointer and
+    length.  The loop's own compile then leaves the feature out: its code is not typed, lowered
+    or optimised again inside every kernel that reaches it."""
+    arrs = (a1, a2, a3, a4, a5, a6)
+    if not (isinstance(addr, types.Integer) and isinstance(na, types.Integer)
+            and all(isinstance(a, types.Array) for a in arrs)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        i8p, i64 = ir.IntType(8).as_pointer(), ir.IntType(64)
+        fnty = ir.FunctionType(ir.VoidType(), [i64] + [i8p, i64] * PLUG_ARRAYS)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        call = [args[1]]
+        for ty, val in zip(signature.args[2:], args[2:]):
+            ary = make_array(ty)(context, builder, val)
+            call += [builder.bitcast(ary.data, i8p), ary.nitems]
+        builder.call(fn, call)
+        return context.get_dummy_value()
+    return types.none(addr, na, *arrs), codegen
+
+
 # IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
 # vectorised loop then computes exactly what the scalar code computes for the same vehicle, so a
 # vehicle's results are the same bits alone (C = 1) and in a chunk (C = 8), whatever LLVM's
@@ -269,6 +296,7 @@ NR = 108
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
+PLUG_PAPER = 10     # opt: the address of the paper allocator's plug-in (engine.plugins)
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / TWO_PI
@@ -751,7 +779,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
             WR[f] = s
     # aerodynamic tables, in a loop of their own (the loop below vectorises)
     if mode & MODE_TABLES:
-        tables_add(tag, Z, P, U, TAB, WR, FR[N * C:])
+        _plug(int(TAB[0]), NA, Z, P, U, TAB, WR, FR[N * C:])        # tables_add
     for b in range(C):
         qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
@@ -1796,8 +1824,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB):
     """Steps ``k0 <= k < k1`` of one chunk (``t = k dt``), and the observation at ``k1`` when it
     is ``n_steps``; returns the number still running.  ``opt`` (int64): ctl_every, imu_every,
-    pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction; ``TAB``
-    the aerodynamic tables (``table_lookup``).  Each step: wind, sensors
+    pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction, the paper
+    allocator's plug-in (``PLUG_PAPER``); ``TAB`` the aerodynamic tables (``table_lookup``),
+    ``TAB[0]`` the address of their plug-in.  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
     log (row ``k // log_every`` of each vehicle's ``LZ, LU, LY, LR, LW``, ``(C, rows, fields)``
     each), RK4 rest, wind step, envelope.
@@ -1835,7 +1864,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
-                paper_update(tag, Z, P, U, status, CW)
+                _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
         derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
         if sensors:
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)

@@ -66,8 +66,8 @@ def cos_tail(z):
     return _C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (_C[6] + z * _C[7]))))))
 
 
-sin_tail_nb = nb.njit(inline="always", cache=True, error_model="numpy")(sin_tail)
-cos_tail_nb = nb.njit(inline="always", cache=True, error_model="numpy")(cos_tail)
+sin_tail_nb = nb.njit(forceinline=True, cache=True, error_model="numpy")(sin_tail)
+cos_tail_nb = nb.njit(forceinline=True, cache=True, error_model="numpy")(cos_tail)
 
 
 def _mix_int(z: int) -> int:
@@ -166,7 +166,7 @@ def normals_of(keys, start: int, count: int) -> np.ndarray:
     return np.sqrt(-2.0 * log_unit(u1)) * np.where((idx & np.uint64(1)) == 0, c, s)
 
 
-@nb.njit(inline="always", cache=True)
+@nb.njit(forceinline=True, cache=True)
 def _mix_nb(z):
     z = (z ^ (z >> np.uint64(30))) * np.uint64(_M1)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(_M2)
@@ -189,7 +189,7 @@ def _from_bits(typingctx, i):
     return nbt.float64(nbt.uint64), codegen
 
 
-@nb.njit(inline="always", cache=True, error_model="numpy")
+@nb.njit(forceinline=True, cache=True, error_model="numpy")
 def log_unit_nb(x):
     """Compiled twin of ``log_unit`` (scalar, branch-free; the same bits for ``x`` in ``[2^-63, 1]``)."""
     # x = 2^e m, m in [1/2, 1), from the bits (x is normal): log_unit's six exact scalings give
@@ -211,7 +211,7 @@ def log_unit_nb(x):
     return e * _LN2_HI - ((hfsq - (s * (hfsq + R) + e * _LN2_LO)) - f)
 
 
-@nb.njit(inline="always", cache=True, error_model="numpy")
+@nb.njit(forceinline=True, cache=True, error_model="numpy")
 def sincos_turn_nb(u):
     """Compiled twin of ``(sin_turn, cos_turn)`` (scalar, branch-free)."""
     n = np.floor(4.0 * u + 0.5)
@@ -224,7 +224,7 @@ def sincos_turn_nb(u):
             (c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))))
 
 
-@nb.njit(inline="always", cache=True, error_model="numpy")
+@nb.njit(forceinline=True, cache=True, error_model="numpy")
 def normal_pair(key, m):
     """Draws ``2m`` and ``2m + 1`` (``m`` int) of the stream ``key`` (uint64): the twin of ``normals``."""
     mm = np.uint64(m)
@@ -237,7 +237,7 @@ def normal_pair(key, m):
     return r * c, r * s
 
 
-@nb.njit(inline="always", cache=True, error_model="numpy")
+@nb.njit(forceinline=True, cache=True, error_model="numpy")
 def normal(key, n):
     """Draw ``n`` (int) of the stream ``key`` (uint64): the twin of ``normals`` (half of a
     ``normal_pair``; draw whole pairs where the indices allow)."""

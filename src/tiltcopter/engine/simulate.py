@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import InputError
 from ..memory import available_memory, check_memory
 from . import kernels as k
+from . import plugins
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_keys
@@ -475,6 +476,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                         gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
+    if TAB.size > 1:
+        TAB[0] = float(plugins.address("tables", C, rotor_slots(N)))
     if any(f is not filt for f in filts):
         _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
@@ -514,7 +517,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     Xinit = to_chunks(X0, C)
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
-                    method, int(servo_reaction)], dtype=np.int64)
+                    method, int(servo_reaction), 0], dtype=np.int64)
+    if method == k.PAPER:
+        opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
