@@ -1,5 +1,8 @@
 """The 3D replay page: its data match the flight; in headless Chromium it plays in flight time at any
-frame rate, fills the window and keeps the vehicle in view."""
+frame rate and in real time, fills the window, follows or frames the vehicle, and draws the vehicle,
+its thrusts to scale, obstacles, the contact, a world triad and a scale bar."""
+
+import io
 
 import json
 import re
@@ -40,7 +43,7 @@ def test_replay_data_matches_the_flight():
         replay_data(V, t, np.full_like(x, np.nan), a, b)
 
 
-def _chromium_page(tmp_path, html_file, viewport, init_script=None):
+def _chromium_page(tmp_path, html_file, viewport, init_script=None, query=""):
     """A headless Chromium page on ``html_file`` (Debian's chromium, driven by playwright)."""
     from playwright.sync_api import sync_playwright
 
@@ -51,9 +54,10 @@ def _chromium_page(tmp_path, html_file, viewport, init_script=None):
     page = browser.new_page(viewport=viewport)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     if init_script:
         page.add_init_script(init_script)
-    page.goto(html_file.as_uri())
+    page.goto(html_file.as_uri() + query)
     page.wait_for_load_state("load")
 
     def close():
@@ -96,6 +100,8 @@ def test_play_keeps_flight_time_at_any_frame_rate(tmp_path, hz):
         # within a sample's spacing and the first frame (which starts the clock)
         tol = page.evaluate("D.t[1] - D.t[0]") + 1 / hz + 1e-9
         assert abs(page.evaluate("D.t[k]") - 3.0) <= tol
+        assert abs(float(page.get_attribute("body", "data-time")) - 3.0) <= 0.1 * 3.0
+        assert float(page.get_attribute("body", "data-time")) == pytest.approx(page.evaluate("clock"), abs=1e-4)
         assert page.evaluate("playing") and page.text_content("#play") == "pause"
         page.select_option("#speed", "0.25")
         page.evaluate(f"window.__run({2 * hz}, {hz})")
@@ -109,16 +115,7 @@ def test_play_keeps_flight_time_at_any_frame_rate(tmp_path, hz):
 
 PROJECTED = """() => {
   const pts = [];
-  for (let j = 0; j < n; j++) {
-    const p = D.p[j], R = D.R[j], h = D.box.map(v => v / 2);
-    for (const sx of [-1, 1]) for (const sy of [-1, 1]) for (const sz of [-1, 1])
-      pts.push(add(add(add(p, [R[0], R[3], R[6]], sx * h[0]), [R[1], R[4], R[7]], sy * h[1]), [R[2], R[5], R[8]], sz * h[2]));
-    D.rotor[j].forEach((r, i) => { const ax = D.axis[j][i], u = unit(cross(ax, Math.abs(ax[2]) < 0.9 ? [0, 0, 1] : [1, 0, 0])),
-      v = cross(ax, u);
-      for (let m = 0; m < 16; m++) { const th = 2 * Math.PI * m / 16;
-        pts.push(add(add(r, u, D.radius[i] * Math.cos(th)), v, D.radius[i] * Math.sin(th))); }
-      pts.push(add(r, ax, 0.15)); });
-  }
+  for (let j = 0; j < n; j++) vehiclePoints(j).forEach(p => pts.push(p));
   D.path.forEach(p => pts.push(p));
   const q = pts.map(proj);
   return {w: cv.width, h: cv.height, cw: cv.clientWidth, ch: cv.clientHeight, dpr: devicePixelRatio,
@@ -128,12 +125,14 @@ PROJECTED = """() => {
 
 
 def test_canvas_fills_the_window_and_keeps_the_vehicle_in_view(tmp_path):
-    """At every sample, every view angle tried and two window sizes the vehicle's box, rotor
-    rings and thrust axes project inside the canvas, which follows the window's size."""
+    """With the whole-scene camera, at every sample, every view angle tried and two window sizes
+    the vehicle's box, rotor rings and thrust arrows project inside the canvas, which follows the
+    window's size."""
     t, x, a, b = long_flight()
     page_file = write_replay(tmp_path / "r.html", replay_data(V, t, x, a, b, x[:, 0:3]), title="fit")
     page, close = _chromium_page(tmp_path, page_file, {"width": 900, "height": 600})
     try:
+        page.select_option("#camera", "scene")
         for size in ({"width": 900, "height": 600}, {"width": 420, "height": 700}):
             page.set_viewport_size(size)
             page.wait_for_timeout(100)
@@ -159,5 +158,138 @@ def test_slider_shows_the_sample_it_names(tmp_path):
         label = page.text_content("#label")
         assert label.startswith("t = 2.00 s") and "double-tilt" in label
         assert page.evaluate("clock") == pytest.approx(2.0)
+    finally:
+        close()
+
+
+def test_autoplay_plays_in_real_time(tmp_path):
+    """``?autoplay=1`` starts playing at once; with the display's own frames (no driving), the
+    playback time on ``<body data-time>`` advances as the wall clock does, within 10 %."""
+    t, x, a, b = long_flight()
+    page_file = write_replay(tmp_path / "r.html", replay_data(V, t, x, a, b, x[:, 0:3]), title="auto")
+    page, close = _chromium_page(tmp_path, page_file, {"width": 900, "height": 600}, query="?autoplay=1")
+    try:
+        page.wait_for_timeout(300)
+        w0, p0 = page.evaluate("[performance.now(), +document.body.dataset.time]")
+        page.wait_for_timeout(2500)
+        w1, p1 = page.evaluate("[performance.now(), +document.body.dataset.time]")
+        assert page.evaluate("playing")
+        assert abs((p1 - p0) - (w1 - w0) / 1000) <= 0.1 * (w1 - w0) / 1000, (p1 - p0, (w1 - w0) / 1000)
+    finally:
+        close()
+
+
+def _pixels(png: bytes):
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _near(img, rgb, box=None, tol=40):
+    """How many pixels of ``img`` (inside ``box`` = x0, y0, x1, y1) are within ``tol`` of ``rgb``."""
+    if box is not None:
+        x0, y0, x1, y1 = (int(round(v)) for v in box)
+        img = img[max(0, y0):max(0, y1), max(0, x0):max(0, x1)]
+    return int(np.sum(np.all(np.abs(img - np.array(rgb)) <= tol, axis=-1)))
+
+
+BODY_BOX = """j => { const q = vehiclePoints(j).slice(0, 8).map(proj), d = devicePixelRatio;
+  return [Math.min(...q.map(v => v[0])) / d, Math.min(...q.map(v => v[1])) / d,
+          Math.max(...q.map(v => v[0])) / d, Math.max(...q.map(v => v[1])) / d]; }"""
+
+
+def _seek(page, j):
+    page.fill("#t", str(j))
+    page.dispatch_event("#t", "input")
+
+
+def test_screenshots_show_the_vehicle_drawn_and_moving(tmp_path):
+    """On screenshots (whole-scene camera) the body's dark edges lie inside its projected box at
+    the first sample and at a late one, 1 m away; the first box is empty of them at the late time."""
+    t, x, a, b = long_flight()
+    page_file = write_replay(tmp_path / "r.html", replay_data(V, t, x, a, b, x[:, 0:3]), title="shots")
+    page, close = _chromium_page(tmp_path, page_file, {"width": 900, "height": 600})
+    try:
+        page.select_option("#camera", "scene")
+        canvas = page.locator("#c")
+        top = page.evaluate("cv.getBoundingClientRect().top")
+        _seek(page, 0)
+        box0 = np.array(page.evaluate(f"({BODY_BOX})(0)")) - [0, top, 0, top]
+        shot0 = _pixels(canvas.screenshot())
+        last = page.evaluate("n - 1")
+        _seek(page, last)
+        box1 = np.array(page.evaluate(f"({BODY_BOX})({last})")) - [0, top, 0, top]
+        shot1 = _pixels(canvas.screenshot())
+        dark = (51, 51, 51)
+        assert box1[0] > box0[2] or box1[2] < box0[0] or box1[1] > box0[3] or box1[3] < box0[1]   # apart
+        assert _near(shot0, dark, box0, 25) > 20 and _near(shot1, dark, box1, 25) > 20
+        assert _near(shot1, dark, box0, 25) < 0.2 * _near(shot0, dark, box0, 25)
+    finally:
+        close()
+
+
+def test_obstacles_thrust_arrows_and_the_contact_are_drawn(tmp_path):
+    """A window in the scene is drawn in its colour; the thrust arrows are to scale (a rotor at
+    hover speed, a quarter of the weight, is 0.15 m, and twice the speed four times as long); the
+    contact is marked, and named, only from its time on."""
+    from tiltcopter.obstacles import Window
+
+    t, x, a, b = long_flight()
+    w0 = np.sqrt(V.weight / (V.n_arms * V.arrays.k[0]))
+    omega = np.full((len(t), 4), w0)
+    omega[:, 1] = 2 * w0
+    win = Window((0.5, 0.3, 1.0), 0.6, 0.5, (0.0, 0.0, 0.0), name="window")
+    contact = {"time_s": 4.5, "part": "rotor 2", "obstacle": "window 0"}
+    data = replay_data(V, t, x, a, b, x[:, 0:3], omega=omega, scene=[win], contact=contact)
+    page_file = write_replay(tmp_path / "r.html", data, title="scene")
+    page, close = _chromium_page(tmp_path, page_file, {"width": 900, "height": 600})
+    try:
+        page.select_option("#camera", "scene")
+        assert page.evaluate("arrow(0, 0)") == pytest.approx(0.15, rel=1e-4)
+        assert page.evaluate("arrow(0, 1)") == pytest.approx(0.6, rel=1e-4)
+        canvas = page.locator("#c")
+        _seek(page, 0)
+        before = _pixels(canvas.screenshot())
+        assert _near(before, (0x8a, 0x6d, 0x3b), tol=20) > 100       # the window's frame
+        assert page.text_content("#contact") == "" and _near(before, (0xff, 0, 0), tol=12) == 0
+        j = page.evaluate("D.t.findIndex(v => v >= 4.5)")
+        _seek(page, j + 1)
+        after = _pixels(canvas.screenshot())
+        assert page.text_content("#contact") == "contact at t = 4.500 s: rotor 2 with window 0"
+        assert _near(after, (0xff, 0, 0), tol=12) > 30
+    finally:
+        close()
+
+
+def test_follow_camera_centres_the_vehicle_with_a_triad_and_a_true_scale_bar(tmp_path):
+    """The default camera keeps the vehicle at the canvas's centre, whole and large, 1 m apart in
+    the flight; the scale bar is a round length whose pixels are the projection's own; the world
+    triad is drawn in the lower left corner."""
+    t, x, a, b = long_flight()
+    page_file = write_replay(tmp_path / "r.html", replay_data(V, t, x, a, b, x[:, 0:3]), title="follow")
+    page, close = _chromium_page(tmp_path, page_file, {"width": 900, "height": 600})
+    try:
+        assert page.evaluate("camera.value") == "follow"
+        for j in (0, page.evaluate("n - 1")):
+            _seek(page, j)
+            r = page.evaluate(f"""(() => {{ const c = proj(D.p[{j}]), q = vehiclePoints({j}).map(proj);
+              const xs = q.map(v => v[0]), ys = q.map(v => v[1]);
+              return {{c, w: cv.width, h: cv.height, x0: Math.min(...xs), x1: Math.max(...xs),
+                       y0: Math.min(...ys), y1: Math.max(...ys), bar,
+                       f: view(D.p[{j}])[2] * scale, az}}; }})()""")
+            assert r["c"][0] == pytest.approx(r["w"] / 2, abs=1) and r["c"][1] == pytest.approx(r["h"] / 2, abs=1)
+            assert 0 <= r["x0"] and r["x1"] <= r["w"] and 0 <= r["y0"] and r["y1"] <= r["h"]
+            assert max(r["x1"] - r["x0"], r["y1"] - r["y0"]) > 0.25 * min(r["w"], r["h"])
+            bar = r["bar"]
+            assert bar["m"] in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1) and 0.05 * r["w"] < bar["px"] <= 0.2 * r["w"]
+            # bar.m metres across the view at the vehicle, projected: bar.px pixels
+            d = page.evaluate(f"""(() => {{ const p = D.p[{j}], s = bar.m;
+              const q = [p[0] + s * Math.cos(az), p[1] - s * Math.sin(az), p[2]];
+              return Math.hypot(proj(q)[0] - proj(p)[0], proj(q)[1] - proj(p)[1]); }})()""")
+            assert d == pytest.approx(bar["px"], rel=1e-9)
+        corner = _pixels(page.locator("#c").screenshot())
+        h = corner.shape[0]
+        for rgb in ((0xe4, 0x1a, 0x1c), (0x1b, 0x9e, 0x3b), (0x1f, 0x3f, 0xbf)):
+            assert _near(corner, rgb, (0, h - 90, 90, h), tol=20) > 5, rgb
     finally:
         close()

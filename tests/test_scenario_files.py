@@ -164,6 +164,15 @@ def test_cli_run_file_then_its_folder_scenario_repeats_the_run_bit_for_bit(tmp_p
     assert np.array_equal(table[:, x:x + 13], run.result.state[0], equal_nan=True)
     out = capsys.readouterr().out
     assert "run folder:" in out
+    # the replay shows the tunnel's walls and the thrusts the rotors made
+    import re
+    page = (a / "replay.html").read_text()
+    data = json.loads(re.search(r'<script id="flight" type="application/json">(.*?)</script>', page, re.S).group(1))
+    walls = sf.waypoint_scenario(run.scenario, run.vehicle).obstacles
+    assert len(data["boxes"]) == sum(len(w.boxes()) for w in walls) > 0
+    k = run.vehicle.arrays.k
+    w = run.result.motor[0, 0, :run.vehicle.n_arms]
+    np.testing.assert_allclose(data["thrust"][0], k * w * np.abs(w), rtol=1e-4)
 
 
 def test_cli_sweep_file_writes_one_record_per_point(tmp_path, capsys):

@@ -492,8 +492,13 @@ def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
     ref = run.reference.every(every)
     figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title)
     N = v.n_arms
+    scene = None
+    if run.scenario.reference.kind != "paper":
+        from .scenariofile import waypoint_scenario
+        scene = waypoint_scenario(run.scenario, v).obstacles
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
+                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]],
+                                                  omega=res.motor[0, ok, :N], scene=scene, contact=rec.get("contact")),
                  title=title)
     return ["metrics.json", *series, "attitude.png", "position.png", "replay.html"]
 
@@ -625,7 +630,8 @@ def _cmd_run_manoeuvre(args) -> int:
                         title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}")
     N = v.n_arms
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
+                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)],
+                                                  omega=res.motor[0, ok, :N]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
     files = ["scenario.json", "metrics.json", *series, "attitude.png", "position.png", "replay.html"]
     mark_complete(out, files)
