@@ -7,7 +7,7 @@ active=None, up_B=None) -> Allocation``: desired force ``F_B`` (N) and torque ``
 (speed 0, angles held); ``up_B`` (..., 3) is the world's up in body axes, used by the
 constrained allocator's priority (default body z).
 
-The force-vector form (NOTES.md).  Rotor i's force in its arm frame B'i is
+The force-vector form.  Rotor i's force in its arm frame B'i is
 ``f_i = T_i d_i`` with ``d(a, b) = (-cos b, cos a sin b, sin a sin b)`` and ``T = k w|w|``.
 In body axes ``F_i = R_BA_i f_i`` and the moment about the centre of mass is
 ``M_i = r_i x F_i + spin_i (b_i/k_i) F_i`` (Eq. 15-17: drag torque ``spin b w|w| d``), with
@@ -517,7 +517,7 @@ class ConstrainedAllocator(_Allocator):
     Variables ``x``: per active rotor its free angles and signed thrust ``T`` (N).  Bounds:
     ``T`` in ``[0, k w_max^2]`` (``[-k w_max^2, k w_max^2]`` if bidirectional); each angle in
     its limits intersected with ``current +- servo_rate * period`` (the current angle clipped
-    into the limits first).  Each pass linearises the wrench ``w(x)`` and solves
+    into the limits first).  Each pass linearises the wrench ``w(x)`` and solves::
 
         min_dx |P (J dx - (w_d - w(x)))|^2 + mu^2 |D dx|^2,   lo - x <= dx <= hi - x
 

@@ -292,6 +292,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
           omega_B (rad/s), domega_B (rad/s^2)``;
         * a ``tiltcopter.scenario.Reference`` (e.g. ``PaperManoeuvre(roll).sample(dt)``) or a
           list of B of them on one time grid (angular acceleration its ``domega_B``, else by ``np.gradient``).
+
         Rows are held (zero-order) from ``reference_times[j]`` (s, (K,), increasing, first 0)
         on.  Default: hold ``x0``'s pose.  The built-in controller applies every feed-forward
         term (``control.controller``): velocity and rate errors in the derivatives,
