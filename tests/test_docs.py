@@ -128,3 +128,26 @@ def test_a_misspelt_generated_page_fails_the_build(tmp_path):
     (tmp_path / "src").symlink_to(ROOT / "src")
     r = sphinx(src, tmp_path / "html")
     assert r.returncode != 0 and "tiltcopter-shema" in r.stderr
+
+
+def _python_blocks(page: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), re.S)
+
+
+def test_the_controller_pages_code_runs():
+    import numpy as np
+
+    blocks = _python_blocks("controllers.md")
+    stepped = next(b for b in blocks if "start_flight" in b)
+    gym = next(b for b in blocks if "gymnasium.make" in b)
+
+    import tiltcopter as tc
+
+    v = tc.Vehicle.from_preset("double-tilt")
+    hover = np.r_[np.full(4, np.pi / 2), np.full(4, np.pi / 2), np.full(4, np.sqrt(v.weight / 4 / v.arrays.k))]
+    ns = {"tc": tc, "v": v, "policy": lambda t, y: hover}
+    exec(compile(stepped.replace("5.0", "0.2"), "controllers.md", "exec"), ns)
+    assert ns["result"].t[-1] == pytest.approx(0.2) and ns["flight"].done
+    ns = {}
+    exec(compile(gym, "controllers.md", "exec"), ns)
+    assert ns["env"].action_space.shape == (12,) and np.isfinite(ns["obs"]).all()
