@@ -107,6 +107,17 @@ def test_no_page_cites_files_users_do_not_have(built):
         assert "NOTES.md" not in text and "../shared" not in text, page.name
 
 
+def test_no_shipped_file_cites_files_users_do_not_have():
+    """Presets, data, scenarios and sources of the package stand alone: none names the project's
+    reading notes or the folder beside the checkout."""
+    package = ROOT / "src" / "tiltcopter"
+    files = [f for f in package.rglob("*") if f.is_file() and f.suffix in (".py", ".toml", ".csv", ".json", ".md")]
+    assert len(files) > 30
+    for f in files:
+        text = f.read_text(encoding="utf-8", errors="replace")
+        assert "NOTES.md" not in text and "../shared" not in text, f.relative_to(ROOT)
+
+
 def test_a_broken_reference_fails_the_build(tmp_path):
     src = tmp_path / "docs"
     src.mkdir()
