@@ -183,7 +183,8 @@ class Servo(_Frozen):
 class Joint(_Frozen):
     """One tilt joint. ``tilt=False`` means the joint does not exist and stays at ``fixed``.
 
-    ``servo=None`` is an ideal joint: its angle equals the (clipped) command at once.  The
+    ``servo=None`` is an ideal joint: its angle equals the (clipped) command at once, from the
+    control step that issues it on (no rate, no reaction torque).  The
     servo of an absent joint is ignored (so a preset may extend one with servos).
     """
 
@@ -257,7 +258,8 @@ Motor = Annotated[Union[DCMotor, SpeedLag], Field(discriminator="model")]
 class Rotor(_Frozen):
     """Propeller and its aerodynamic constants (paper Eqs. 13 and 17).
 
-    ``motor=None`` is an ideal motor: the speed equals its (clipped) reference at once.
+    ``motor=None`` is an ideal motor: the speed equals its (clipped) reference at once, from the
+    control step that issues it on.
     """
 
     k: float = Field(gt=0)

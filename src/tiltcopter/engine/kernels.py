@@ -1527,7 +1527,9 @@ def paper_update(tag, Z, P, U, status, CW):
 
 @nb.njit(**_LEAF)
 def esc(tag, Z, P, U):
-    """The E block (twin of ``plant.esc.speed_to_voltage``): ``U`` voltage from ``U`` omega_ref and the motor speed."""
+    """The E block (twin of ``plant.esc.speed_to_voltage``): ``U`` voltage from ``U`` omega_ref and the motor speed;
+    run once per control update, after the commands are held, so ideal joints and motors take them here
+    (``servo_project`` and ``motor_project`` of an ideal part: the command from its step on)."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -1561,6 +1563,15 @@ def _esc(i, b, C, N, Z, P, U, coulomb):
     v = vss + p(M_KP) * (wr - Zi[(13 + 4 * N) * C + b])
     v = min(max(v, p(M_VMIN)), p(M_VS))
     _st(U, i * C + (3 * N) * C + b, v if p(M_KIND) == 1.0 else 0.0)
+    for s in range(2):      # selects, not branches: the loop across a chunk stays vectorised
+        base = R_SA if s == 0 else R_SB
+        ideal = p(base) == 0.0
+        j = (13 + 2 * s * N) * C + b
+        _st(Z, i * C + j, _clip(Ui[(s * N) * C + b], p(base + 5), p(base + 6)) if ideal else Zi[j])
+        _st(Z, i * C + j + N * C, 0.0 if ideal else Zi[j + N * C])
+    ideal = p(M_KIND) == 0.0
+    _st(Z, i * C + (13 + 4 * N) * C + b, wr if ideal else Zi[(13 + 4 * N) * C + b])
+    _st(Z, i * C + (13 + 5 * N) * C + b, 0.0 if ideal else Zi[(13 + 5 * N) * C + b])
 
 
 # ---- sensors and wind ------------------------------------------------------------------

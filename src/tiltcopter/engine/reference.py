@@ -39,6 +39,9 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    observer, the accelerometer sample before step 2's less the estimator's bias estimate (the
    true specific force of step ``k - 1`` with sensors off); ``omega_ref`` through
    the E block gives the voltage; at ``k = 0`` the PIDs start from ``initial_state(e(y_0))``;
+   ideal joints and motors take the new commands at once (``servo_project``, ``motor_project``
+   of the ideal parts: a command holds from its own step on, the limit of a fast servo, not one
+   step ``dt`` later), and the step's accelerometer sample (step 2) sees them;
 4. log (``k % log_every == 0``), RK4 step, projection, envelope check.
 
 Random draws come from ``engine.random`` (counter-based, seeded per vehicle).
@@ -61,7 +64,8 @@ from ..plant.motor import (DC, LAG, motor_derivative, motor_params, motor_projec
                            speed_derivative, speed_lag_derivative, steady_state_voltage)
 from ..plant.sensors import (STREAM_IMU, STREAM_POSE, STREAM_WIND, ImuParams, PoseParams, imu_measure,
                              pose_measure, specific_force)
-from ..plant.servo import (servo_acceleration, servo_derivative, servo_params, servo_project,
+from ..plant.motor import IDEAL as IDEAL_MOTOR
+from ..plant.servo import (IDEAL, servo_acceleration, servo_derivative, servo_params, servo_project,
                            servo_reaction_torque)
 from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_step, wind_velocity_W
 from .random import normals, stream_key
@@ -174,6 +178,22 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         dx = state_derivative(x, F, M, A.mass, A.J, A.J_inv, A.gravity)
         return np.concatenate([dx, dta, ddta, dtb, ddtb, dw, di]), np.concatenate([F, M])
 
+    ideal_a, ideal_b, ideal_m = sa.kind == IDEAL, sb.kind == IDEAL, mp.kind == IDEAL_MOTOR
+    any_ideal = bool(np.any(ideal_a) or np.any(ideal_b) or np.any(ideal_m))
+
+    def hold_ideal(z, u):
+        """``servo_project`` / ``motor_project`` of the ideal parts at the held commands ``u``."""
+        z = z.copy()
+        for s, p, ideal in ((0, sa, ideal_a), (1, sb, ideal_b)):
+            th, td = servo_project(z[13 + 2 * s * N:13 + (2 * s + 1) * N], z[13 + (2 * s + 1) * N:13 + (2 * s + 2) * N],
+                                   u[s * N:(s + 1) * N], p)
+            z[13 + 2 * s * N:13 + (2 * s + 1) * N] = np.where(ideal, th, z[13 + 2 * s * N:13 + (2 * s + 1) * N])
+            z[13 + (2 * s + 1) * N:13 + (2 * s + 2) * N] = np.where(ideal, td, z[13 + (2 * s + 1) * N:13 + (2 * s + 2) * N])
+        w, cur = motor_project(z[13 + 4 * N:13 + 5 * N], z[13 + 5 * N:], u[3 * N:4 * N], u[2 * N:3 * N], mp)
+        z[13 + 4 * N:13 + 5 * N] = np.where(ideal_m, w, z[13 + 4 * N:13 + 5 * N])
+        z[13 + 5 * N:] = np.where(ideal_m, cur, z[13 + 5 * N:])
+        return z
+
     z, held = initial_plant_state(vehicle, x0)
     u = np.concatenate([held, np.zeros(3)])
     T = n_steps // opts.log_every + 1
@@ -205,6 +225,7 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
                 j = k // opts.imu_every
                 dz, _ = f(z, u)
                 f_B = specific_force(x, dz[:13], A.gravity)
+                bg_was, ba_was = bg, ba
                 gyro, accel, bg_next, ba_next = imu_measure(x[10:13], f_B, bg, ba,
                                                            normals(keys[STREAM_IMU], 6 + 12 * j, 12), imu)
                 bg, ba = bg_next, ba_next
@@ -229,6 +250,17 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
             alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
             volt = np.where(is_dc, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
+            if any_ideal:
+                # ideal parts take the command from its step on; the accelerometer of this step sees them
+                z = hold_ideal(z, u)
+                if opts.sensors and k % opts.imu_every == 0:
+                    dz, _ = f(z, u)
+                    accel = imu_measure(x[10:13], specific_force(x, dz[:13], A.gravity), bg_was, ba_was,
+                                        normals(keys[STREAM_IMU], 6 + 12 * (k // opts.imu_every), 12), imu)[1]
+                    meas[10:13] = accel
+                elif not opts.sensors:
+                    dz, _ = f(z, u)
+                    meas[10:13] = f_prev = specific_force(x, dz[:13], A.gravity)
         if k % opts.log_every == 0:
             _, wr = f(z, u)
             row = k // opts.log_every
