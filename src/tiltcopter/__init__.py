@@ -13,7 +13,8 @@ _EXPORTS = {
     "DescriptionError": ".errors", "presets": ".vehicle",
     "TiltcopterError": ".errors", "InputError": ".errors", "OutputError": ".errors", "ResourceError": ".errors",
     "rotor_wrench": ".model.kinematics", "make_state": ".model.rigid_body",
-    "simulate": ".engine", "start_flight": ".engine", "Flight": ".engine", "SimulationResult": ".engine", "ExitStatus": ".engine",
+    "simulate": ".engine", "start_flight": ".engine", "Flight": ".engine", "BodyWrench": ".engine", "RotorCommands": ".engine",
+    "SimulationResult": ".engine", "ExitStatus": ".engine",
     "integrate": ".integrate", "rk4_step": ".integrate", "RotorInputs": ".integrate", "Trajectory": ".integrate",
     "trim": ".control.trim", "TrimResult": ".control.trim",
 }

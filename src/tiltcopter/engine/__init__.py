@@ -10,6 +10,8 @@
 """
 
 from . import compiling  # noqa: F401  (first: its cache locator must be in place before a kernel is defined)
-from .simulate import COLUMNS, ExitStatus, Flight, SimulationResult, simulate, start_flight
+from .simulate import (COLUMNS, BodyWrench, ExitStatus, Flight, RotorCommands, SimulationResult, simulate,
+                       start_flight)
 
-__all__ = ["simulate", "start_flight", "Flight", "SimulationResult", "ExitStatus", "COLUMNS"]
+__all__ = ["simulate", "start_flight", "Flight", "BodyWrench", "RotorCommands", "SimulationResult", "ExitStatus",
+           "COLUMNS"]

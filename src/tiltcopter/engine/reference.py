@@ -62,9 +62,9 @@ from ..plant.aero import CONFIG_AXES, TABLE, aero_configuration, aero_params, ae
 from ..plant.esc import speed_to_voltage
 from ..plant.motor import (DC, LAG, motor_derivative, motor_params, motor_project, propeller_load,
                            speed_derivative, speed_lag_derivative, steady_state_voltage)
+from ..plant.motor import IDEAL as IDEAL_MOTOR
 from ..plant.sensors import (STREAM_IMU, STREAM_POSE, STREAM_WIND, ImuParams, PoseParams, imu_measure,
                              pose_measure, specific_force)
-from ..plant.motor import IDEAL as IDEAL_MOTOR
 from ..plant.servo import (IDEAL, servo_acceleration, servo_derivative, servo_params, servo_project,
                            servo_reaction_torque)
 from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_step, wind_velocity_W

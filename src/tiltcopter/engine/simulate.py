@@ -19,7 +19,7 @@ from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identit
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows", "check_memory",
-           "available_memory"]
+           "available_memory", "BodyWrench", "RotorCommands"]
 
 
 class ExitStatus(IntEnum):
@@ -297,25 +297,39 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         term (``control.controller``): velocity and rate errors in the derivatives,
         ``m a_ref``, ``J domega_ref + omega x J omega``, and as its config says the servo-lag
         lead and the drag at ``v_ref``.
-    controller : callable ``(t, y) -> u`` or None.  ``None`` runs the built-in controller (six
-        PIDs, exact or paper allocation per ``gains.allocation.method``, E block).  A Python
-        controller gets ``t`` (s) and ``y`` (B, 13), what the built-in one sees — with sensors
-        on the delay-compensating estimate (``control.estimator``, gains
-        ``EstimatorConfig.tuned()``) of ``p_W, q_WB, v_B`` and the gyro, the true state otherwise —
-        and returns ``u`` (B, 3N) or (3N,): alpha, beta (rad, N each) for the servos and
-        omega (rad/s, N) for the motors (through the E block), held until the next update; the
-        plant runs compiled between updates.  Example::
+    controller : callable ``(t, y, *, reference, actuators) -> u`` or None.  ``None`` runs the
+        built-in controller (six PIDs, exact or paper allocation per ``gains.allocation.method``,
+        E block).  A Python controller is called at the control rate with
+        * ``t`` (s) and ``y`` (B, 13), what the built-in one sees — with sensors on the
+          delay-compensating estimate (``control.estimator``, gains ``EstimatorConfig.tuned()``)
+          of ``p_W, q_WB, v_B`` and the gyro, the true state otherwise;
+        * if it accepts them by name (or takes ``**kwargs``): ``reference`` (B, 19), the
+          reference row in force at ``t`` (``p_W, v_W, a_W, q_WB, omega_B, domega_B``, as
+          below), and ``actuators`` (B, 3N), the plant's servo angles alpha, beta (rad) and
+          motor speeds omega (rad/s) at ``t``, before the command (``Flight.actuators``);
+        and returns either the rotor commands ``u`` (B, 3N) or (3N,) — alpha, beta (rad, N
+        each) for the servos, omega (rad/s, N) for the motors through the E block, an array
+        or a ``RotorCommands`` — or a ``BodyWrench`` (``F_B`` N, ``M_B`` N m, body axes, (3,)
+        or (B, 3) each), which the allocator of ``gains.allocation`` (default exact; the paper
+        and constrained ones too, ``control.allocation.make_allocator``) turns into rotor
+        commands at the plant's actuator state.  A command is held until the next update (an
+        ideal servo or motor is at it from its step on); the plant runs compiled between updates.
+        Example::
 
             def hover(t, y):                       # rotors vertical, speeds for m g
                 w = np.sqrt(9.81 * 1.0 / (4 * 8.54858e-06))
                 return np.r_[np.full(4, np.pi / 2), np.full(4, np.pi / 2), np.full(4, w)]
+
+            def level(t, y, *, reference):         # a body wrench: thrust m g up, no torque
+                return BodyWrench(F_B=quat_to_rot(y[0, 3:7]).T @ [0, 0, 9.81 * 1.0], M_B=np.zeros(3))
 
             simulate(Vehicle.from_preset("double-tilt"), 1.0, controller=hover, control_rate=250)
 
     control_rate : Hz — a Python controller's rate (default ``1/dt``); the built-in one runs at
         ``gains.rate``.  ``1 / (rate dt)`` must be a whole number.
     gains : ControllerConfig or list of B — default ``ControllerConfig.for_vehicle(v,
-        allocation=AllocationConfig(method="exact"))``; one allocation method per batch.
+        allocation=AllocationConfig(method="exact"))``; one allocation method per batch.  With
+        a Python controller only its ``allocation`` is used (for ``BodyWrench`` commands).
     sensors : feed the controller the IMU and pose sensor (each vehicle's ``sensors``; rates,
         latency and noise as described there) instead of the true state; default: when every
         vehicle has both.  ``noise=False`` keeps rates and latency but no noise or bias.  With
@@ -403,6 +417,14 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         if not callable(controller) and controller is not _STEPPED:
             raise InputError("controller must be a callable (t, y) -> u, or None for the built-in one")
         cfgs = [None] * B
+        if gains is not None:
+            alloc_cfgs = [getattr(g, "allocation", None) for g in (gains if isinstance(gains, (list, tuple))
+                                                                      else [gains] * B)]
+            if len(alloc_cfgs) != B or any(a is None for a in alloc_cfgs):
+                raise InputError(f"gains must be one ControllerConfig or a list of {B} (a Python controller uses "
+                                 "their allocation)")
+        else:
+            alloc_cfgs = [None] * B
         rate = control_rate if control_rate is not None else 1.0 / dt
         method = k.EXACT
     ctl_every = every(rate, "control_rate")
@@ -566,12 +588,82 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
             k.py_sense(tag, k0 + ctl_every, Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
         return alive
 
-    flight = Flight(B, N, dt, ctl_every, n_steps, y, status, advance, finish)
+    NS = rotor_slots(N)
+
+    def actuators() -> np.ndarray:
+        """(B, 3N): the plant's alpha, beta, omega now (``Z`` is ``(chunk, field, lane)`` in memory)."""
+        z = Z.reshape(nc, 13 + 6 * NS, C).transpose(0, 2, 1).reshape(nc * C, 13 + 6 * NS)[:B]
+        return np.concatenate([z[:, 13:13 + N], z[:, 13 + 2 * NS:13 + 2 * NS + N], z[:, 13 + 4 * NS:13 + 4 * NS + N]],
+                              axis=1)
+
+    allocate = _allocating(vs, groups, alloc_cfgs, ctl_every * dt, N)
+    flight = Flight(B, N, dt, ctl_every, n_steps, y, status, advance, finish, ref, ref_idx, actuators, allocate)
     if controller is _STEPPED:
         return flight
+    extra = _controller_inputs(controller)
     while not flight.done:
-        flight.command(controller(flight.t, flight.measurement))
+        kw = {name: getattr(flight, name) for name in extra}
+        flight.command(controller(flight.t, flight.measurement, **kw))
     return flight.result()
+
+
+def _controller_inputs(controller) -> tuple[str, ...]:
+    """The optional inputs (``reference``, ``actuators``) that ``controller`` takes by name."""
+    import inspect
+    try:
+        params = inspect.signature(controller).parameters.values()
+    except (TypeError, ValueError):
+        return ()
+    if any(p.kind == p.VAR_KEYWORD for p in params):
+        return "reference", "actuators"
+    names = {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    return tuple(n for n in ("reference", "actuators") if n in names)
+
+
+def _allocating(vs, groups, configs, period: float, N: int):
+    """``allocate(wrench (B, 6), actuators (B, 3N), running (B,)) -> (B, 3N)`` rotor commands by
+    each vehicle's allocator (one built per distinct vehicle and configuration, on first use)."""
+    made: dict = {}
+
+    def allocate(w: np.ndarray, act: np.ndarray, running: np.ndarray) -> np.ndarray:
+        from ..control.allocation import make_allocator
+        from ..control.config import AllocationConfig, AllocationMethod
+        out = np.nan_to_num(act, nan=0.0, posinf=0.0, neginf=0.0)
+        keys: dict = {}
+        for b in np.flatnonzero(running):
+            keys.setdefault((int(groups[1][b]), id(configs[b])), []).append(b)
+        for (g, _), idx in keys.items():
+            key = (g, id(configs[idx[0]]))
+            if key not in made:
+                cfg = configs[idx[0]] or AllocationConfig(method=AllocationMethod.EXACT)
+                made[key] = (make_allocator(groups[0][g], cfg, period=period), configs[idx[0]])
+            a = made[key][0].allocate(w[idx, :3], w[idx, 3:], act[idx, :N], act[idx, N:2 * N], act[idx, 2 * N:])
+            out[idx] = np.concatenate([a.alpha, a.beta, a.omega], axis=-1).reshape(len(idx), 3 * N)
+        return out
+    return allocate
+
+
+@dataclass(frozen=True)
+class BodyWrench:
+    """A Python controller's (or ``Flight.command``'s) demand of a body force and torque, which
+    the flight's allocator (``gains.allocation``) turns into rotor commands."""
+
+    F_B: np.ndarray
+    """N, body axes, (3,) for every vehicle or (B, 3)."""
+    M_B: np.ndarray
+    """N m, body axes, about the centre of mass, (3,) or (B, 3)."""
+
+
+@dataclass(frozen=True)
+class RotorCommands:
+    """Rotor commands by name, the same as the array ``(alpha, beta, omega)`` (``Flight.command``)."""
+
+    alpha: np.ndarray
+    """rad, (N,) or (B, N): the alpha servos' commands."""
+    beta: np.ndarray
+    """rad, (N,) or (B, N): the beta servos' commands."""
+    omega: np.ndarray
+    """rad/s, (N,) or (B, N): the motors' speed commands (through the E block)."""
 
 
 _STEPPED = object()      # ``controller`` of a flight the caller steps (``start_flight``)
@@ -582,17 +674,31 @@ class Flight:
     the Python-controller path of ``simulate`` turned inside out (``start_flight``), for
     reinforcement-learning environments and other loops that own the control step.
 
-    ``t`` (s) and ``measurement`` (B, 13: what a Python controller receives) are those of the
-    next command; ``command(u)`` holds ``u`` ((3N,) or (B, 3N): alpha, beta, omega per rotor)
-    over one control period; ``status`` (B,) is each vehicle's ``ExitStatus`` so far; ``done``
-    once every vehicle stopped or the flight reached ``t_final``; ``result()`` the
-    ``SimulationResult`` of what was flown (the same as ``simulate`` with a controller that gave
-    the same commands)."""
+    ``t`` (s), ``measurement`` (B, 13), ``reference`` (B, 19) and ``actuators`` (B, 3N) are
+    what a Python controller receives for the next command (``simulate``'s ``controller``);
+    ``command(u)`` holds ``u`` over one control period: rotor commands ((3N,) or (B, 3N)
+    array of alpha, beta, omega per rotor, or ``RotorCommands``) or a ``BodyWrench``, allocated
+    at ``actuators`` by the flight's allocator; ``status`` (B,) is each vehicle's
+    ``ExitStatus`` so far; ``done`` once every vehicle stopped or the flight reached
+    ``t_final``; ``result()`` the ``SimulationResult`` of what was flown (the same as
+    ``simulate`` with a controller that gave the same commands)."""
 
-    def __init__(self, B, N, dt, ctl_every, n_steps, y, status, advance, finish):
+    def __init__(self, B, N, dt, ctl_every, n_steps, y, status, advance, finish, ref=None, ref_idx=None,
+                 actuators=None, allocate=None):
         self.n_vehicles, self.n_arms, self.dt, self.period = B, N, dt, ctl_every * dt
         self._every, self._n, self._y, self._status = ctl_every, n_steps, y, status
         self._advance, self._finish, self._k, self._alive, self._result = advance, finish, 0, B, None
+        self._ref, self._ref_idx, self._actuators, self._allocate = ref, ref_idx, actuators, allocate
+
+    @property
+    def reference(self) -> np.ndarray:
+        """(B, 19): the reference row in force at ``t`` (``p_W, v_W, a_W, q_WB, omega_B, domega_B``)."""
+        return self._ref[:, self._ref_idx[min(self._k, self._n)], :].copy()
+
+    @property
+    def actuators(self) -> np.ndarray:
+        """(B, 3N): the plant's servo angles alpha, beta (rad) and motor speeds omega (rad/s) at ``t``."""
+        return self._actuators()
 
     @property
     def t(self) -> float:
@@ -614,10 +720,22 @@ class Flight:
         if self.done:
             raise InputError(f"the flight is over at t = {self.t:g} s; start another")
         B, N = self.n_vehicles, self.n_arms
+        if isinstance(u, BodyWrench):
+            w = np.concatenate([np.broadcast_to(_wrench_part(u.F_B, B, "F_B"), (B, 3)),
+                                np.broadcast_to(_wrench_part(u.M_B, B, "M_B"), (B, 3))], axis=1)
+            running = self._status.reshape(-1)[:B] == k.RUNNING
+            u = self._allocate(w, self._actuators(), running)
+        elif isinstance(u, RotorCommands):
+            parts = [_floats(x, f"RotorCommands.{n}") for n, x in (("alpha", u.alpha), ("beta", u.beta),
+                                                                    ("omega", u.omega))]
+            if any(p.shape not in ((N,), (B, N)) for p in parts):
+                raise InputError(f"RotorCommands' alpha, beta and omega must each be ({N},) or ({B}, {N}), got "
+                                 f"shapes {[p.shape for p in parts]}")
+            u = np.concatenate([np.broadcast_to(p, (B, N)) for p in parts], axis=1)
         u = _floats(u, "the controller's commands")
         if u.shape not in ((3 * N,), (B, 3 * N)):
             raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
-                             f"(alpha, beta, omega per rotor), got shape {u.shape}")
+                             f"(alpha, beta, omega per rotor), a RotorCommands or a BodyWrench, got shape {u.shape}")
         self._alive = self._advance(self._k, np.ascontiguousarray(u.reshape(-1, 3 * N)))
         self._k += self._every
 
@@ -625,6 +743,13 @@ class Flight:
         if self._result is None:
             self._result = self._finish()
         return self._result
+
+
+def _wrench_part(x, B: int, name: str) -> np.ndarray:
+    a = _floats(x, f"BodyWrench.{name}")
+    if a.shape not in ((3,), (B, 3)) or not np.all(np.isfinite(a)):
+        raise InputError(f"BodyWrench.{name} must be finite with shape (3,) or ({B}, 3), got shape {a.shape}")
+    return a
 
 
 _FLOWN: set = set()      # (chunk width, rotor slots, built-in controller) flown in this process
