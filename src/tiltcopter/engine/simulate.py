@@ -590,14 +590,19 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
 
     NS = rotor_slots(N)
 
+    def plant() -> np.ndarray:
+        """(B, 13 + 6 NS): every vehicle's plant state now (``Z`` is ``(chunk, field, lane)`` in memory)."""
+        return Z.reshape(nc, 13 + 6 * NS, C).transpose(0, 2, 1).reshape(nc * C, 13 + 6 * NS)[:B]
+
     def actuators() -> np.ndarray:
-        """(B, 3N): the plant's alpha, beta, omega now (``Z`` is ``(chunk, field, lane)`` in memory)."""
-        z = Z.reshape(nc, 13 + 6 * NS, C).transpose(0, 2, 1).reshape(nc * C, 13 + 6 * NS)[:B]
+        """(B, 3N): the plant's alpha, beta, omega now."""
+        z = plant()
         return np.concatenate([z[:, 13:13 + N], z[:, 13 + 2 * NS:13 + 2 * NS + N], z[:, 13 + 4 * NS:13 + 4 * NS + N]],
                               axis=1)
 
     allocate = _allocating(vs, groups, alloc_cfgs, ctl_every * dt, N)
-    flight = Flight(B, N, dt, ctl_every, n_steps, y, status, advance, finish, ref, ref_idx, actuators, allocate)
+    flight = Flight(B, N, dt, ctl_every, n_steps, y, status, advance, finish, ref, ref_idx, actuators, allocate,
+                    lambda: plant()[:, :13])
     if controller is _STEPPED:
         return flight
     extra = _controller_inputs(controller)
@@ -675,7 +680,9 @@ class Flight:
     reinforcement-learning environments and other loops that own the control step.
 
     ``t`` (s), ``measurement`` (B, 13), ``reference`` (B, 19) and ``actuators`` (B, 3N) are
-    what a Python controller receives for the next command (``simulate``'s ``controller``);
+    what a Python controller receives for the next command (``simulate``'s ``controller``; a
+    stopped vehicle's measurement is its last before it stopped, its ``actuators`` and ``state``
+    are not defined);
     ``command(u)`` holds ``u`` over one control period: rotor commands ((3N,) or (B, 3N)
     array of alpha, beta, omega per rotor, or ``RotorCommands``) or a ``BodyWrench``, allocated
     at ``actuators`` by the flight's allocator; ``status`` (B,) is each vehicle's
@@ -684,11 +691,17 @@ class Flight:
     ``simulate`` with a controller that gave the same commands)."""
 
     def __init__(self, B, N, dt, ctl_every, n_steps, y, status, advance, finish, ref=None, ref_idx=None,
-                 actuators=None, allocate=None):
+                 actuators=None, allocate=None, state=None):
         self.n_vehicles, self.n_arms, self.dt, self.period = B, N, dt, ctl_every * dt
         self._every, self._n, self._y, self._status = ctl_every, n_steps, y, status
         self._advance, self._finish, self._k, self._alive, self._result = advance, finish, 0, B, None
-        self._ref, self._ref_idx, self._actuators, self._allocate = ref, ref_idx, actuators, allocate
+        self._ref, self._ref_idx, self._actuators, self._allocate, self._state = ref, ref_idx, actuators, allocate, state
+
+    @property
+    def state(self) -> np.ndarray:
+        """(B, 13): the true rigid-body state at ``t`` (``p_W, q_WB, v_B, omega_B``), for rewards and
+        checks a controller must not see (it gets ``measurement``)."""
+        return self._state().copy()
 
     @property
     def reference(self) -> np.ndarray:
@@ -736,8 +749,13 @@ class Flight:
         if u.shape not in ((3 * N,), (B, 3 * N)):
             raise InputError(f"the controller must return ({3 * N},) or ({B}, {3 * N}) commands "
                              f"(alpha, beta, omega per rotor), a RotorCommands or a BodyWrench, got shape {u.shape}")
+        before = self._y.copy()
         self._alive = self._advance(self._k, np.ascontiguousarray(u.reshape(-1, 3 * N)))
         self._k += self._every
+        # a stopped vehicle keeps its last measurement (alone its flight senses no more; in a
+        # batch its lane is sensed on), so that a vehicle's measurements do not depend on its batch
+        stopped = self.status != k.RUNNING
+        self._y[stopped] = before[stopped]
 
     def result(self) -> SimulationResult:
         if self._result is None:
