@@ -116,7 +116,7 @@ class _Task:
             from .control.config import AllocationConfig, ControllerConfig, mean_lever, thrust_max
             try:
                 cfg = AllocationConfig(method=allocation)
-            except Exception:
+            except ValueError:     # pydantic's ValidationError
                 raise InputError(f"allocation must be exact, paper or constrained, got {allocation!r}") from None
             self.gains = ControllerConfig.for_vehicle(self.vehicle, allocation=cfg, rate=self.control_rate)
             self.force_scale = thrust_max(self.vehicle)

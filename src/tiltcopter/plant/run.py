@@ -2,7 +2,9 @@
 
 These helpers exist to test and inspect one component at a time (a servo under a sine, a
 motor under a voltage step); the closed loop lives in the engine.  Every step is
-``x <- project(rk4_step(f, t, x, dt), u)``, the same order the engine must use.
+``x <- project(rk4_step(f, t, x, dt), u)``, the same order the engine must use (the engine also
+sets ideal parts to a new command at the step that issues it; these helpers record the state
+before each step's input, so an ideal part shows its command one sample later here).
 """
 
 from __future__ import annotations
