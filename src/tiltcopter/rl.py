@@ -11,6 +11,7 @@ and ``tiltcopter/Window-v0`` (``gymnasium.make``; ``gymnasium.make_vec`` gives t
 ``import tiltcopter.rl; gymnasium.make("tiltcopter/Hover-v0", target_rpy_deg=(45, 0, 0))``.
 
 * Action, in [-1, 1], ``action=``
+
   * ``"actuators"`` (default), ``(3N,)``: per rotor the servo commands alpha and beta, mapped
     linearly onto each joint's travel ``[min, max]``, then the speed command, onto
     ``[0, max_speed]`` (joints that do not tilt ignore theirs); 12 for the double-tilt quadrotor;
@@ -366,7 +367,7 @@ class TiltcopterVectorEnv(VectorEnv):
 
     @property
     def flights(self) -> list:
-        """The batched flights now holding an episode (the engine's ``Flight``s)."""
+        """The batched flights now holding an episode (the engine's ``Flight`` objects)."""
         return [e.flight for e, _ in self._groups]
 
     def _start(self, envs: np.ndarray, obs: np.ndarray) -> None:

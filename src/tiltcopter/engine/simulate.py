@@ -302,6 +302,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     controller : callable ``(t, y, *, reference, actuators) -> u`` or None.  ``None`` runs the
         built-in controller (six PIDs, exact or paper allocation per ``gains.allocation.method``,
         E block).  A Python controller is called at the control rate with
+
         * ``t`` (s) and ``y`` (B, 13), what the built-in one sees — with sensors on the
           delay-compensating estimate (``control.estimator``, gains ``EstimatorConfig.tuned()``)
           of ``p_W, q_WB, v_B`` and the gyro, the true state otherwise;
@@ -309,6 +310,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
           reference row in force at ``t`` (``p_W, v_W, a_W, q_WB, omega_B, domega_B``, as
           below), and ``actuators`` (B, 3N), the plant's servo angles alpha, beta (rad) and
           motor speeds omega (rad/s) at ``t``, before the command (``Flight.actuators``);
+
         and returns either the rotor commands ``u`` (B, 3N) or (3N,) — alpha, beta (rad, N
         each) for the servos, omega (rad/s, N) for the motors through the E block, an array
         or a ``RotorCommands`` — or a ``BodyWrench`` (``F_B`` N, ``M_B`` N m, body axes, (3,)
