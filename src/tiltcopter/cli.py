@@ -436,6 +436,15 @@ def _add_wind(sp) -> None:
                     help="time over which the mean wind grows in from 0, s (default 0: there from the start)")
 
 
+FIGURE_FORMATS = ("png", "pdf", "svg")
+"""``--figure-format`` choices (``figures.FORMATS``, not imported here: ``--help`` stays light)."""
+
+
+def _add_figure_format(sp) -> None:
+    sp.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png",
+                    help="file format of the figures: png for screens, pdf or svg (vector) for papers")
+
+
 def _setup_of(text: str):
     from .errors import InputError
 
@@ -445,16 +454,20 @@ def _setup_of(text: str):
     return _setup(name, allocator or "exact")
 
 
+_WITH_FILE = ("out", "csv", "figure_format", "chunk_size", "progress")
+"""Options that go with a scenario file: where and how the results are written, not what is flown."""
+
+
 def _file_only(args, command: str) -> None:
     """With a scenario file every setting is the file's: an option besides ``--out`` is refused."""
     from .errors import InputError
 
     defaults = vars(_parser().parse_args([command]))
-    given = [k for k, v in vars(args).items() if k not in ("file", "out", "csv", "func", "command", "claimed")
+    given = [k for k, v in vars(args).items() if k not in _WITH_FILE + ("file", "func", "command", "claimed")
              and defaults.get(k) != v]
     if given:
         raise InputError(f"{args.file}: the scenario file sets the flight; give --{given[0].replace('_', '-')} in it "
-                         "(only --out and --csv go with a file)")
+                         f"(only {', '.join('--' + k.replace('_', '-') for k in _WITH_FILE)} go with a file)")
 
 
 def _default_out(args) -> str:
@@ -463,7 +476,7 @@ def _default_out(args) -> str:
     return args.out or f"runs/{Path(args.file).stem}"
 
 
-def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
+def _write_flight(out, run, title: str, csv: bool = False, fig_format: str = "png") -> list[str]:
     """A flown scenario's files in its run folder: metrics, time series, figures, replay."""
     import numpy as np
 
@@ -490,12 +503,13 @@ def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
     ok = np.all(np.isfinite(st), axis=1)
     every = int(round(float(res.t[1] - res.t[0]) / float(run.reference.t[1] - run.reference.t[0])))
     ref = run.reference.every(every)
-    figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title)
+    figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title, status=rec["status"],
+                               exit_time=rec.get("exit_time_s", rec.get("time_s")), fmt=fig_format)
     N = v.n_arms
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
                  title=title)
-    return ["metrics.json", *series, "attitude.png", "position.png", "replay.html"]
+    return ["metrics.json", *series, *(f.name for f in figs), "replay.html"]
 
 
 def _cmd_run_file(args) -> int:
@@ -517,7 +531,8 @@ def _cmd_run_file(args) -> int:
         print(f"{taken} holds another run: this one writes to {out}")
     run = run_scenario(sc, origin=str(args.file))
     write_text(out / "scenario.toml", text)
-    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv)
+    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv,
+                                              args.figure_format)
     mark_complete(out, files)
     rec = run.record
     mm = lambda x: "-" if x is None or x != x or x in (float("inf"),) else f"{1e3 * x:.2f}"  # noqa: E731
@@ -621,13 +636,14 @@ def _cmd_run_manoeuvre(args) -> int:
     st = res.state[0]
     ok = np.all(np.isfinite(st), axis=1)
     ref = m.sample(float(res.t[1] - res.t[0]))
-    figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
-                        title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}")
+    figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
+                               title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}", status=rec["status"],
+                               exit_time=rec["exit_time_s"], fmt=args.figure_format)
     N = v.n_arms
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
                  title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-    files = ["scenario.json", "metrics.json", *series, "attitude.png", "position.png", "replay.html"]
+    files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
     mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
@@ -717,6 +733,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")
     sp.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (Parquet always)")
+    _add_figure_format(sp)
     _add_wind(sp)
     sp.set_defaults(func=_cmd_run)
 

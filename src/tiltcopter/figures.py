@@ -27,47 +27,249 @@ def plain(text) -> str:
     return str(text).replace("$", "\\$")
 
 
-def _shade_phases(ax, t, phase):
-    edges = np.flatnonzero(np.diff(phase)) + 1
-    for e in edges:
-        ax.axvline(t[e], color="0.6", lw=0.8, ls=":")
+FORMATS = ("png", "pdf", "svg")
+"""File formats the figures are written in (``fmt=``, ``--figure-format``)."""
+MAX_POINTS = 2000
+"""Most samples drawn per line of a time-series figure: a longer series is thinned to the
+extrema of as many time buckets (``decimate``), which looks the same at any print size."""
 
 
-def _three_axes(path, t, y, y_ref, names, unit, scale, phase, title) -> Path:
-    plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
+def _figure(figsize):
+    """A figure on the Agg canvas without pyplot (no figure manager, nothing to close)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def decimate(t, y, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` with at most about ``max_points`` samples: the first and last, and in each of
+    ``max_points // 2`` equal index buckets the samples of its least and its largest ``y``, in
+    time order, so every peak and trough stays drawn.  Shorter series come back as they are."""
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    buckets = max(1, max_points // 2)
+    edges = np.linspace(0, n, buckets + 1).astype(np.int64)
+    bucket = np.repeat(np.arange(buckets), np.diff(edges))
+    lo_y = np.where(np.isnan(y), np.inf, y)
+    hi_y = np.where(np.isnan(y), -np.inf, y)
+    lo = np.minimum.reduceat(lo_y, edges[:-1])[bucket]
+    hi = np.maximum.reduceat(hi_y, edges[:-1])[bucket]
+
+    def first_in_bucket(i):
+        b = bucket[i]
+        return i[np.r_[True, b[1:] != b[:-1]]]
+
+    keep = np.unique(np.r_[0, n - 1, first_in_bucket(np.flatnonzero(lo_y == lo)),
+                           first_in_bucket(np.flatnonzero(hi_y == hi))])
+    return t[keep], y[keep]
+
+
+_PHASE_NAMES = {"translate": "translation"}
+"""How a phase of the reference is named on a figure, where its name is a verb."""
+
+
+def phase_spans(ref) -> list[tuple[str, float, float]]:
+    """The phases of a ``scenario.Reference`` as ``(name, start, end)`` (s), in order: one span
+    per run of ``ref.phase``, and, where the last phase ends at rest after moving, that rest as
+    its own ``hold`` (the paper's manoeuvre: roll, translation, hold).  Times come from the
+    reference's samples, so any manoeuvre timing is labelled where it is."""
+    t, phase = np.asarray(ref.t), np.asarray(ref.phase)
+    if len(t) == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(phase)) + 1
+    starts, ends = np.r_[0, cuts], np.r_[cuts, len(t)]
+    spans = [(str(ref.phases[phase[a]]) if phase[a] < len(ref.phases) else f"phase {phase[a]}", a, b)
+             for a, b in zip(starts, ends)]
+    moving = (np.linalg.norm(ref.v_W, axis=1) > 1e-9) | (np.linalg.norm(ref.omega_B, axis=1) > 1e-9)
+    name, a, b = spans[-1]
+    mv = np.flatnonzero(moving[a:b])
+    if mv.size and mv[-1] + 1 < b - a - 1:            # moved, then rests for more than a sample
+        rest = a + mv[-1] + 1
+        spans[-1:] = [(name, a, rest), ("hold", rest, b)]
+    out = []
+    for k, (name, a, b) in enumerate(spans):
+        end = t[spans[k + 1][1]] if k + 1 < len(spans) else t[b - 1]
+        out.append((_PHASE_NAMES.get(name, name), float(t[a]), float(end)))
+    return out
+
+
+def _spans_of(t, phase, phases) -> list[tuple[str, float, float]]:
+    """``phase_spans`` of bare arrays: the runs of ``phase`` named by ``phases`` (or numbered)."""
+    from types import SimpleNamespace
+
+    t = np.asarray(t)
+    names = tuple(phases) if phases is not None else tuple(f"phase {i}" for i in range(int(np.max(phase)) + 1))
+    z = np.zeros((len(t), 3))
+    return phase_spans(SimpleNamespace(t=t, phase=np.asarray(phase), phases=names, v_W=z, omega_B=z))
+
+
+def _draw_phases(axes, spans) -> None:
+    """Each phase shaded (alternately) on every axis, its name on the top axis, a dotted line at
+    each change."""
+    for k, (name, a, b) in enumerate(spans):
+        for ax in axes:
+            if k % 2:
+                ax.axvspan(a, b, color="0.93", lw=0, zorder=0, gid="phase")
+            if k:
+                ax.axvline(a, color="0.55", lw=0.8, ls=":", zorder=1, gid="phase")
+        axes[0].text(0.5 * (a + b), 1.01, name, transform=axes[0].get_xaxis_transform(), ha="center", va="bottom",
+                     fontsize=8, color="0.3", gid="phase")
+
+
+def _last_finite(t, y) -> int | None:
+    ok = np.flatnonzero(np.all(np.isfinite(y), axis=-1) if y.ndim > 1 else np.isfinite(y))
+    return int(ok[-1]) if ok.size else None
+
+
+def _draw_exit(axes, t, ys, status, exit_time) -> None:
+    """Where a flight ended early: a red dashed line at ``exit_time`` on every axis, a cross on
+    each flight line at its last sample and the status by the top one."""
+    te = float(exit_time) if exit_time is not None and np.isfinite(exit_time) else None
+    for ax, y in zip(axes, ys):
+        k = _last_finite(t, y) if y is not None else None
+        if te is None and k is not None:
+            te = float(t[k])
+        if te is not None:
+            ax.axvline(te, color="tab:red", lw=1.0, ls="--", zorder=3, gid="exit")
+        if k is not None:
+            ax.plot([t[k]], [y[k]], "x", color="tab:red", ms=7, mew=1.6, zorder=4, gid="exit",
+                    label=f"exit: {status}")
+    if te is not None:
+        axes[0].annotate(f"{status} at {te:.2f} s", (te, 0.0), xycoords=axes[0].get_xaxis_transform(),
+                         xytext=(4, 4), textcoords="offset points", ha="left", va="bottom", fontsize=8,
+                         color="tab:red", gid="exit")
+
+
+def _time_series_figure(t, y, y_ref, names, unit, scale, err, err_unit, spans, title, status, exit_time,
+                        max_points):
+    """Rows of flight against reference (``y``, ``y_ref`` (T, 3) times ``scale``, in ``unit``) and
+    a last row of the errors ``err`` (label -> (T,) already in ``err_unit``; the first is the
+    norm, its maximum marked)."""
+    fig = _figure((8.6, 8.0))
+    axes = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": (1, 1, 1, 1.25)})
+    t = np.asarray(t, dtype=float)
     for i, (ax, name) in enumerate(zip(axes, names)):
-        ax.plot(t, scale * y_ref[:, i], "r-", lw=1.2, label="reference")
-        ax.plot(t, scale * y[:, i], "b-", lw=1.0, label=name)
+        ax.plot(*decimate(t, scale * y_ref[:, i], max_points), "-", color="tab:red", lw=1.3, label="reference")
+        ax.plot(*decimate(t, scale * y[:, i], max_points), "-", color="tab:blue", lw=0.9, label="flight")
         ax.set_ylabel(f"{name} [{unit}]")
-        if phase is not None:
-            _shade_phases(ax, t, phase)
-    axes[0].legend(loc="best", fontsize=8)
+    ax = axes[3]
+    colours = ("k", "tab:orange", "tab:green", "tab:purple")
+    for (label, e), col in zip(err.items(), colours):
+        first = col == "k"
+        ax.plot(*decimate(t, e, max_points), "-", color=col, lw=1.1 if first else 0.7, label=label,
+                gid="error" if first else "error-axis")
+    norm_label, norm = next(iter(err.items()))
+    k = int(np.nanargmax(np.abs(norm))) if np.any(np.isfinite(norm)) else None
+    if k is not None:
+        ax.plot([t[k]], [norm[k]], "o", color="k", ms=4, gid="max",
+                label=f"max {norm[k]:.2f} {err_unit} at {t[k]:.2f} s")
+    ax.set_ylabel(f"error [{err_unit}]")
     axes[-1].set_xlabel("t [s]")
+    early = status is not None and str(status).lower() != "finished"
+    if early:
+        _draw_exit(axes, t, [scale * y[:, 0], scale * y[:, 1], scale * y[:, 2], norm], str(status).lower(), exit_time)
+    _draw_phases(axes, spans)
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in axes:
+        ax.yaxis.set_major_locator(MaxNLocator(5))      # fewer ticks to draw, as readable
+        ax.grid(alpha=0.25, lw=0.5)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
+    axes[0].set_xlim(t[0], t[-1])
     if title:
-        axes[0].set_title(plain(title))
-    return _save(fig, path)
+        fig.suptitle(plain(title), fontsize=10)
+    fig.subplots_adjust(left=0.09, right=0.76, bottom=0.07, top=0.92 if title else 0.95, hspace=0.12)
+    return fig
 
 
-def plot_attitude(path, t, rpy, rpy_ref, phase=None, title="") -> Path:
-    """Fig. 13: roll, pitch, yaw (deg; given in rad) and their references against time (s)."""
-    return _three_axes(path, t, rpy, rpy_ref, ("roll", "pitch", "yaw"), "deg", 180.0 / np.pi, phase, title)
+def _errors(p, q, ref_p, ref_q, which: str) -> dict[str, np.ndarray]:
+    from .metrics import tracking_errors
+    from types import SimpleNamespace
+
+    from .model.rotations import quat_to_euler
+
+    e = tracking_errors(p, q, SimpleNamespace(p_W=ref_p, q_WB=ref_q, rpy=quat_to_euler(ref_q)))
+    if which == "position":
+        return {"position error": 1e3 * e["position"], "x error": 1e3 * e["x"], "y error": 1e3 * e["y"],
+                "z error": 1e3 * e["z"]}
+    return {"attitude error": 1e3 * e["attitude"], "roll error": 1e3 * e["roll"], "pitch error": 1e3 * e["pitch"],
+            "yaw error": 1e3 * e["yaw"]}
 
 
-def plot_position(path, t, p, p_ref, phase=None, title="") -> Path:
-    """Fig. 14: x, y, z (m) and their references against time (s)."""
-    return _three_axes(path, t, p, p_ref, ("x", "y", "z"), "m", 1.0, phase, title)
-
-
-def plot_flight(attitude_path, position_path, ref, state, title="") -> tuple[Path, Path]:
-    """Figs. 13 and 14 of one flight: ``state`` (T, 13) logged on the grid of ``ref`` (a
-    ``scenario.Reference``; samples beyond either are left out)."""
+def attitude_figure(ref, state, title="", *, status=None, exit_time=None, max_points: int = MAX_POINTS):
+    """Fig. 13 as a matplotlib ``Figure``: roll, pitch, yaw (deg) of the flight ``state`` (T, 13),
+    logged on the grid of ``ref`` (a ``scenario.Reference``), against the reference, and the
+    attitude error (mrad: the geodesic angle, its maximum marked, and per Euler angle) below;
+    the phases labelled (``phase_spans``) and, when ``status`` is not ``finished``, the exit marked."""
     from .model.rotations import quat_to_euler
 
     T = min(len(ref.t), len(state))
     r = ref.every(1, T)
-    return (plot_attitude(attitude_path, r.t, quat_to_euler(state[:T, 3:7]), r.rpy, r.phase, title),
-            plot_position(position_path, r.t, state[:T, 0:3], r.p_W, r.phase, title))
+    st = np.asarray(state[:T], dtype=float)
+    err = _errors(st[:, 0:3], st[:, 3:7], r.p_W, r.q_WB, "attitude")
+    return _time_series_figure(r.t, quat_to_euler(st[:, 3:7]), r.rpy, ("roll", "pitch", "yaw"), "deg", 180.0 / np.pi,
+                               err, "mrad", phase_spans(r), title, status, exit_time, max_points)
+
+
+def position_figure(ref, state, title="", *, status=None, exit_time=None, max_points: int = MAX_POINTS):
+    """Fig. 14 as a matplotlib ``Figure``: x, y, z (m) against the reference and the position
+    error (mm: its norm, maximum marked, and per axis) below; as ``attitude_figure``."""
+    T = min(len(ref.t), len(state))
+    r = ref.every(1, T)
+    st = np.asarray(state[:T], dtype=float)
+    err = _errors(st[:, 0:3], st[:, 3:7], r.p_W, r.q_WB, "position")
+    return _time_series_figure(r.t, st[:, 0:3], r.p_W, ("x", "y", "z"), "m", 1.0, err, "mm", phase_spans(r), title,
+                               status, exit_time, max_points)
+
+
+def plot_attitude(path, t, rpy, rpy_ref, phase=None, title="", *, phases=None, status=None, exit_time=None,
+                  fmt: str | None = None) -> Path:
+    """Fig. 13 from arrays: roll, pitch, yaw (rad, shown in deg) and their references against
+    time (s), the attitude error (mrad) below; ``phase`` (int per sample) names its runs by
+    ``phases``.  Returns the file written (``fmt``: see ``plot_flight``)."""
+    from .model.rotations import euler_to_quat
+
+    rpy, rpy_ref = np.asarray(rpy, dtype=float), np.asarray(rpy_ref, dtype=float)
+    q, q_ref = euler_to_quat(*rpy.T), euler_to_quat(*rpy_ref.T)
+    z = np.zeros((len(rpy), 3))
+    err = _errors(z, q, z, q_ref, "attitude")
+    spans = _spans_of(t, phase, phases) if phase is not None else []
+    return _save(_time_series_figure(t, rpy, rpy_ref, ("roll", "pitch", "yaw"), "deg", 180.0 / np.pi, err, "mrad",
+                                     spans, title, status, exit_time, MAX_POINTS), path, fmt)
+
+
+def plot_position(path, t, p, p_ref, phase=None, title="", *, phases=None, status=None, exit_time=None,
+                  fmt: str | None = None) -> Path:
+    """Fig. 14 from arrays: x, y, z (m) and their references against time (s), the position error
+    (mm) below; as ``plot_attitude``."""
+    p, p_ref = np.asarray(p, dtype=float), np.asarray(p_ref, dtype=float)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (len(p), 1))
+    err = _errors(p, q, p_ref, q, "position")
+    spans = _spans_of(t, phase, phases) if phase is not None else []
+    return _save(_time_series_figure(t, p, p_ref, ("x", "y", "z"), "m", 1.0, err, "mm", spans, title, status,
+                                     exit_time, MAX_POINTS), path, fmt)
+
+
+def flight_figures(ref, state, title="", *, status=None, exit_time=None, max_points: int = MAX_POINTS):
+    """``(attitude_figure, position_figure)`` of one flight (matplotlib ``Figure`` objects)."""
+    kw = dict(status=status, exit_time=exit_time, max_points=max_points)
+    return attitude_figure(ref, state, title, **kw), position_figure(ref, state, title, **kw)
+
+
+def plot_flight(attitude_path, position_path, ref, state, title="", *, status=None, exit_time=None,
+                fmt: str | None = None) -> tuple[Path, Path]:
+    """Figs. 13 and 14 of one flight into files: ``state`` (T, 13) logged on the grid of ``ref``
+    (a ``scenario.Reference``; samples beyond either are left out), with the error panels, the
+    phases and, for a flight that ended early (``status`` such as ``hit_ground`` at
+    ``exit_time`` s), the exit marked.  ``fmt``: ``png``, ``pdf`` or ``svg`` (the paths' suffix is
+    set to it; None: as the paths say, else PNG).  Returns the files written."""
+    a, p = flight_figures(ref, state, title, status=status, exit_time=exit_time)
+    return _save(a, attitude_path, fmt), _save(p, position_path, fmt)
 
 
 def plot_rms_sweep(path, records: Sequence[Mapping], keys: Iterable[str], unit: str, scale: float,
@@ -435,16 +637,51 @@ def _literal(fig) -> None:
         t.set_text(re.sub(r"(?<!\\)\$", r"\\$", t.get_text()))
 
 
-def _save(fig, path) -> Path:
+DPI = 120
+"""Resolution of PNG figures, dots per inch."""
+
+
+def _write_png(fig, path) -> None:
+    """``fig`` as an RGB PNG at ``DPI``: the canvas drawn once and its opaque pixels written without
+    the alpha channel, at a light zlib level (Agg's RGBA at level 6 took twice as long to encode,
+    for files 10 % smaller)."""
+    from PIL import Image
+
+    fig.set_dpi(DPI)
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    Image.fromarray(np.ascontiguousarray(rgba[..., :3])).save(path, format="png", compress_level=3,
+                                                               dpi=(DPI, DPI))
+
+
+def _save(fig, path, fmt: str | None = None) -> Path:
+    """Write ``fig`` to ``path`` atomically, in ``fmt`` (``FORMATS``; the suffix is set to it) or
+    as the suffix says (PNG if it names none of them); returns the file written."""
+    from .errors import InputError
     from .files import atomic_path
 
     path = Path(path)
+    if fmt is not None:
+        if fmt not in FORMATS:
+            raise InputError(f"figure format {fmt!r}: choose one of {', '.join(FORMATS)}")
+        path = path.with_suffix(f".{fmt}")
+    kind = path.suffix.lower().lstrip(".")
+    kind = kind if kind in FORMATS else "png"
     path.parent.mkdir(parents=True, exist_ok=True)
     _literal(fig)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120)
-    import matplotlib.pyplot as plt
+    if fig.canvas.manager is not None:              # a pyplot figure: laid out and closed as before
+        fig.tight_layout()
+    # no date in PDF and SVG files: the same figure gives the same bytes
+    meta = {"pdf": {"Creator": "tiltcopter", "CreationDate": None}, "svg": {"Creator": "tiltcopter", "Date": None}}.get(kind)
+    import matplotlib
 
-    plt.close(fig)
+    with atomic_path(path) as tmp, matplotlib.rc_context({"svg.hashsalt": "tiltcopter"}):   # SVG ids not random
+        if kind == "png":
+            _write_png(fig, tmp)
+        else:
+            fig.savefig(tmp, dpi=DPI, format=kind, metadata=meta)
+    if fig.canvas.manager is not None:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return path
