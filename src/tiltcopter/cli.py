@@ -27,16 +27,49 @@ class _Usage(Exception):
     """A command line argparse refused (its message is one line)."""
 
 
+def _shown(value) -> str:
+    """A default as it is typed on the command line."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return " ".join(_shown(v) for v in value)
+    return str(value)
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option that has a default shows it, as typed: ``(default: 45)``, ``(default: on)``,
+    ``(default: paper tuned:exact)``; a flag without a value is off unless given."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        text = text.replace(" (default: %(default)s)", "")     # BooleanOptionalAction's own, as True/False
+        flag = action.nargs == 0 and not isinstance(action, argparse.BooleanOptionalAction)
+        if flag or action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        return f"{text} (default: {_shown(action.default)})".strip().replace("%", "%%").replace("%%(", "%(")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that refuses on one line (no usage block) and takes no abbreviated options:
-    ``--max`` is not read as ``--max-deg``."""
+    """argparse that refuses on one line (no usage block), takes no abbreviated options (``--max``
+    is not read as ``--max-deg``) and shows every default in ``--help``."""
 
     def __init__(self, *a, **kw):
         kw.setdefault("allow_abbrev", False)
+        kw.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*a, **kw)
 
     def error(self, message):
         raise _Usage(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _version() -> str:
+    """The package's version (its ``__version__``, the same as pyproject's; no metadata lookup,
+    so ``--version`` stays as light as ``--help``)."""
+    from . import __version__
+
+    return __version__
 
 
 def _number(lo: float, hi: float, unit: str, *, lo_open: bool = False):
@@ -79,7 +112,7 @@ def _vehicle(args):
 
 
 def _add_vehicle(p, default="double-tilt"):
-    p.add_argument("--preset", default=default, help=f"vehicle preset (default {default}; see `tiltcopter presets`)")
+    p.add_argument("--preset", default=default, help="vehicle preset (see `tiltcopter presets`)")
     p.add_argument("--toml", help="a vehicle TOML file instead of a preset")
 
 
@@ -429,15 +462,21 @@ def _wind(args):
 
 def _add_wind(sp) -> None:
     sp.add_argument("--wind", choices=("calm", "light", "moderate", "severe"), default="calm",
-                    help="Dryden turbulence of MIL-F-8785C at W20 = 15 / 30 / 45 kt (default calm)")
+                    help="Dryden turbulence of MIL-F-8785C at W20 = 15 / 30 / 45 kt")
     sp.add_argument("--wind-mean-mps", type=_number(-100, 100, "m/s"), nargs=3, default=[0.0, 0.0, 0.0],
-                    metavar=("X", "Y", "Z"), help="mean wind in the world frame, m/s (default 0 0 0)")
+                    metavar=("X", "Y", "Z"), help="mean wind in the world frame, m/s")
     sp.add_argument("--wind-ramp-s", type=_number(0, 1e4, "s"), default=0.0,
-                    help="time over which the mean wind grows in from 0, s (default 0: there from the start)")
+                    help="time over which the mean wind grows in from 0, s (0: there from the start)")
 
 
 FIGURE_FORMATS = ("png", "pdf", "svg")
 """``--figure-format`` choices (``figures.FORMATS``, not imported here: ``--help`` stays light)."""
+
+
+def _add_progress(sp) -> None:
+    sp.add_argument("--progress", choices=("auto", "on", "off"), default="auto",
+                    help="progress on stderr for sweeps and any step over 2 s: auto shows it when stderr is a "
+                         "terminal (stdout stays the results, for pipes)")
 
 
 def _add_figure_format(sp) -> None:
@@ -712,28 +751,35 @@ def _cmd_roll_sweep(args) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="tiltcopter", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="tiltcopter", description="Model, simulate, control and analyse multirotors with tilting "
+                                                "rotors: each command prints JSON or a short table; angles in deg.",
+                epilog="`tiltcopter` alone flies the paper's manoeuvre (`tiltcopter run`); "
+                       "`tiltcopter COMMAND --help` for a command's options")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sp = sub.add_parser("run", help="fly a scenario file, or the paper's manoeuvre (roll, then 1 m at 45 deg), "
                                     "and write a run folder")
     sp.add_argument("file", nargs="?", help="a scenario TOML file (see `tiltcopter schema scenario`); without it the "
                                             "options below set the paper's manoeuvre")
     _add_vehicle(sp)
-    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
+    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg")
     sp.add_argument("--setup", choices=("tuned", "wind", "paper", "paper-level-mixer"), default="tuned",
-                    help="our controller (default), ours for wind (its disturbance observer on), or the paper's scheme")
+                    help="our controller, ours for wind (its disturbance observer on), or the paper's scheme "
+                         "(with the level vehicle's mixer)")
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
-                    help="allocator of the tuned set-up (default exact)")
+                    help="allocator of the tuned and wind set-ups")
     sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
     sp.add_argument("--servo-reaction", action=argparse.BooleanOptionalAction, default=True,
-                    help="the servos' reaction torque on the body (default on; off as the paper's analysis)")
+                    help="the servos' reaction torque on the body (off: as the paper's analysis)")
     sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
-                    help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+                    help="the spinning rotors' gyroscopic torque (off: as the paper's analysis)")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise and the turbulence")
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")
     sp.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (Parquet always)")
     _add_figure_format(sp)
+    _add_progress(sp)
     _add_wind(sp)
     sp.set_defaults(func=_cmd_run)
 
@@ -742,16 +788,21 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("file", nargs="?", help="a scenario TOML file with [sweep.axes]; without it the options below "
                                             "set the roll sweep")
     _add_vehicle(sp)
-    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
-    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0)
-    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
-    sp.add_argument("--no-noise", action="store_true")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], metavar="SETUP",
+                    help=f"controller set-ups, each flown over every set-point: {', '.join(SETUPS)}")
+    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0, help="step between roll set-points, deg")
+    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0,
+                    help="roll set-points from -this to +this, deg")
+    sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the first set-point; the i-th gets seed + i")
     sp.add_argument("--out", help="JSON file (default sweep.json); finished chunks are kept in <out>.parts/ so "
-                                  "that the same command resumes; with a file, a run folder (default runs/<its name>)")
+                                  "that the same command resumes; with a file, a run folder (default runs/<its name>; "
+                                  "the same command resumes an interrupted one)")
     sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
-                    help="set-points flown (and saved) together (default 8)")
+                    help="set-points (with a file: points) flown and saved together; an interrupted sweep loses at "
+                         "most the chunks in flight")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
+    _add_progress(sp)
     _add_wind(sp)
     sp.set_defaults(func=_cmd_sweep)
 
@@ -768,26 +819,26 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("trim", help="least-power hover inputs at an attitude")
     _add_vehicle(sp)
     for a in ("roll", "pitch", "yaw"):
-        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0, help=f"{a} of the hover, deg")
     sp.set_defaults(func=_cmd_trim)
 
     sp = sub.add_parser("envelope", help="where trim has margin and a closed-loop hold holds, over roll x pitch")
     _add_vehicle(sp)
-    sp.add_argument("--step-deg", type=_number(1, 90, "deg"), default=15.0, help="grid step over -90..90 deg (default 15)")
-    sp.add_argument("--edge-deg", type=_number(0, 90, "deg"), default=75.0,
-                    help="beyond +-this the grid is finer (default 75)")
-    sp.add_argument("--edge-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="the finer step, deg (default 5)")
-    sp.add_argument("--tilt-time", type=_number(0.1, 60, "s"), default=2.0, help="time to tilt from level, s (default 2)")
-    sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s (default 2)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--step-deg", type=_number(1, 90, "deg"), default=15.0, help="grid step over -90..90 deg")
+    sp.add_argument("--edge-deg", type=_number(0, 90, "deg"), default=75.0, help="beyond +-this the grid is finer, deg")
+    sp.add_argument("--edge-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="the finer step, deg")
+    sp.add_argument("--tilt-time", type=_number(0.1, 60, "s"), default=2.0, help="time to tilt from level, s")
+    sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: envelope.json and envelope.png")
     sp.set_defaults(func=_cmd_envelope)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
-    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0)
-    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0)
-    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0)
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
+                    help="vehicles compared (see `tiltcopter presets`)")
+    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0, help="least roll of the table, deg")
+    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0, help="largest roll of the table, deg")
+    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0, help="roll step of the table, deg")
     sp.add_argument("--out", help="run folder for Fig. 5, the roll x pitch hover maps and efficiency.json")
     sp.add_argument("--map-max-deg", type=_number(0, 90, "deg"), default=60.0,
                     help="hover maps over +-this roll and pitch, deg")
@@ -799,38 +850,42 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--width", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel width, m")
     sp.add_argument("--height", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
-        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d, help=f"{a} of the hover, deg")
     sp.add_argument("--out", help="run folder for Figs. 8 (against tunnel roll; the cross-sections at --roll-deg, "
                                   "else 45) and 11, and passage.json")
-    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
+    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
                     help="presets drawn beside the vehicle in Fig. 8")
     sp.add_argument("--window-width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.43,
-                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m (default 0.43)")
-    sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0,
-                    help="yaw of that plan, deg (default 40)")
+                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m")
+    sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0, help="yaw of that plan, deg")
     sp.set_defaults(func=_cmd_passage)
 
     sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
-    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="tunnel width, m (default 0.5)")
-    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.2, help="tunnel height, m (default 0.2)")
-    sp.add_argument("--roll-deg", type=_number(-360, 360, "deg"), default=45.0, help="tunnel roll about its axis, deg (default 45)")
-    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
-    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="tunnel width, m")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.2, help="tunnel height, m")
+    sp.add_argument("--roll-deg", type=_number(-360, 360, "deg"), default=45.0, help="tunnel roll about its axis, deg")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=45.0,
+                    help="vehicle yaw about z_B in the tunnel, deg")
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
+                    help="vehicles flown (see `tiltcopter presets`)")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--sweep", action="store_true", help="also find the narrowest height and width each passes")
-    sp.add_argument("--sweep-step-mm", type=_number(0.1, 1000.0, "mm"), default=5.0, help="size step of the sweep, mm (default 5)")
-    sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6, help="the dimension not swept, m (default 0.6)")
+    sp.add_argument("--sweep-step-mm", type=_number(0.1, 1000.0, "mm"), default=5.0, help="size step of the sweep, mm")
+    sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6,
+                    help="the dimension not swept, m")
     sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
     sp.set_defaults(func=_cmd_tunnel)
 
     sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
     _add_vehicle(sp)
-    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.42, help="window width, m (default 0.42)")
-    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="window height, m (default 0.5)")
-    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.42, help="window width, m")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="window height, m")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
     sp.set_defaults(func=_cmd_window)
+    for choice in sub._choices_actions:                # a command's own --help opens with what it does
+        sub.choices[choice.dest].description = choice.help
     return p
 
 
