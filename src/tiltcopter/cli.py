@@ -568,18 +568,22 @@ def _cmd_run_file(args) -> int:
     args.claimed = out
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
-    run = run_scenario(sc, origin=str(args.file))
-    write_text(out / "scenario.toml", text)
-    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv,
-                                              args.figure_format)
-    mark_complete(out, files)
+    prog = _progress(args)
+    with prog.step(f"flying {sc.name}"):
+        run = run_scenario(sc, origin=str(args.file))
+    with prog.step("writing the run folder"):
+        write_text(out / "scenario.toml", text)
+        files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv,
+                                                  args.figure_format)
+        mark_complete(out, files)
     rec = run.record
-    mm = lambda x: "-" if x is None or x != x or x in (float("inf"),) else f"{1e3 * x:.2f}"  # noqa: E731
     print(f"{run.vehicle.name}, {sc.name}: {rec['status']}"
           + (f", stable={rec['stable']}" if "stable" in rec else f", passed={rec['passed']}"))
-    print(f"max position error {mm(rec.get('max_position_error_m'))} mm, "
-          f"max attitude error {mm(rec.get('max_attitude_error_rad'))} mrad")
+    print(f"max position error {_mm(rec.get('max_position_error_m'))} mm, "
+          f"max attitude error {_mm(rec.get('max_attitude_error_rad'))} mrad")
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
+    print()
+    _run_summary(rec)
     return 0 if rec.get("stable", rec.get("passed")) else 1
 
 
@@ -587,40 +591,34 @@ def _cmd_sweep_file(args) -> int:
     from pathlib import Path
 
     from .errors import InputError
-    from .files import claim_run_folder, mark_complete, write_json, write_text
-    from .metrics import json_record
-    from .scenariofile import load_scenario, resolve, run_points, scenario_toml, sweep_points
+    from .scenariofile import load_scenario, sweep_points, sweep_to_folder
 
     _file_only(args, "sweep")
     sc = load_scenario(args.file)
     if sc.sweep is None:
-        raise InputError(f"{args.file}: has no [sweep.axes]; fly it with tiltcopter run {args.file}, or add axes")
-    points = sweep_points(sc, str(args.file))
-    text = scenario_toml(resolve(sc))
-    out, taken = claim_run_folder(Path(_default_out(args)))
-    args.claimed = out
-    if taken is not None:
-        print(f"{taken} holds another run: this one writes to {out}")
-    runs = run_points([p for _, p in points], str(args.file))
-    recs = []
-    for (point, _), run in zip(points, runs):
-        rec = json_record({k: val for k, val in run.record.items() if k != "contact"})
-        if "contact" in run.record:
-            rec["contact"] = run.record["contact"]
-        recs.append({"point": point, **rec})
-    write_text(out / "scenario.toml", text)
-    write_json(out / "sweep.json", recs, indent=1)
-    from .tables import write_records
+        raise InputError(f"{args.file}: has no [sweep.axes]; fly it with tiltcopter sweep {args.file}, or add axes")
+    sweep_points(sc, str(args.file))                   # every point validated before a folder is claimed
 
-    write_records(out / "sweep.parquet", recs)
-    mark_complete(out, ["scenario.toml", "sweep.json", "sweep.parquet"])
-    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
-    names = list(points[0][0])
-    print("  ".join(f"{n:>20s}" for n in names) + f" {'status':>10s} {'max pos mm':>10s} {'max att mrad':>12s}")
-    for r in recs:
-        print("  ".join(f"{str(r['point'][n]):>20s}" for n in names) + f" {r['status']:>10s} "
-              f"{mm(r.get('max_position_error_m')):>10s} {mm(r.get('max_attitude_error_rad')):>12s}")
-    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, sweep.parquet, complete.json)")
+    def claimed(out, taken):
+        args.claimed = out
+        if taken is not None:
+            print(f"{taken} holds another run: this one writes to {out}")
+
+    prog = _progress(args)
+    with prog.bar(0, "sweep", "chunks") as bar:
+        def progress(done, total):
+            bar.total = total
+            bar.update(done)
+        out, recs, resumed, _ = sweep_to_folder(sc, Path(_default_out(args)), str(args.file),
+                                                chunk_size=args.chunk_size, progress=progress, claimed=claimed)
+    names = list(recs[0]["point"])
+    _print_table([*names, "status", "max pos mm", "max att mrad"],
+                 [[*(r["point"][n] for n in names), r["status"], _mm(r.get("max_position_error_m")),
+                   _mm(r.get("max_attitude_error_rad"))] for r in recs])
+    chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
+    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, sweep.parquet, complete.json){chunks}")
+    print()
+    _sweep_summary(recs, names[0] if len(names) > 1 else None, lambda r: r["point"].get(names[0]))
     return 0
 
 
@@ -648,10 +646,12 @@ def _cmd_run_manoeuvre(args) -> int:
     out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
+    prog = _progress(args)
     try:
-        recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
-                                   servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
-                                   wind=wind, return_results=True)
+        with prog.step("flying the paper's manoeuvre"):
+            recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
+                                       servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
+                                       wind=wind, return_results=True)
     except BaseException:
         release_run_folder(out)                        # nothing written: the name is free again
         raise
@@ -667,33 +667,92 @@ def _cmd_run_manoeuvre(args) -> int:
     scenario, nulls = json_safe(scenario)
     if nulls:
         scenario["null_reasons"] = nulls
-    write_json(out / "scenario.json", scenario)
-    metrics = json_record(rec)
-    metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
-    write_json(out / "metrics.json", metrics)
-    series = _write_timeseries(out, res, "%.9g", args.csv)
-    st = res.state[0]
-    ok = np.all(np.isfinite(st), axis=1)
-    ref = m.sample(float(res.t[1] - res.t[0]))
-    figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
-                               title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}", status=rec["status"],
-                               exit_time=rec["exit_time_s"], fmt=args.figure_format)
-    N = v.n_arms
-    write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
-                 title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-    files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
-    mark_complete(out, files)
+    with prog.step("writing the run folder"):
+        write_json(out / "scenario.json", scenario)
+        metrics = json_record(rec)
+        metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
+        write_json(out / "metrics.json", metrics)
+        series = _write_timeseries(out, res, "%.9g", args.csv)
+        st = res.state[0]
+        ok = np.all(np.isfinite(st), axis=1)
+        ref = m.sample(float(res.t[1] - res.t[0]))
+        figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
+                                   title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}", status=rec["status"],
+                                   exit_time=rec["exit_time_s"], fmt=args.figure_format)
+        N = v.n_arms
+        write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
+                                                      res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
+                     title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
+        files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
+        mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
-    print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
-          f"max attitude error {1e3 * rec['max_attitude_error_rad']:.2f} mrad")
+    print(f"max position error {_mm(rec['max_position_error_m'])} mm, "
+          f"max attitude error {_mm(rec['max_attitude_error_rad'])} mrad")
     for ph in ("roll", "translate"):
         if f"rms_{ph}_roll" in rec:
             print(f"  phase {ph:9s}: RMS roll/pitch/yaw "
                   + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in ("roll", "pitch", "yaw"))
                   + " mrad, RMS x/y/z " + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in "xyz") + " mm")
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
+    print()
+    _run_summary(rec)
     return 0 if rec["stable"] else 1
+
+
+def _progress(args):
+    from .progress import Progress
+
+    return Progress(getattr(args, "progress", "off"))
+
+
+def _mm(x) -> str:
+    """m or rad as mm or mrad with two decimals; ``-`` for null (the flight stopped early)."""
+    return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.2f}"
+
+
+def _print_table(headers, rows) -> None:
+    """A plain text table on stdout: the first column left-aligned, the others right-aligned."""
+    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    for r in cells:
+        print("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip())
+
+
+def _sweep_summary(recs, name, key) -> None:
+    """The summary table closing a sweep: per group (``key`` of a record; one group without
+    ``name``), the points, how many ended early, how many are stable (or passed), and the median
+    and worst largest errors of the finished flights."""
+    import statistics
+
+    groups: dict = {}
+    for r in recs:
+        groups.setdefault(key(r) if name else "all", []).append(r)
+    rows = []
+    for g, rs in groups.items():
+        fin = [r for r in rs if r.get("status") == "finished"]
+        good = sum(bool(r.get("stable", r.get("passed", False))) for r in rs)
+
+        def stat(f, k):
+            vals = [r[k] for r in fin if r.get(k) is not None]
+            return _mm(f(vals)) if vals else "-"
+        rows.append([g, len(rs), len(rs) - len(fin), good,
+                     stat(statistics.median, "max_position_error_m"), stat(max, "max_position_error_m"),
+                     stat(statistics.median, "max_attitude_error_rad"), stat(max, "max_attitude_error_rad")])
+    print("summary (errors: the largest of each finished flight)")
+    _print_table([name or "sweep", "points", "ended early", "stable/passed", "median pos mm", "worst pos mm",
+                  "median att mrad", "worst att mrad"], rows)
+
+
+def _run_summary(rec) -> None:
+    """The summary table closing a run: per phase of the reference (and all), RMS and largest
+    position (mm) and attitude (mrad) errors."""
+    phases = [k[len("rms_"):-len("_position")] for k in rec if k.startswith("rms_") and k.endswith("_position")]
+    rows = [[ph, _mm(rec.get(f"rms_{ph}_position")), _mm(rec.get(f"max_{ph}_position")),
+             _mm(rec.get(f"rms_{ph}_attitude")), _mm(rec.get(f"max_{ph}_attitude"))] for ph in phases]
+    if "all" not in phases:
+        rows.append(["all", "-", _mm(rec.get("max_position_error_m")), "-", _mm(rec.get("max_attitude_error_rad"))])
+    print("summary")
+    _print_table(["phase", "RMS pos mm", "max pos mm", "RMS att mrad", "max att mrad"], rows)
 
 
 def _cmd_sweep(args) -> int:
@@ -731,22 +790,25 @@ def _cmd_roll_sweep(args) -> int:
             client = Client(args.scheduler, timeout=30)
         except (OSError, TimeoutError, ValueError, TypeError) as e:
             raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({_one_line(e)})") from None
+    total = len(setups) * -(-len(rolls) // args.chunk_size)
     try:
-        recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
-                                              noise=not args.no_noise, seed=args.seed, wind=_wind(args), client=client)
+        with _progress(args).bar(total, "sweep", "chunks") as bar:
+            recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
+                                                  noise=not args.no_noise, seed=args.seed, wind=_wind(args),
+                                                  client=client, progress=lambda done, _: bar.update(done))
     finally:
         if client is not None:
             client.close()
-    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
-    print(f"{'setup':18s} {'roll_deg':>8s} {'stable':>6s} {'max pos mm':>10s} {'max att mrad':>12s}")
-    for r in recs:
-        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {mm(r['max_position_error_m']):>10s} "
-              f"{mm(r['max_attitude_error_rad']):>12s}")
+    _print_table(["setup", "roll_deg", "stable", "max pos mm", "max att mrad"],
+                 [[r["setup"], f"{r['roll_deg']:.1f}", r["stable"], _mm(r["max_position_error_m"]),
+                   _mm(r["max_attitude_error_rad"])] for r in recs])
     chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
     from .tables import write_records
 
     table = write_records(out.with_suffix(".parquet" if out.suffix != ".parquet" else ".records.parquet"), recs)
     print(f"{len(recs)} records in {out} and {table}{chunks}")
+    print()
+    _sweep_summary(recs, "setup", lambda r: r["setup"])
     return 0
 
 

@@ -34,7 +34,8 @@ from .files import extends_chain, read_toml
 from .plant.wind import Wind
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "resolve", "dumps_toml", "sweep_points",
-           "shipped_scenarios", "shipped_path", "run_scenario", "run_points", "MAX_FILE_BYTES", "MAX_POINTS"]
+           "shipped_scenarios", "shipped_path", "run_scenario", "run_points", "sweep_to_folder", "MAX_FILE_BYTES",
+           "MAX_POINTS", "PARTS"]
 
 MAX_FILE_BYTES = 1 << 20
 """Largest scenario file, bytes."""
@@ -728,3 +729,121 @@ def _one(res, b: int):
 def run_scenario(sc: Scenario, origin: str = "scenario") -> ScenarioRun:
     """Fly one scenario (no sweep axes)."""
     return run_points([sc], origin)[0]
+
+
+# ---- a sweep into a run folder: each finished chunk kept, the same command resumes -------
+
+PARTS = "sweep.parts"
+"""Folder of a sweep's finished chunks inside its run folder, removed once the sweep is complete."""
+
+
+def _point_record(point: dict, run: ScenarioRun) -> dict:
+    """A sweep point's record as its JSON says it (``metrics.json_record``, read back)."""
+    from .files import dumps
+    from .metrics import json_record
+
+    rec = json_record({k: val for k, val in run.record.items() if k != "contact"})
+    if "contact" in run.record:
+        rec["contact"] = run.record["contact"]
+    return json.loads(dumps({"point": point, **rec}))
+
+
+def _resumable(base: Path, manifest: dict) -> Path | None:
+    """The run folder ``base``, ``base-2``, ... that holds an interrupted sweep of ``manifest``."""
+    from .files import COMPLETE, dumps
+
+    want = json.loads(dumps(manifest))
+    for n in range(1, 1000):
+        cand = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        if not cand.is_dir():
+            return None
+        mf = cand / PARTS / "manifest.json"
+        if mf.is_file() and not (cand / COMPLETE).exists():
+            try:
+                if json.loads(mf.read_text()) == want:
+                    return cand
+            except (OSError, ValueError):
+                pass
+    return None
+
+
+def sweep_to_folder(sc: Scenario, base: str | Path, origin: str = "scenario", *, chunk_size: int = 8,
+                    progress=None, claimed=None) -> tuple[Path, list[dict], int, int]:
+    """Fly a scenario's sweep into a run folder, ``chunk_size`` points at a time, resumable.
+
+    The folder is ``base`` (``base-2``, ... if it holds another run: ``files.claim_run_folder``),
+    or the folder of an interrupted sweep of the same resolved scenario and chunking, which is
+    taken up where it stopped.  ``scenario.toml`` is written first; each finished chunk is
+    written (atomically) into ``sweep.parts/`` as it completes, beside a manifest; at the end
+    ``sweep.json`` and ``sweep.parquet`` (a record per point, in the points' order, with its axis
+    values), the completion marker, and the parts folder removed.  Every point keeps its own
+    seed, so the records do not depend on where the sweep stopped.  A second process on the
+    same sweep is refused (a lock held while it runs, released however the process ends).
+    ``progress(done, total)`` is called with the chunks done (first with those read back);
+    ``claimed(folder)`` as soon as a new folder is claimed (to give it back on an early failure).
+    Returns ``(folder, records, chunks read back, chunks flown)``.
+    """
+    import fcntl
+    import shutil
+
+    from .errors import OutputError
+    from .files import claim_run_folder, mark_complete, write_json, write_text
+    from .tables import write_records
+
+    if not (isinstance(chunk_size, int) and not isinstance(chunk_size, bool) and chunk_size >= 1):
+        raise InputError(f"chunk_size must be a whole number of points >= 1, got {chunk_size!r}")
+    points = sweep_points(sc, origin)
+    text = scenario_toml(resolve(sc))
+    manifest = {"format": 1, "scenario": text, "points": [p for p, _ in points], "chunk_size": chunk_size}
+    base = Path(base)
+    out = _resumable(base, manifest)
+    if out is None:
+        out, taken = claim_run_folder(base)
+        if claimed is not None:
+            claimed(out, taken)
+    parts = out / PARTS
+    try:
+        parts.mkdir(exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
+    lock = open(parts / "lock", "a")
+    try:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
+        write_text(out / "scenario.toml", text)
+        if not (parts / "manifest.json").exists():
+            write_json(parts / "manifest.json", manifest)
+        starts = range(0, len(points), chunk_size)
+        files = [parts / f"chunk-{k // chunk_size:05d}.json" for k in starts]
+        done: dict[int, list] = {}
+        for n, (k, f) in enumerate(zip(starts, files)):
+            want = [json.loads(json.dumps(p)) for p, _ in points[k:k + chunk_size]]
+            if f.exists():
+                try:
+                    recs = json.loads(f.read_text())
+                    if [r["point"] for r in recs] == want:
+                        done[n] = recs
+                except (OSError, ValueError, KeyError, TypeError):
+                    pass                     # a torn or foreign file: fly the chunk again
+        resumed = len(done)
+        if progress is not None:
+            progress(len(done), len(files))
+        missing = [n for n in range(len(files)) if n not in done]
+        for n in missing:
+            chunk = points[starts[n]:starts[n] + chunk_size]
+            runs = run_points([s for _, s in chunk], origin)
+            recs = [_point_record(p, run) for (p, _), run in zip(chunk, runs)]
+            write_json(files[n], recs, indent=None)
+            done[n] = recs
+            if progress is not None:
+                progress(len(done), len(files))
+        records = [r for n in range(len(files)) for r in done[n]]
+        write_json(out / "sweep.json", records, indent=1)
+        write_records(out / "sweep.parquet", records)
+        mark_complete(out, ["scenario.toml", "sweep.json", "sweep.parquet"])
+        shutil.rmtree(parts, ignore_errors=True)
+        return out, records, resumed, len(missing)
+    finally:
+        lock.close()
