@@ -67,7 +67,8 @@ def test_a_step_shows_only_after_its_threshold(monkeypatch):
 
 def _sweep_process(out, progress, stderr_tty: bool):
     """The sweep as a real process; stdout a pipe, stderr a pipe or a terminal (a pty)."""
-    argv = [sys.executable, "-m", "tiltcopter", *SWEEP, "--out", str(out), *(["--progress", progress] if progress else [])]
+    argv = [sys.executable, "-m", "tiltcopter", *SWEEP, "--out", str(out),
+            *(["--progress", progress] if progress else [])]
     if not stderr_tty:
         r = subprocess.run(argv, capture_output=True, text=True, env=_env(), timeout=300)
         return r.returncode, r.stdout, r.stderr
@@ -141,3 +142,11 @@ def test_run_summary_and_figure_format(tmp_path, capsys):
     assert (out / "attitude.svg").read_text().lstrip().startswith("<?xml")
     assert main(["run", "--figure-format", "gif", "--out", str(tmp_path / "x")]) == 2
     assert "invalid choice: 'gif'" in capsys.readouterr().err
+
+
+def test_analysis_figures_take_the_format_too(tmp_path, capsys):
+    out = tmp_path / "pas"
+    assert main(["passage", "--width", "0.5", "--height", "0.3", "--figure-format", "pdf", "--out", str(out)]) == 0
+    files = set(json.loads((out / COMPLETE).read_text())["files"])
+    assert files == {"passage.json", "fig8-tunnel-section.pdf", "fig11-window.pdf", "fig11-window-plan.pdf"}
+    assert all((out / f).read_bytes()[:5] == b"%PDF-" for f in files if f.endswith(".pdf"))

@@ -258,8 +258,8 @@ def _cmd_envelope(args) -> int:
         from .files import write_json
 
         write_json(out / "envelope.json", _strict(emap), indent=1)
-        plot_envelope(out / "envelope.png", emap)
-        _finish(out, ["envelope.json", "envelope.png"])
+        fig = plot_envelope(out / "envelope.png", emap, fmt=args.figure_format)
+        _finish(out, ["envelope.json", fig.name])
     return 0 if count["lost"] == 0 else 1
 
 
@@ -290,9 +290,9 @@ def _cmd_efficiency(args) -> int:
         from .files import write_json
 
         grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
-        figs = efficiency_figures(out, vs, grid, grid)
+        figs = efficiency_figures(out, vs, grid, grid, fmt=args.figure_format)
         write_json(out / "efficiency.json", _strict({"hover_cost": rows, **figs["data"]}), indent=1)
-        _finish(out, ["efficiency.json", "fig5.png", "hover-maps.png"])
+        _finish(out, ["efficiency.json", *(k for k in figs if k != "data")])
     return 0
 
 
@@ -316,9 +316,10 @@ def _cmd_passage(args) -> int:
 
         vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
         figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
-                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
+                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg,
+                               fmt=args.figure_format)
         write_json(out / "passage.json", _strict({"fit": res, **figs["data"]}), indent=1)
-        _finish(out, ["passage.json", "fig8-tunnel-section.png", "fig11-window.png", "fig11-window-plan.png"])
+        _finish(out, ["passage.json", *(k for k in figs if k != "data")])
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -386,12 +387,12 @@ def _cmd_tunnel(args) -> int:
             cs.append(c)
             xs.append(st[:, 0])
             labels.append(lab)
-        figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
-                               title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
-        files = ["tunnel.json", "tunnel-clearance.png"]
+        fig = figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
+                                     title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg",
+                                     fmt=args.figure_format)
+        files = ["tunnel.json", fig.name]
         if sweeps:
-            figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
-            files.append("tunnel-sweep.png")
+            files.append(figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps, fmt=args.figure_format).name)
         write_json(out / "tunnel.json", _strict({"width": args.width, "height": args.height, "roll_deg": args.roll_deg,
                                                    "yaw_deg": args.yaw_deg, "flights": rows, "sweeps": sweeps}), indent=1)
         _finish(out, files)
@@ -428,12 +429,12 @@ def _cmd_window(args) -> int:
         win = Scene((Window((0.0, 0.0, 1.0), args.width, args.height, thickness=0.02,
                            frame=max(2.0, 2 * max(args.width, args.height) + 0.1)),))
         c[ok] = clearance(v, win, st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
-        figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N], r["events"],
-                                   title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
-                                         f"{args.yaw_deg:g} deg yaw")
-        figures.plot_window_passage(out / "window-plan.png", r["plan"])
+        figs = [figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N],
+                                           r["events"], title=f"{v.name}: rotor by rotor through a {args.width:g} m "
+                                                              f"window, {args.yaw_deg:g} deg yaw", fmt=args.figure_format),
+                figures.plot_window_passage(out / "window-plan.png", r["plan"], fmt=args.figure_format)]
         write_json(out / "window.json", _strict(summary), indent=1)
-        _finish(out, ["window.json", "window-flight.png", "window-plan.png"])
+        _finish(out, ["window.json", *(f.name for f in figs)])
     return 0 if o.passed[0] else 1
 
 
@@ -893,6 +894,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s")
     sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: envelope.json and envelope.png")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_envelope)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
@@ -905,6 +907,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--map-max-deg", type=_number(0, 90, "deg"), default=60.0,
                     help="hover maps over +-this roll and pitch, deg")
     sp.add_argument("--map-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="grid step of the hover maps, deg")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
@@ -920,6 +923,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--window-width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.43,
                     help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m")
     sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0, help="yaw of that plan, deg")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_passage)
 
     sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
@@ -936,6 +940,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6,
                     help="the dimension not swept, m")
     sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_tunnel)
 
     sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
@@ -945,6 +950,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg")
     sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_window)
     for choice in sub._choices_actions:                # a command's own --help opens with what it does
         sub.choices[choice.dest].description = choice.help

@@ -273,7 +273,7 @@ def plot_flight(attitude_path, position_path, ref, state, title="", *, status=No
 
 
 def plot_rms_sweep(path, records: Sequence[Mapping], keys: Iterable[str], unit: str, scale: float,
-                   phases: Sequence[str] = ("roll", "translate"), title="") -> Path:
+                   phases: Sequence[str] = ("roll", "translate"), title="", fmt: str | None = None) -> Path:
     """Figs. 15-16: per-phase RMS errors against the roll set-point (deg), stable runs only.
 
     ``records`` hold ``roll_deg``, ``stable`` and ``rms_<phase>_<key>``; values are multiplied by
@@ -295,10 +295,10 @@ def plot_rms_sweep(path, records: Sequence[Mapping], keys: Iterable[str], unit: 
     axes[0].legend(fontsize=8)
     if title:
         fig.suptitle(plain(title))
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_allocator_comparison(path, records: Sequence[Mapping], title="") -> Path:
+def plot_allocator_comparison(path, records: Sequence[Mapping], title="", fmt: str | None = None) -> Path:
     """Maximum position (mm) and attitude (mrad) errors against the roll set-point, one line per
     allocator; unstable set-points are marked with crosses on the axis."""
     plt = _pyplot()
@@ -321,10 +321,10 @@ def plot_allocator_comparison(path, records: Sequence[Mapping], title="") -> Pat
     axes[0].legend(fontsize=8)
     if title:
         fig.suptitle(plain(title))
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_fig5(path, data: Mapping, title="") -> Path:
+def plot_fig5(path, data: Mapping, title="", fmt: str | None = None) -> Path:
     """Fig. 5: ``|F_H|`` and ``F_T`` (N) of Eq. (25) against roll, one black line per tilt, the
     double-tilt line in red, and the single-tilt vehicle's exact least-power trim (``data`` from
     ``efficiency.fig5_data``)."""
@@ -352,10 +352,10 @@ def plot_fig5(path, data: Mapping, title="") -> Path:
         ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title or f"Fig. 5: single tilt (black, labels: tilt beta [deg]) vs double tilt (red), "
                           f"{data['mass']:g} kg")
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_hover_maps(path, maps: Sequence[Mapping], title="") -> Path:
+def plot_hover_maps(path, maps: Sequence[Mapping], title="", fmt: str | None = None) -> Path:
     """Least hover thrust (per weight) and power over roll x pitch, one column per vehicle
     (``maps`` from ``efficiency.hover_map``); blank where the vehicle cannot hover."""
     plt = _pyplot()
@@ -379,13 +379,14 @@ def plot_hover_maps(path, maps: Sequence[Mapping], title="") -> Path:
             ax.set_title(f"{m['vehicle']}: {lab}", fontsize=9)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
 _ARCH_COLOUR = {"double-tilt": "tab:red", "single-tilt": "tab:blue", "traditional": "tab:gray", "mixed": "tab:green"}
 
 
-def plot_tunnel_section(path, sections: Sequence[Mapping], outlines: Sequence[tuple] = (), title="") -> Path:
+def plot_tunnel_section(path, sections: Sequence[Mapping], outlines: Sequence[tuple] = (), title="",
+                        fmt: str | None = None) -> Path:
     """Fig. 8: the occupied width and height (m) across a tunnel against its roll about its axis,
     one colour per vehicle (``sections`` from ``passage.tunnel_section``; dashed where the
     vehicle cannot hold the parallel attitude and hovers level), and the cross-sections
@@ -416,10 +417,10 @@ def plot_tunnel_section(path, sections: Sequence[Mapping], outlines: Sequence[tu
         ax.set_xlabel("across the tunnel [m]")
         ax.set_ylabel("tunnel up [m]")
     fig.suptitle(title or "Fig. 8: cross-section occupied while hovering in a rolled tunnel")
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_window(path, data: Mapping, title="") -> Path:
+def plot_window(path, data: Mapping, title="", fmt: str | None = None) -> Path:
     """Fig. 11: a rotor cone's extent against the angle of the window's narrow direction from its
     axis, with Eq. (32)'s least extent, and the top view of the vehicle with the folded rotor
     crossing a window as wide as Eq. (33), Eq. (31)'s bound dashed (``data`` from
@@ -449,27 +450,28 @@ def plot_window(path, data: Mapping, title="") -> Path:
     ax.set_title(f"rotor {data['rotor']} folded and off: window {data['eq33']:.3f} m (Eq. 33) vs {data['eq31']:.3f} m "
                  "(Eq. 31)", fontsize=9)
     fig.suptitle(title or "Fig. 11: rotor by rotor through a narrow window")
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def efficiency_figures(out, vehicles, roll_deg, pitch_deg) -> dict[str, Path]:
+def efficiency_figures(out, vehicles, roll_deg, pitch_deg, fmt: str | None = None) -> dict[str, Path]:
     """Fig. 5 and the hover maps of ``vehicles`` over ``roll_deg`` x ``pitch_deg`` into folder
-    ``out``: ``fig5.png`` and ``hover-maps.png``; returns the paths and the data."""
+    ``out``: ``fig5.png`` and ``hover-maps.png`` (``fmt``: another suffix); returns the paths,
+    by file name, and the data."""
     from .efficiency import fig5_data, hover_map
 
     out = Path(out)
     d5 = fig5_data()
     maps = [hover_map(v, roll_deg, pitch_deg) for v in vehicles]
-    return {"fig5.png": plot_fig5(out / "fig5.png", d5), "hover-maps.png": plot_hover_maps(out / "hover-maps.png", maps),
-            "data": {"fig5": d5, "maps": maps}}
+    paths = [plot_fig5(out / "fig5.png", d5, fmt=fmt), plot_hover_maps(out / "hover-maps.png", maps, fmt=fmt)]
+    return {**{p.name: p for p in paths}, "data": {"fig5": d5, "maps": maps}}
 
 
 def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outline_roll_deg: float = 45.0,
-                    window_width: float | None = None, window_yaw_deg: float = 40.0) -> dict:
+                    window_width: float | None = None, window_yaw_deg: float = 40.0, fmt: str | None = None) -> dict:
     """Figs. 8 and 11 into folder ``out`` (``fig8-tunnel-section.png``, ``fig11-window.png``) for
     ``vehicles`` (Fig. 11 for the first), and with ``window_width`` (m) the rotor-by-rotor plan
     through such a window (0.5 m tall) at ``window_yaw_deg`` (``fig11-window-plan.png``);
-    returns the paths and the data."""
+    ``fmt``: another suffix.  Returns the paths, by file name, and the data."""
     from .passage import section_outline, tunnel_section, window_figure_data
 
     out = Path(out)
@@ -481,18 +483,21 @@ def passage_figures(out, vehicles, tunnel_roll_deg, yaw_deg: float = 45.0, outli
         s = tunnel_section(v, [outline_roll_deg], yaw_deg)
         outlines.append((v.name, outline_roll_deg, section_outline(v, s["alpha"][0], s["beta"][0], s["rpy"][0], side, up)))
     w = window_figure_data(vehicles[0])
-    out_d = {"fig8-tunnel-section.png": plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines),
-             "fig11-window.png": plot_window(out / "fig11-window.png", w), "data": {"sections": secs, "window": w}}
+    paths = [plot_tunnel_section(out / "fig8-tunnel-section.png", secs, outlines, fmt=fmt),
+             plot_window(out / "fig11-window.png", w, fmt=fmt)]
+    out_d = {**{p.name: p for p in paths}, "data": {"sections": secs, "window": w}}
     if window_width is not None:
         from .flight import window_passage
 
         plan = window_passage(vehicles[0], window_width, 0.5, np.radians(window_yaw_deg), step=0.005)
-        out_d["fig11-window-plan.png"] = plot_window_passage(out / "fig11-window-plan.png", plan)
+        f = plot_window_passage(out / "fig11-window-plan.png", plan, fmt=fmt)
+        out_d[f.name] = f
         out_d["data"]["window_plan"] = plan
     return out_d
 
 
-def plot_clearance(path, t, clearances: Sequence, labels: Sequence[str], x=None, title="") -> Path:
+def plot_clearance(path, t, clearances: Sequence, labels: Sequence[str], x=None, title="",
+                   fmt: str | None = None) -> Path:
     """Clearance to the obstacles (mm) against time (s), one line per flight (NaN after its exit);
     with ``x`` (one array per flight, m) a second panel against the position along the tunnel."""
     plt = _pyplot()
@@ -510,10 +515,10 @@ def plot_clearance(path, t, clearances: Sequence, labels: Sequence[str], x=None,
     axes[0, 0].legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_tunnel_sweep(path, sweeps: Sequence[Mapping], title="") -> Path:
+def plot_tunnel_sweep(path, sweeps: Sequence[Mapping], title="", fmt: str | None = None) -> Path:
     """Which tunnel sizes each vehicle passed (``flight.tunnel_sweep`` records), with the exact
     hover cross-section as a vertical line; one panel per swept dimension."""
     plt = _pyplot()
@@ -536,10 +541,10 @@ def plot_tunnel_sweep(path, sweeps: Sequence[Mapping], title="") -> Path:
         ax.set_title(f"o passed, x did not; bar: exact hover {d}", fontsize=9)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_window_passage(path, plan: Mapping, title="") -> Path:
+def plot_window_passage(path, plan: Mapping, title="", fmt: str | None = None) -> Path:
     """Sec. 3.2's rotor-by-rotor plan (``flight.window_passage``): the clearance (mm) and the
     folded rotor against the position through the window (m)."""
     plt = _pyplot()
@@ -556,10 +561,10 @@ def plot_window_passage(path, plan: Mapping, title="") -> Path:
     axes[1].grid(alpha=0.3)
     fig.suptitle(title or f"rotor by rotor through a {plan['width']:.3f} m window at "
                           f"{np.degrees(plan['yaw']):.0f} deg yaw: {'passes' if plan['passes'] else 'does not pass'}")
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_window_flight(path, t, x, clearance, omega, events, title="") -> Path:
+def plot_window_flight(path, t, x, clearance, omega, events, title="", fmt: str | None = None) -> Path:
     """A rotor-by-rotor window flight (``flight.window_flight``): position along the path (m),
     clearance (mm) and each rotor's speed (rad/s) against time (s), the rotors' off spans shaded."""
     plt = _pyplot()
@@ -582,10 +587,10 @@ def plot_window_flight(path, t, x, clearance, omega, events, title="") -> Path:
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
-def plot_envelope(path, emap: Mapping, title="") -> Path:
+def plot_envelope(path, emap: Mapping, title="", fmt: str | None = None) -> Path:
     """The attitude envelope (``envelope.envelope_map``'s result) over roll x pitch: left, trim's
     servo travel margin (deg) with the points without margin ringed; right, each point's
     status — held with margin, lost with margin, refused (flown anyway: held or not)."""
@@ -616,7 +621,7 @@ def plot_envelope(path, emap: Mapping, title="") -> Path:
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{emap['vehicle']}: trim margin", fontsize=9)
     fig.suptitle(title or f"{emap['vehicle']}: attitude envelope")
-    return _save(fig, path)
+    return _save(fig, path, fmt)
 
 
 def _literal(fig) -> None:
@@ -672,7 +677,8 @@ def _save(fig, path, fmt: str | None = None) -> Path:
     if fig.canvas.manager is not None:              # a pyplot figure: laid out and closed as before
         fig.tight_layout()
     # no date in PDF and SVG files: the same figure gives the same bytes
-    meta = {"pdf": {"Creator": "tiltcopter", "CreationDate": None}, "svg": {"Creator": "tiltcopter", "Date": None}}.get(kind)
+    meta = {"pdf": {"Creator": "tiltcopter", "CreationDate": None},
+            "svg": {"Creator": "tiltcopter", "Date": None}}.get(kind)
     import matplotlib
 
     with atomic_path(path) as tmp, matplotlib.rc_context({"svg.hashsalt": "tiltcopter"}):   # SVG ids not random
