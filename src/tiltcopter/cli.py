@@ -546,8 +546,13 @@ def _write_flight(out, run, title: str, csv: bool = False, fig_format: str = "pn
     figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title, status=rec["status"],
                                exit_time=rec.get("exit_time_s", rec.get("time_s")), fmt=fig_format)
     N = v.n_arms
+    scene = None
+    if run.scenario.reference.kind != "paper":
+        from .scenariofile import waypoint_scenario
+        scene = waypoint_scenario(run.scenario, v).obstacles
     write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]]),
+                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]],
+                                                  omega=res.motor[0, ok, :N], scene=scene, contact=rec.get("contact")),
                  title=title)
     return ["metrics.json", *series, *(f.name for f in figs), "replay.html"]
 
@@ -682,7 +687,8 @@ def _cmd_run_manoeuvre(args) -> int:
                                    exit_time=rec["exit_time_s"], fmt=args.figure_format)
         N = v.n_arms
         write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                      res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)]),
+                                                      res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)],
+                                                      omega=res.motor[0, ok, :N]),
                      title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
         files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
         mark_complete(out, files)
