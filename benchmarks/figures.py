@@ -5,8 +5,10 @@
 ``legend(loc="best")``, every sample drawn; copied below as it was, three rows, no error panel);
 *after* is ``figures.plot_flight`` now (an Agg canvas without pyplot, fixed margins, legends beside
 the axes, an error panel, phases and exits, series thinned to ``figures.MAX_POINTS`` extrema-keeping
-samples).  Both draw the same flight in the same process, best of 3: the default run's 901
-samples, and a 60 s flight logged at 1 kHz (60,001 samples).  Then ``tiltcopter run`` twice in
+samples, PNG written as RGB at a light zlib level).  Both draw the same flight in the same
+process, best of 3: the default run's 901 samples, and a 60 s flight logged at 1 kHz (60,001
+samples).  As the figures now hold more (four panels, four legends), the figures of now are also
+saved the way before (``tight_layout``, Agg's RGBA PNG): the method's own ratio on the same content.  Then ``tiltcopter run`` twice in
 process (the first pays matplotlib's import), with the time inside the figure calls.
 Run: ``python benchmarks/figures.py``.
 """
@@ -87,6 +89,14 @@ def main():
                   + ", ".join(f"{fmt} {s(x)}" for fmt, x in after.items())
                   + f"; before / after (png) {before[0] / after['png'][0]:.2f} wall, "
                     f"{before[1] / after['png'][1]:.2f} CPU")
+            def old_method(fig, path):
+                fig.tight_layout()                     # a layout pass that draws every text once more
+                fig.savefig(path, dpi=120)             # Agg's RGBA PNG at zlib level 6
+
+            same = best(3, lambda: [old_method(f, d / f"o{i}.png") for i, f in
+                                    enumerate(figures.flight_figures(ref, st, "t"))]) / 2
+            print(f"  these figures (error panels and all) saved by the method before: {s(same)} per figure; "
+                  f"before / after {same[0] / after['png'][0]:.2f} wall, {same[1] / after['png'][1]:.2f} CPU")
             if len(ref.t) > figures.MAX_POINTS:
                 every = best(3, lambda: [figures._save(f, d / f"x{i}.png") for i, f in
                                          enumerate(figures.flight_figures(ref, st, "t", max_points=10 ** 9))]) / 2
