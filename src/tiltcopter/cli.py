@@ -27,16 +27,49 @@ class _Usage(Exception):
     """A command line argparse refused (its message is one line)."""
 
 
+def _shown(value) -> str:
+    """A default as it is typed on the command line."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return " ".join(_shown(v) for v in value)
+    return str(value)
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option that has a default shows it, as typed: ``(default: 45)``, ``(default: on)``,
+    ``(default: paper tuned:exact)``; a flag without a value is off unless given."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        text = text.replace(" (default: %(default)s)", "")     # BooleanOptionalAction's own, as True/False
+        flag = action.nargs == 0 and not isinstance(action, argparse.BooleanOptionalAction)
+        if flag or action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        return f"{text} (default: {_shown(action.default)})".strip().replace("%", "%%").replace("%%(", "%(")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that refuses on one line (no usage block) and takes no abbreviated options:
-    ``--max`` is not read as ``--max-deg``."""
+    """argparse that refuses on one line (no usage block), takes no abbreviated options (``--max``
+    is not read as ``--max-deg``) and shows every default in ``--help``."""
 
     def __init__(self, *a, **kw):
         kw.setdefault("allow_abbrev", False)
+        kw.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*a, **kw)
 
     def error(self, message):
         raise _Usage(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _version() -> str:
+    """The package's version (its ``__version__``, the same as pyproject's; no metadata lookup,
+    so ``--version`` stays as light as ``--help``)."""
+    from . import __version__
+
+    return __version__
 
 
 def _number(lo: float, hi: float, unit: str, *, lo_open: bool = False):
@@ -79,7 +112,7 @@ def _vehicle(args):
 
 
 def _add_vehicle(p, default="double-tilt"):
-    p.add_argument("--preset", default=default, help=f"vehicle preset (default {default}; see `tiltcopter presets`)")
+    p.add_argument("--preset", default=default, help="vehicle preset (see `tiltcopter presets`)")
     p.add_argument("--toml", help="a vehicle TOML file instead of a preset")
 
 
@@ -225,8 +258,8 @@ def _cmd_envelope(args) -> int:
         from .files import write_json
 
         write_json(out / "envelope.json", _strict(emap), indent=1)
-        plot_envelope(out / "envelope.png", emap)
-        _finish(out, ["envelope.json", "envelope.png"])
+        fig = plot_envelope(out / "envelope.png", emap, fmt=args.figure_format)
+        _finish(out, ["envelope.json", fig.name])
     return 0 if count["lost"] == 0 else 1
 
 
@@ -257,9 +290,9 @@ def _cmd_efficiency(args) -> int:
         from .files import write_json
 
         grid = np.arange(-args.map_max_deg, args.map_max_deg + 1e-9, args.map_step_deg)
-        figs = efficiency_figures(out, vs, grid, grid)
+        figs = efficiency_figures(out, vs, grid, grid, fmt=args.figure_format)
         write_json(out / "efficiency.json", _strict({"hover_cost": rows, **figs["data"]}), indent=1)
-        _finish(out, ["efficiency.json", "fig5.png", "hover-maps.png"])
+        _finish(out, ["efficiency.json", *(k for k in figs if k != "data")])
     return 0
 
 
@@ -283,9 +316,10 @@ def _cmd_passage(args) -> int:
 
         vs = [v] + [Vehicle.from_preset(n) for n in args.compare if n != v.name]
         figs = passage_figures(out, vs, np.arange(0.0, 90.0 + 1e-9, 5.0), args.yaw_deg, args.roll_deg or 45.0,
-                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg)
+                               window_width=args.window_width, window_yaw_deg=args.window_yaw_deg,
+                               fmt=args.figure_format)
         write_json(out / "passage.json", _strict({"fit": res, **figs["data"]}), indent=1)
-        _finish(out, ["passage.json", "fig8-tunnel-section.png", "fig11-window.png", "fig11-window-plan.png"])
+        _finish(out, ["passage.json", *(k for k in figs if k != "data")])
     return 0 if res["fits"] and t.feasible else 1
 
 
@@ -353,12 +387,12 @@ def _cmd_tunnel(args) -> int:
             cs.append(c)
             xs.append(st[:, 0])
             labels.append(lab)
-        figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
-                               title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg")
-        files = ["tunnel.json", "tunnel-clearance.png"]
+        fig = figures.plot_clearance(out / "tunnel-clearance.png", flights.result.t, cs, labels, xs,
+                                     title=f"tunnel {args.width:g} x {args.height:g} m rolled {args.roll_deg:g} deg",
+                                     fmt=args.figure_format)
+        files = ["tunnel.json", fig.name]
         if sweeps:
-            figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps)
-            files.append("tunnel-sweep.png")
+            files.append(figures.plot_tunnel_sweep(out / "tunnel-sweep.png", sweeps, fmt=args.figure_format).name)
         write_json(out / "tunnel.json", _strict({"width": args.width, "height": args.height, "roll_deg": args.roll_deg,
                                                    "yaw_deg": args.yaw_deg, "flights": rows, "sweeps": sweeps}), indent=1)
         _finish(out, files)
@@ -395,12 +429,12 @@ def _cmd_window(args) -> int:
         win = Scene((Window((0.0, 0.0, 1.0), args.width, args.height, thickness=0.02,
                            frame=max(2.0, 2 * max(args.width, args.height) + 0.1)),))
         c[ok] = clearance(v, win, st[ok, :3], st[ok, 3:7], sv[ok, :N], sv[ok, 2 * N:3 * N]).distance
-        figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N], r["events"],
-                                   title=f"{v.name}: rotor by rotor through a {args.width:g} m window, "
-                                         f"{args.yaw_deg:g} deg yaw")
-        figures.plot_window_passage(out / "window-plan.png", r["plan"])
+        figs = [figures.plot_window_flight(out / "window-flight.png", res.t, st[:, 0], c, res.motor[0, :, :N],
+                                           r["events"], title=f"{v.name}: rotor by rotor through a {args.width:g} m "
+                                                              f"window, {args.yaw_deg:g} deg yaw", fmt=args.figure_format),
+                figures.plot_window_passage(out / "window-plan.png", r["plan"], fmt=args.figure_format)]
         write_json(out / "window.json", _strict(summary), indent=1)
-        _finish(out, ["window.json", "window-flight.png", "window-plan.png"])
+        _finish(out, ["window.json", *(f.name for f in figs)])
     return 0 if o.passed[0] else 1
 
 
@@ -429,11 +463,26 @@ def _wind(args):
 
 def _add_wind(sp) -> None:
     sp.add_argument("--wind", choices=("calm", "light", "moderate", "severe"), default="calm",
-                    help="Dryden turbulence of MIL-F-8785C at W20 = 15 / 30 / 45 kt (default calm)")
+                    help="Dryden turbulence of MIL-F-8785C at W20 = 15 / 30 / 45 kt")
     sp.add_argument("--wind-mean-mps", type=_number(-100, 100, "m/s"), nargs=3, default=[0.0, 0.0, 0.0],
-                    metavar=("X", "Y", "Z"), help="mean wind in the world frame, m/s (default 0 0 0)")
+                    metavar=("X", "Y", "Z"), help="mean wind in the world frame, m/s")
     sp.add_argument("--wind-ramp-s", type=_number(0, 1e4, "s"), default=0.0,
-                    help="time over which the mean wind grows in from 0, s (default 0: there from the start)")
+                    help="time over which the mean wind grows in from 0, s (0: there from the start)")
+
+
+FIGURE_FORMATS = ("png", "pdf", "svg")
+"""``--figure-format`` choices (``figures.FORMATS``, not imported here: ``--help`` stays light)."""
+
+
+def _add_progress(sp) -> None:
+    sp.add_argument("--progress", choices=("auto", "on", "off"), default="auto",
+                    help="progress on stderr for sweeps and any step over 2 s: auto shows it when stderr is a "
+                         "terminal (stdout stays the results, for pipes)")
+
+
+def _add_figure_format(sp) -> None:
+    sp.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png",
+                    help="file format of the figures: png for screens, pdf or svg (vector) for papers")
 
 
 def _setup_of(text: str):
@@ -445,16 +494,20 @@ def _setup_of(text: str):
     return _setup(name, allocator or "exact")
 
 
+_WITH_FILE = ("out", "csv", "figure_format", "chunk_size", "progress")
+"""Options that go with a scenario file: where and how the results are written, not what is flown."""
+
+
 def _file_only(args, command: str) -> None:
     """With a scenario file every setting is the file's: an option besides ``--out`` is refused."""
     from .errors import InputError
 
     defaults = vars(_parser().parse_args([command]))
-    given = [k for k, v in vars(args).items() if k not in ("file", "out", "csv", "func", "command", "claimed")
+    given = [k for k, v in vars(args).items() if k not in _WITH_FILE + ("file", "func", "command", "claimed")
              and defaults.get(k) != v]
     if given:
         raise InputError(f"{args.file}: the scenario file sets the flight; give --{given[0].replace('_', '-')} in it "
-                         "(only --out and --csv go with a file)")
+                         f"(only {', '.join('--' + k.replace('_', '-') for k in _WITH_FILE)} go with a file)")
 
 
 def _default_out(args) -> str:
@@ -463,7 +516,7 @@ def _default_out(args) -> str:
     return args.out or f"runs/{Path(args.file).stem}"
 
 
-def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
+def _write_flight(out, run, title: str, csv: bool = False, fig_format: str = "png") -> list[str]:
     """A flown scenario's files in its run folder: metrics, time series, figures, replay."""
     import numpy as np
 
@@ -490,7 +543,8 @@ def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
     ok = np.all(np.isfinite(st), axis=1)
     every = int(round(float(res.t[1] - res.t[0]) / float(run.reference.t[1] - run.reference.t[0])))
     ref = run.reference.every(every)
-    figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title)
+    figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st, title=title, status=rec["status"],
+                               exit_time=rec.get("exit_time_s", rec.get("time_s")), fmt=fig_format)
     N = v.n_arms
     scene = None
     if run.scenario.reference.kind != "paper":
@@ -500,7 +554,7 @@ def _write_flight(out, run, title: str, csv: bool = False) -> list[str]:
                                                   res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)][ok[:len(ref.p_W)]],
                                                   omega=res.motor[0, ok, :N], scene=scene, contact=rec.get("contact")),
                  title=title)
-    return ["metrics.json", *series, "attitude.png", "position.png", "replay.html"]
+    return ["metrics.json", *series, *(f.name for f in figs), "replay.html"]
 
 
 def _cmd_run_file(args) -> int:
@@ -520,17 +574,22 @@ def _cmd_run_file(args) -> int:
     args.claimed = out
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
-    run = run_scenario(sc, origin=str(args.file))
-    write_text(out / "scenario.toml", text)
-    files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv)
-    mark_complete(out, files)
+    prog = _progress(args)
+    with prog.step(f"flying {sc.name}"):
+        run = run_scenario(sc, origin=str(args.file))
+    with prog.step("writing the run folder"):
+        write_text(out / "scenario.toml", text)
+        files = ["scenario.toml"] + _write_flight(out, run, f"{run.vehicle.name}: {sc.name}", args.csv,
+                                                  args.figure_format)
+        mark_complete(out, files)
     rec = run.record
-    mm = lambda x: "-" if x is None or x != x or x in (float("inf"),) else f"{1e3 * x:.2f}"  # noqa: E731
     print(f"{run.vehicle.name}, {sc.name}: {rec['status']}"
           + (f", stable={rec['stable']}" if "stable" in rec else f", passed={rec['passed']}"))
-    print(f"max position error {mm(rec.get('max_position_error_m'))} mm, "
-          f"max attitude error {mm(rec.get('max_attitude_error_rad'))} mrad")
+    print(f"max position error {_mm(rec.get('max_position_error_m'))} mm, "
+          f"max attitude error {_mm(rec.get('max_attitude_error_rad'))} mrad")
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
+    print()
+    _run_summary(rec)
     return 0 if rec.get("stable", rec.get("passed")) else 1
 
 
@@ -538,40 +597,34 @@ def _cmd_sweep_file(args) -> int:
     from pathlib import Path
 
     from .errors import InputError
-    from .files import claim_run_folder, mark_complete, write_json, write_text
-    from .metrics import json_record
-    from .scenariofile import load_scenario, resolve, run_points, scenario_toml, sweep_points
+    from .scenariofile import load_scenario, sweep_points, sweep_to_folder
 
     _file_only(args, "sweep")
     sc = load_scenario(args.file)
     if sc.sweep is None:
-        raise InputError(f"{args.file}: has no [sweep.axes]; fly it with tiltcopter run {args.file}, or add axes")
-    points = sweep_points(sc, str(args.file))
-    text = scenario_toml(resolve(sc))
-    out, taken = claim_run_folder(Path(_default_out(args)))
-    args.claimed = out
-    if taken is not None:
-        print(f"{taken} holds another run: this one writes to {out}")
-    runs = run_points([p for _, p in points], str(args.file))
-    recs = []
-    for (point, _), run in zip(points, runs):
-        rec = json_record({k: val for k, val in run.record.items() if k != "contact"})
-        if "contact" in run.record:
-            rec["contact"] = run.record["contact"]
-        recs.append({"point": point, **rec})
-    write_text(out / "scenario.toml", text)
-    write_json(out / "sweep.json", recs, indent=1)
-    from .tables import write_records
+        raise InputError(f"{args.file}: has no [sweep.axes]; fly it with tiltcopter sweep {args.file}, or add axes")
+    sweep_points(sc, str(args.file))                   # every point validated before a folder is claimed
 
-    write_records(out / "sweep.parquet", recs)
-    mark_complete(out, ["scenario.toml", "sweep.json", "sweep.parquet"])
-    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
-    names = list(points[0][0])
-    print("  ".join(f"{n:>20s}" for n in names) + f" {'status':>10s} {'max pos mm':>10s} {'max att mrad':>12s}")
-    for r in recs:
-        print("  ".join(f"{str(r['point'][n]):>20s}" for n in names) + f" {r['status']:>10s} "
-              f"{mm(r.get('max_position_error_m')):>10s} {mm(r.get('max_attitude_error_rad')):>12s}")
-    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, sweep.parquet, complete.json)")
+    def claimed(out, taken):
+        args.claimed = out
+        if taken is not None:
+            print(f"{taken} holds another run: this one writes to {out}")
+
+    prog = _progress(args)
+    with prog.bar(0, "sweep", "chunks") as bar:
+        def progress(done, total):
+            bar.total = total
+            bar.update(done)
+        out, recs, resumed, _ = sweep_to_folder(sc, Path(_default_out(args)), str(args.file),
+                                                chunk_size=args.chunk_size, progress=progress, claimed=claimed)
+    names = list(recs[0]["point"])
+    _print_table([*names, "status", "max pos mm", "max att mrad"],
+                 [[*(r["point"][n] for n in names), r["status"], _mm(r.get("max_position_error_m")),
+                   _mm(r.get("max_attitude_error_rad"))] for r in recs])
+    chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
+    print(f"{len(recs)} points; run folder: {out} (scenario.toml, sweep.json, sweep.parquet, complete.json){chunks}")
+    print()
+    _sweep_summary(recs, names[0] if len(names) > 1 else None, lambda r: r["point"].get(names[0]))
     return 0
 
 
@@ -599,10 +652,12 @@ def _cmd_run_manoeuvre(args) -> int:
     out, taken = claim_run_folder(Path(args.out))      # before any computing: a bad --out costs nothing
     if taken is not None:
         print(f"{taken} holds another run: this one writes to {out}")
+    prog = _progress(args)
     try:
-        recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
-                                   servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
-                                   wind=wind, return_results=True)
+        with prog.step("flying the paper's manoeuvre"):
+            recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
+                                       servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
+                                       wind=wind, return_results=True)
     except BaseException:
         release_run_folder(out)                        # nothing written: the name is free again
         raise
@@ -618,33 +673,93 @@ def _cmd_run_manoeuvre(args) -> int:
     scenario, nulls = json_safe(scenario)
     if nulls:
         scenario["null_reasons"] = nulls
-    write_json(out / "scenario.json", scenario)
-    metrics = json_record(rec)
-    metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
-    write_json(out / "metrics.json", metrics)
-    series = _write_timeseries(out, res, "%.9g", args.csv)
-    st = res.state[0]
-    ok = np.all(np.isfinite(st), axis=1)
-    ref = m.sample(float(res.t[1] - res.t[0]))
-    figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
-                        title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}")
-    N = v.n_arms
-    write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
-                                                  res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)],
-                                                  omega=res.motor[0, ok, :N]),
-                 title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-    files = ["scenario.json", "metrics.json", *series, "attitude.png", "position.png", "replay.html"]
-    mark_complete(out, files)
+    with prog.step("writing the run folder"):
+        write_json(out / "scenario.json", scenario)
+        metrics = json_record(rec)
+        metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
+        write_json(out / "metrics.json", metrics)
+        series = _write_timeseries(out, res, "%.9g", args.csv)
+        st = res.state[0]
+        ok = np.all(np.isfinite(st), axis=1)
+        ref = m.sample(float(res.t[1] - res.t[0]))
+        figs = figures.plot_flight(out / "attitude.png", out / "position.png", ref, st,
+                                   title=f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}", status=rec["status"],
+                                   exit_time=rec["exit_time_s"], fmt=args.figure_format)
+        N = v.n_arms
+        write_replay(out / "replay.html", replay_data(v, res.t[ok], st[ok], res.servo[0, ok, :N],
+                                                      res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)],
+                                                      omega=res.motor[0, ok, :N]),
+                     title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
+        files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
+        mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
-    print(f"max position error {1e3 * rec['max_position_error_m']:.2f} mm, "
-          f"max attitude error {1e3 * rec['max_attitude_error_rad']:.2f} mrad")
+    print(f"max position error {_mm(rec['max_position_error_m'])} mm, "
+          f"max attitude error {_mm(rec['max_attitude_error_rad'])} mrad")
     for ph in ("roll", "translate"):
         if f"rms_{ph}_roll" in rec:
             print(f"  phase {ph:9s}: RMS roll/pitch/yaw "
                   + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in ("roll", "pitch", "yaw"))
                   + " mrad, RMS x/y/z " + "/".join(f"{1e3 * rec[f'rms_{ph}_{a}']:.2f}" for a in "xyz") + " mm")
     print(f"run folder: {out} ({', '.join(files)}, complete.json)")
+    print()
+    _run_summary(rec)
     return 0 if rec["stable"] else 1
+
+
+def _progress(args):
+    from .progress import Progress
+
+    return Progress(getattr(args, "progress", "off"))
+
+
+def _mm(x) -> str:
+    """m or rad as mm or mrad with two decimals; ``-`` for null (the flight stopped early)."""
+    return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.2f}"
+
+
+def _print_table(headers, rows) -> None:
+    """A plain text table on stdout: the first column left-aligned, the others right-aligned."""
+    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    for r in cells:
+        print("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip())
+
+
+def _sweep_summary(recs, name, key) -> None:
+    """The summary table closing a sweep: per group (``key`` of a record; one group without
+    ``name``), the points, how many ended early, how many are stable (or passed), and the median
+    and worst largest errors of the finished flights."""
+    import statistics
+
+    groups: dict = {}
+    for r in recs:
+        groups.setdefault(key(r) if name else "all", []).append(r)
+    rows = []
+    for g, rs in groups.items():
+        fin = [r for r in rs if r.get("status") == "finished"]
+        good = sum(bool(r.get("stable", r.get("passed", False))) for r in rs)
+
+        def stat(f, k):
+            vals = [r[k] for r in fin if r.get(k) is not None]
+            return _mm(f(vals)) if vals else "-"
+        rows.append([g, len(rs), len(rs) - len(fin), good,
+                     stat(statistics.median, "max_position_error_m"), stat(max, "max_position_error_m"),
+                     stat(statistics.median, "max_attitude_error_rad"), stat(max, "max_attitude_error_rad")])
+    print("summary (errors: the largest of each finished flight)")
+    _print_table([name or "sweep", "points", "ended early", "stable/passed", "median pos mm", "worst pos mm",
+                  "median att mrad", "worst att mrad"], rows)
+
+
+def _run_summary(rec) -> None:
+    """The summary table closing a run: per phase of the reference (and all), RMS and largest
+    position (mm) and attitude (mrad) errors."""
+    phases = [k[len("rms_"):-len("_position")] for k in rec if k.startswith("rms_") and k.endswith("_position")]
+    rows = [[ph, _mm(rec.get(f"rms_{ph}_position")), _mm(rec.get(f"max_{ph}_position")),
+             _mm(rec.get(f"rms_{ph}_attitude")), _mm(rec.get(f"max_{ph}_attitude"))] for ph in phases]
+    if "all" not in phases:
+        rows.append(["all", "-", _mm(rec.get("max_position_error_m")), "-", _mm(rec.get("max_attitude_error_rad"))])
+    print("summary")
+    _print_table(["phase", "RMS pos mm", "max pos mm", "RMS att mrad", "max att mrad"], rows)
 
 
 def _cmd_sweep(args) -> int:
@@ -682,47 +797,58 @@ def _cmd_roll_sweep(args) -> int:
             client = Client(args.scheduler, timeout=30)
         except (OSError, TimeoutError, ValueError, TypeError) as e:
             raise InputError(f"--scheduler {args.scheduler!r}: cannot reach it ({_one_line(e)})") from None
+    total = len(setups) * -(-len(rolls) // args.chunk_size)
     try:
-        recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
-                                              noise=not args.no_noise, seed=args.seed, wind=_wind(args), client=client)
+        with _progress(args).bar(total, "sweep", "chunks") as bar:
+            recs, resumed, _ = roll_sweep_to_file(out, v, rolls, setups, chunk_size=args.chunk_size,
+                                                  noise=not args.no_noise, seed=args.seed, wind=_wind(args),
+                                                  client=client, progress=lambda done, _: bar.update(done))
     finally:
         if client is not None:
             client.close()
-    mm = lambda x: "-" if x is None else f"{1e3 * x:.2f}"  # noqa: E731 - null: the flight stopped early
-    print(f"{'setup':18s} {'roll_deg':>8s} {'stable':>6s} {'max pos mm':>10s} {'max att mrad':>12s}")
-    for r in recs:
-        print(f"{r['setup']:18s} {r['roll_deg']:8.1f} {str(r['stable']):>6s} {mm(r['max_position_error_m']):>10s} "
-              f"{mm(r['max_attitude_error_rad']):>12s}")
+    _print_table(["setup", "roll_deg", "stable", "max pos mm", "max att mrad"],
+                 [[r["setup"], f"{r['roll_deg']:.1f}", r["stable"], _mm(r["max_position_error_m"]),
+                   _mm(r["max_attitude_error_rad"])] for r in recs])
     chunks = f" ({resumed} finished chunks read back from an interrupted run)" if resumed else ""
     from .tables import write_records
 
     table = write_records(out.with_suffix(".parquet" if out.suffix != ".parquet" else ".records.parquet"), recs)
     print(f"{len(recs)} records in {out} and {table}{chunks}")
+    print()
+    _sweep_summary(recs, "setup", lambda r: r["setup"])
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="tiltcopter", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="tiltcopter", description="Model, simulate, control and analyse multirotors with tilting "
+                                                "rotors: each command prints JSON or a short table; angles in deg.",
+                epilog="`tiltcopter` alone flies the paper's manoeuvre (`tiltcopter run`); "
+                       "`tiltcopter COMMAND --help` for a command's options")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sp = sub.add_parser("run", help="fly a scenario file, or the paper's manoeuvre (roll, then 1 m at 45 deg), "
                                     "and write a run folder")
     sp.add_argument("file", nargs="?", help="a scenario TOML file (see `tiltcopter schema scenario`); without it the "
                                             "options below set the paper's manoeuvre")
     _add_vehicle(sp)
-    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg (default 45)")
+    sp.add_argument("--roll-deg", type=_number(-90, 90, "deg"), default=45.0, help="roll set-point, deg")
     sp.add_argument("--setup", choices=("tuned", "wind", "paper", "paper-level-mixer"), default="tuned",
-                    help="our controller (default), ours for wind (its disturbance observer on), or the paper's scheme")
+                    help="our controller, ours for wind (its disturbance observer on), or the paper's scheme "
+                         "(with the level vehicle's mixer)")
     sp.add_argument("--allocator", choices=("exact", "constrained"), default="exact",
-                    help="allocator of the tuned set-up (default exact)")
+                    help="allocator of the tuned and wind set-ups")
     sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
     sp.add_argument("--servo-reaction", action=argparse.BooleanOptionalAction, default=True,
-                    help="the servos' reaction torque on the body (default on; off as the paper's analysis)")
+                    help="the servos' reaction torque on the body (off: as the paper's analysis)")
     sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
-                    help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+                    help="the spinning rotors' gyroscopic torque (off: as the paper's analysis)")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise and the turbulence")
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")
     sp.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (Parquet always)")
+    _add_figure_format(sp)
+    _add_progress(sp)
     _add_wind(sp)
     sp.set_defaults(func=_cmd_run)
 
@@ -731,16 +857,21 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("file", nargs="?", help="a scenario TOML file with [sweep.axes]; without it the options below "
                                             "set the roll sweep")
     _add_vehicle(sp)
-    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], help=f"set-ups: {', '.join(SETUPS)}")
-    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0)
-    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0)
-    sp.add_argument("--no-noise", action="store_true")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--setups", nargs="+", default=["paper", "tuned:exact"], metavar="SETUP",
+                    help=f"controller set-ups, each flown over every set-point: {', '.join(SETUPS)}")
+    sp.add_argument("--step-deg", type=_number(0.01, 180, "deg"), default=5.0, help="step between roll set-points, deg")
+    sp.add_argument("--max-deg", type=_number(0, 90, "deg"), default=90.0,
+                    help="roll set-points from -this to +this, deg")
+    sp.add_argument("--no-noise", action="store_true", help="sensors without noise")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the first set-point; the i-th gets seed + i")
     sp.add_argument("--out", help="JSON file (default sweep.json); finished chunks are kept in <out>.parts/ so "
-                                  "that the same command resumes; with a file, a run folder (default runs/<its name>)")
+                                  "that the same command resumes; with a file, a run folder (default runs/<its name>; "
+                                  "the same command resumes an interrupted one)")
     sp.add_argument("--chunk-size", type=_count(1, MAX_SETPOINTS, "set-points a chunk"), default=8,
-                    help="set-points flown (and saved) together (default 8)")
+                    help="set-points (with a file: points) flown and saved together; an interrupted sweep loses at "
+                         "most the chunks in flight")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address: fly the chunks on a cluster")
+    _add_progress(sp)
     _add_wind(sp)
     sp.set_defaults(func=_cmd_sweep)
 
@@ -757,30 +888,32 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("trim", help="least-power hover inputs at an attitude")
     _add_vehicle(sp)
     for a in ("roll", "pitch", "yaw"):
-        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=0.0, help=f"{a} of the hover, deg")
     sp.set_defaults(func=_cmd_trim)
 
     sp = sub.add_parser("envelope", help="where trim has margin and a closed-loop hold holds, over roll x pitch")
     _add_vehicle(sp)
-    sp.add_argument("--step-deg", type=_number(1, 90, "deg"), default=15.0, help="grid step over -90..90 deg (default 15)")
-    sp.add_argument("--edge-deg", type=_number(0, 90, "deg"), default=75.0,
-                    help="beyond +-this the grid is finer (default 75)")
-    sp.add_argument("--edge-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="the finer step, deg (default 5)")
-    sp.add_argument("--tilt-time", type=_number(0.1, 60, "s"), default=2.0, help="time to tilt from level, s (default 2)")
-    sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s (default 2)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--step-deg", type=_number(1, 90, "deg"), default=15.0, help="grid step over -90..90 deg")
+    sp.add_argument("--edge-deg", type=_number(0, 90, "deg"), default=75.0, help="beyond +-this the grid is finer, deg")
+    sp.add_argument("--edge-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="the finer step, deg")
+    sp.add_argument("--tilt-time", type=_number(0.1, 60, "s"), default=2.0, help="time to tilt from level, s")
+    sp.add_argument("--hold-time", type=_number(0.1, 60, "s"), default=2.0, help="time held at the attitude, s")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: envelope.json and envelope.png")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_envelope)
 
     sp = sub.add_parser("efficiency", help="hover thrust and power per architecture against roll (Sec. 2.4)")
-    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0)
-    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0)
-    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0)
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
+                    help="vehicles compared (see `tiltcopter presets`)")
+    sp.add_argument("--roll-min-deg", type=_number(-90, 90, "deg"), default=0.0, help="least roll of the table, deg")
+    sp.add_argument("--roll-max-deg", type=_number(-90, 90, "deg"), default=60.0, help="largest roll of the table, deg")
+    sp.add_argument("--roll-step-deg", type=_number(0.01, 180, "deg"), default=15.0, help="roll step of the table, deg")
     sp.add_argument("--out", help="run folder for Fig. 5, the roll x pitch hover maps and efficiency.json")
     sp.add_argument("--map-max-deg", type=_number(0, 90, "deg"), default=60.0,
                     help="hover maps over +-this roll and pitch, deg")
     sp.add_argument("--map-step-deg", type=_number(0.5, 90, "deg"), default=5.0, help="grid step of the hover maps, deg")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_efficiency)
 
     sp = sub.add_parser("passage", help="does the vehicle, hovering at an attitude, fit a tunnel (Sec. 3)?")
@@ -788,38 +921,45 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--width", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel width, m")
     sp.add_argument("--height", type=_number(0, 1000, "m", lo_open=True), required=True, help="tunnel height, m")
     for a, d in (("roll", 0.0), ("pitch", 0.0), ("yaw", 45.0)):
-        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d)
+        sp.add_argument(f"--{a}-deg", type=_number(-360, 360, "deg"), default=d, help=f"{a} of the hover, deg")
     sp.add_argument("--out", help="run folder for Figs. 8 (against tunnel roll; the cross-sections at --roll-deg, "
                                   "else 45) and 11, and passage.json")
-    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"],
+    sp.add_argument("--compare", nargs="*", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
                     help="presets drawn beside the vehicle in Fig. 8")
     sp.add_argument("--window-width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.43,
-                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m (default 0.43)")
-    sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0,
-                    help="yaw of that plan, deg (default 40)")
+                    help="window of the rotor-by-rotor plan (Sec. 3.2, exact geometry), m")
+    sp.add_argument("--window-yaw-deg", type=_number(-360, 360, "deg"), default=40.0, help="yaw of that plan, deg")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_passage)
 
     sp = sub.add_parser("tunnel", help="fly the presets through a tunnel rolled about its axis (Sec. 3.1)")
-    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="tunnel width, m (default 0.5)")
-    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.2, help="tunnel height, m (default 0.2)")
-    sp.add_argument("--roll-deg", type=_number(-360, 360, "deg"), default=45.0, help="tunnel roll about its axis, deg (default 45)")
-    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=45.0, help="vehicle yaw about z_B in the tunnel, deg (default 45)")
-    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"])
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="tunnel width, m")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.2, help="tunnel height, m")
+    sp.add_argument("--roll-deg", type=_number(-360, 360, "deg"), default=45.0, help="tunnel roll about its axis, deg")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=45.0,
+                    help="vehicle yaw about z_B in the tunnel, deg")
+    sp.add_argument("--presets", nargs="+", default=["double-tilt", "single-tilt", "traditional"], metavar="PRESET",
+                    help="vehicles flown (see `tiltcopter presets`)")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--sweep", action="store_true", help="also find the narrowest height and width each passes")
-    sp.add_argument("--sweep-step-mm", type=_number(0.1, 1000.0, "mm"), default=5.0, help="size step of the sweep, mm (default 5)")
-    sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6, help="the dimension not swept, m (default 0.6)")
+    sp.add_argument("--sweep-step-mm", type=_number(0.1, 1000.0, "mm"), default=5.0, help="size step of the sweep, mm")
+    sp.add_argument("--sweep-other", type=_number(0.0, 20.0, "m", lo_open=True), default=0.6,
+                    help="the dimension not swept, m")
     sp.add_argument("--out", help="run folder: tunnel.json, tunnel-clearance.png (and tunnel-sweep.png)")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_tunnel)
 
     sp = sub.add_parser("window", help="fly rotor by rotor through a narrow window (Sec. 3.2)")
     _add_vehicle(sp)
-    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.42, help="window width, m (default 0.42)")
-    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="window height, m (default 0.5)")
-    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg (default 37.5)")
-    sp.add_argument("--seed", type=_SEED, default=0)
+    sp.add_argument("--width", type=_number(0.0, 20.0, "m", lo_open=True), default=0.42, help="window width, m")
+    sp.add_argument("--height", type=_number(0.0, 20.0, "m", lo_open=True), default=0.5, help="window height, m")
+    sp.add_argument("--yaw-deg", type=_number(-360, 360, "deg"), default=37.5, help="vehicle yaw about z_B, deg")
+    sp.add_argument("--seed", type=_SEED, default=0, help="seed of the sensor noise")
     sp.add_argument("--out", help="run folder: window.json, window-flight.png, window-plan.png")
+    _add_figure_format(sp)
     sp.set_defaults(func=_cmd_window)
+    for choice in sub._choices_actions:                # a command's own --help opens with what it does
+        sub.choices[choice.dest].description = choice.help
     return p
 
 
