@@ -152,3 +152,14 @@ def test_models_built_directly_refuse_in_the_projects_errors():
     with pytest.raises(tc.InputError, match="^AllocationConfig: method"):
         AllocationConfig(method="nope")
     assert tc.Body(mass=1, inertia=((1, 0, 0), (0, 1, 0), (0, 0, 1)), size=(1, 1, 1)).mass == 1.0
+
+
+@pytest.mark.parametrize("kw", [dict(noise=[]), dict(noise="no"), dict(gyroscopic=1), dict(servo_reaction=None),
+                                dict(sensors="yes")])
+def test_simulate_refuses_switches_that_are_not_booleans(kw):
+    """A switch given as a list, string, number or None (where it has no default meaning) is
+    refused on one line naming it, not taken for its truth value or crashing a cache key."""
+    import tiltcopter as tc
+
+    with pytest.raises(tc.InputError, match=f"^{next(iter(kw))} must be True or False"):
+        tc.simulate(tc.Vehicle.from_preset("double-tilt"), 0.01, **kw)

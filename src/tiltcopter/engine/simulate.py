@@ -434,6 +434,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     ctl_every = every(rate, "control_rate")
     log_every = every(log_rate, "log_rate")
 
+    for name, flag in (("sensors", sensors), ("noise", noise), ("gyroscopic", gyroscopic),
+                       ("servo_reaction", servo_reaction)):
+        if not (flag is None and name == "sensors") and not isinstance(flag, (bool, np.bool_)):
+            raise InputError(f"{name} must be True or False, got {flag!r}")
     have = [v.sensors is not None and v.sensors.imu is not None and v.sensors.pose is not None for v in reps]
     use_sensors = all(have) if sensors is None else bool(sensors)
     imu_every = pose_every = 1
