@@ -226,7 +226,8 @@ class _SchemaPage:
 def _help(parser: argparse.ArgumentParser, action: argparse.Action) -> str:
     if not action.help or action.help is argparse.SUPPRESS:
         return ""
-    return parser._get_formatter()._expand_help(action)       # argparse's own %(default)s etc.
+    text = parser._get_formatter()._expand_help(action)       # argparse's own %(default)s etc.
+    return re.sub(r" \(default: [^()]*\)$", "", text)         # the default has its own column
 
 
 def _flags(action: argparse.Action) -> str:
