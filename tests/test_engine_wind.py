@@ -43,10 +43,10 @@ def test_roll_sweep_takes_a_wind_per_set_point():
 def test_the_result_carries_the_wind_the_plant_flew_in():
     """A ramping mean alone: ``min(t / ramp, 1) mean`` exactly.  In turbulence: the logged wind is
     the one the plant's drag was made of — the aerodynamic force in the logged wrench (less the
-    rotors' force at the logged servo angles and motor speeds) equals the drag of the airspeed
-    from the logged state and wind."""
+    rotors' force at the logged servo angles and motor speeds) equals the hull's and the rotors'
+    drag of the airspeed from the logged state and wind."""
     from tiltcopter.model.kinematics import rotor_forces
-    from tiltcopter.plant.aero import aero_params, aero_wrench, airspeed_B
+    from tiltcopter.plant.aero import aero_params, aero_wrench, airspeed_B, rotor_drag_wrench
 
     ramp = Wind(mean_W=(3.0, -2.0, 0.5), ramp_time=0.2)
     r = simulate([V] * 2, 0.5, x0=X0, reference=REF, seeds=[1, 2], wind=[ramp, GUST], log_rate=100.0)
@@ -55,6 +55,8 @@ def test_the_result_carries_the_wind_the_plant_flew_in():
                                rtol=0, atol=1e-15)
     st, N = r.state[1], V.n_arms
     F_rot = rotor_forces(V, r.servo[1, :, :N], r.servo[1, :, 2 * N:3 * N], r.motor[1, :, :N]).sum(axis=-2)
-    F_aero = aero_wrench(airspeed_B(st[:, 7:10], st[:, 3:7], r.wind[1]), aero_params(V), None)[0]
+    v_air, ap = airspeed_B(st[:, 7:10], st[:, 3:7], r.wind[1]), aero_params(V)
+    F_aero = aero_wrench(v_air, ap, None, omega_B=st[:, 10:13])[0] + rotor_drag_wrench(
+        V, r.servo[1, :, :N], r.servo[1, :, 2 * N:3 * N], r.motor[1, :, :N], v_air, st[:, 10:13], ap)[0]
     np.testing.assert_allclose(r.wrench[1, :, :3] - F_rot, F_aero, rtol=0, atol=1e-9)
     assert np.ptp(r.wind[1, :, 1]) > 0.05       # the gusts vary

@@ -86,6 +86,9 @@ LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
     ("SpeedLag", "time_constant_up"): (1e-3, 10.0, "s"),
     ("SpeedLag", "time_constant_down"): (1e-3, 10.0, "s"),
     ("Aero", "linear_drag"): (0.0, 1e4, "N/(m/s)"),
+    ("Aero", "centre_of_pressure"): (-10.0, 10.0, "m"),
+    ("Aero", "rotor_drag"): (0.0, 1.0, "N/((m/s) (rad/s))"),
+    ("Aero", "rolling_moment"): (0.0, 1.0, "N m/((m/s) (rad/s))"),
     ("IMU", "rate_hz"): (1.0, 1e5, "Hz"),
     ("IMU", "gyro_noise_density"): (0.0, 10.0, "rad/s/sqrt(Hz)"),
     ("IMU", "gyro_random_walk"): (0.0, 10.0, "rad/s^2/sqrt(Hz)"),
@@ -342,10 +345,14 @@ class Body(_Frozen):
 
 
 class Aero(_Frozen):
-    """Aerodynamic force and torque on the centre of gravity (``tiltcopter.plant.aero``).
+    """Aerodynamic force and torque on the body (``tiltcopter.plant.aero``).
 
-    ``model="linear"``: ``F_B = -linear_drag * v_air_B`` (per body axis), no torque.
-    ``model="table"``: force and torque interpolated from ``table`` over the body-axis airspeed.
+    ``model="linear"``: the hull's ``F_B = -linear_drag * v_cp_B`` (per body axis) at the centre
+    of pressure ``centre_of_pressure``, of its airspeed there, and its moment about the centre
+    of mass.  ``model="table"``: force and torque interpolated from ``table`` over the body-axis
+    airspeed.  Either model adds, with ``rotor_drag`` or ``rolling_moment``, every rotor's drag
+    in its own plane at its hub, ``-rotor_drag |w| v_perp``, and rolling moment
+    ``-rolling_moment |w| v_perp`` (Martin and Salauen, ICRA 2010; ``plant.aero.rotor_drag_wrench``).
     """
 
     model: Literal["linear", "table"] = "linear"
@@ -354,6 +361,12 @@ class Aero(_Frozen):
     table: str | None = None
     """Table file: a shipped name (``"hull-drag.csv"``, ``plant.aero.shipped_tables()``) or a path to a
     ``.csv`` file; in a vehicle file a relative path is relative to that file's folder."""
+    centre_of_pressure: Vec3 = (0.0, 0.0, 0.0)
+    """Where the linear drag acts, body axes, m (the centre of mass at 0); a table holds its own moments."""
+    rotor_drag: float = 0.0
+    """Every rotor's in-plane drag per rotor speed and in-plane airspeed ``lambda_1``, N/((m/s) (rad/s))."""
+    rolling_moment: float = 0.0
+    """Every rotor's rolling moment per rotor speed and in-plane airspeed ``mu_1``, N m/((m/s) (rad/s))."""
 
     @model_validator(mode="after")
     def _table_given(self) -> Aero:
@@ -361,6 +374,9 @@ class Aero(_Frozen):
             raise InputError('model="table" needs table = "<file>" (e.g. "hull-drag.csv")')
         if min(self.linear_drag) < 0:
             raise InputError(f"linear_drag must be >= 0 in every axis, got {self.linear_drag}")
+        if self.model == "table" and any(self.centre_of_pressure):
+            raise InputError("centre_of_pressure is where the linear drag acts; a table holds its own moments: "
+                             "leave it out with model=\"table\"")
         return self
 
 

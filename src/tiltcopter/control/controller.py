@@ -12,7 +12,8 @@ One control step at period ``dt = 1 / config.rate`` (s), from the state ``x`` (1
 ``E = expm([omega_B tau]x)`` with ``tau = config.lead_time`` (the servo-lag lead): the force is
 expressed in the body axes predicted ``tau`` ahead, ``R_pred = R_WB E``, where lagging servos
 will have turned the rotors (``E = I`` for ``tau = 0``).  ``d = D (R_pred^T v_ref_W)``, the
-vehicle's linear drag (``aero.linear_drag``, body axes) at the reference velocity, when
+vehicle's drag (``plant.aero.feedforward_drag``: ``aero.linear_drag`` and the rotors' drag
+at the level hover, body axes) at the reference velocity, when
 ``config.drag_feedforward`` and the reference carries ``v_W`` (else 0).  ``E`` by Rodrigues:
 ``E^T f = f - s (u x f) + c (u x (u x f))``, ``u = tau omega_B``, ``th = |u|``,
 ``s = sin(th)/th``, ``c = 2 sin^2(th/2)/th^2`` (``s = 1``, ``c = 1/2`` at ``th = 0``).
@@ -58,6 +59,7 @@ import numpy as np
 from ..integrate import RotorInputs
 from ..model.kinematics import rotor_forces
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
+from ..plant.aero import feedforward_drag
 from .allocation import Allocation, make_allocator
 from .config import ControllerConfig
 from .pid import attitude_error, gain_arrays, initial_state, pid_step
@@ -118,8 +120,7 @@ class Controller:
         self.allocator = make_allocator(vehicle, self.config.allocation, period=self.config.period)
         self.gains = gain_arrays(self.config)
         self.active = None if active is None else np.asarray(active, dtype=bool)
-        a = vehicle.aero
-        self.drag = np.asarray(a.linear_drag, dtype=float) if a is not None else np.zeros(3)
+        self.drag = feedforward_drag(vehicle)
 
     def errors(self, x, reference: Reference) -> np.ndarray:
         """Position error (world, m) and attitude error (body, rad), stacked (6,)."""

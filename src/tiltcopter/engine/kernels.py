@@ -253,7 +253,10 @@ V_INVM = 144       # 1 / mass
 # disturbance observer (control.config.DisturbanceConfig): on flag, filter coefficients a_F, a_M
 V_DOB, V_DOBF, V_DOBM = 145, 146, 147
 V_WRAMP = 148      # the mean wind's ramp time, s (0: none; plant.wind.Wind.ramp_time)
-NV = 149
+# aerodynamic moments (plant.aero): the rotors' drag lambda_1 and rolling moment mu_1, the
+# linear drag's centre of pressure (3, m)
+V_RDRAG, V_RROLL, V_CP = 149, 150, 151
+NV = 154
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -472,6 +475,7 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 # ---- plant ---------------------------------------------------------------------------
 MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES, MODE_NEAR = 1, 2, 4, 8, 16, 32
+MODE_AERO = 64     # a vehicle with rotor drag, rolling moment or a centre of pressure off the centre of mass
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -516,7 +520,7 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
     """The ``mode`` bits of ``derivative`` and ``rk4_step`` for a chunk, found once per run: the
     gyroscopic and servo-reaction terms on; the lean rotor loop (every servo first order, every
     motor a DC motor with quasi-static current); a motor with Coulomb friction; a vehicle with a
-    table; every servo's rate limit so low that no RK4 stage moves an angle by half of
+    table; a vehicle with aerodynamic moments (rotor drag, rolling moment, centre of pressure); every servo's rate limit so low that no RK4 stage moves an angle by half of
     ``SMALL_TURN`` (a joint's rate is within its limit in every servo model)."""
     C = len(tag[0])
     N = len(tag[1])
@@ -531,14 +535,18 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
         for base in (R_SA, R_SB):
             near &= (P[(NV + base * N) * C + j] == 0.0) | (dt * P[(NV + (base + 4) * N) * C + j] <= 0.5 * SMALL_TURN)
     tabled = False
+    aero = False
     for b in range(C):
         tabled |= P[V_TAB * C + b] >= 0.0
+        for f in range(V_RDRAG, V_CP + 3):
+            aero |= P[f * C + b] != 0.0
     return ((MODE_GYRO if gyro_on else 0) | (MODE_REACT if react_on else 0) | (MODE_LEAN if lean else 0)
-            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0))
+            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0)
+            | (MODE_AERO if aero else 0))
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o, aero_on):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
     other models left out.  The servo angles' sines and cosines by angle addition
@@ -674,6 +682,26 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         Mx -= tc * gx + (oy * Hz - oz * Hy)
         My -= tc * gy + (oz * Hx - ox * Hz)
         Mz -= tc * gz + (ox * Hy - oy * Hx)
+    if aero_on:
+        # rotor drag -lambda_1 |w| v_perp at the hub and rolling moment -mu_1 |w| v_perp, v_perp
+        # the in-plane part of the hub's airspeed v_B + omega x r - R^T wind_W (plant.aero.rotor_drag_wrench)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
+        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
+        ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        vx = (Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + (oy * rz - oz * ry)
+        vy = (Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + (oz * rx - ox * rz)
+        vz = (Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + (ox * ry - oy * rx)
+        vn = vx * Dx + vy * Dy + vz * Dz
+        px, py, pz = vx - vn * Dx, vy - vn * Dy, vz - vn * Dz
+        cd = -P[V_RDRAG * C + b] * abs(w)
+        cr = -P[V_RROLL * C + b] * abs(w)
+        dFx, dFy, dFz = cd * px, cd * py, cd * pz
+        Fx += dFx
+        Fy += dFy
+        Fz += dFz
+        Mx += (ry * dFz - rz * dFy) + cr * px
+        My += (rz * dFx - rx * dFz) + cr * py
+        Mz += (rx * dFy - ry * dFx) + cr * pz
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
@@ -721,6 +749,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     NA = tag[2]
     gyro_on = (mode & MODE_GYRO) != 0
     react_on = (mode & MODE_REACT) != 0
+    aero_on = (mode & MODE_AERO) != 0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
     for j in range(NA * C):
@@ -738,11 +767,11 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     if mode & MODE_LEAN:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o, aero_on)
     else:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o, aero_on)
     if C == 1:
         for f in range(NWR):
             s = 0.0
@@ -757,11 +786,26 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
-        # the plant's linear drag of the airspeed v_B - R^T wind_W
+        # the plant's linear drag of the airspeed v_B - R^T wind_W (+ omega x r_cp at its centre of
+        # pressure r_cp, whose moment r_cp x F it adds)
         ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
-        WR[b] += -P[V_PDRAG * C + b] * (vx - (R00 * ux + R10 * uy + R20 * uz))
-        WR[C + b] += -P[(V_PDRAG + 1) * C + b] * (vy - (R01 * ux + R11 * uy + R21 * uz))
-        WR[2 * C + b] += -P[(V_PDRAG + 2) * C + b] * (vz - (R02 * ux + R12 * uy + R22 * uz))
+        ax, ay, az = vx - (R00 * ux + R10 * uy + R20 * uz), vy - (R01 * ux + R11 * uy + R21 * uz), \
+            vz - (R02 * ux + R12 * uy + R22 * uz)
+        if aero_on:
+            cx, cy, cz = P[V_CP * C + b], P[(V_CP + 1) * C + b], P[(V_CP + 2) * C + b]
+            ax += wy * cz - wz * cy
+            ay += wz * cx - wx * cz
+            az += wx * cy - wy * cx
+        fx = -P[V_PDRAG * C + b] * ax
+        fy = -P[(V_PDRAG + 1) * C + b] * ay
+        fz = -P[(V_PDRAG + 2) * C + b] * az
+        WR[b] += fx
+        WR[C + b] += fy
+        WR[2 * C + b] += fz
+        if aero_on:
+            WR[3 * C + b] += cy * fz - cz * fy
+            WR[4 * C + b] += cz * fx - cx * fz
+            WR[5 * C + b] += cx * fy - cy * fx
         K[b] = _fma(R00, vx, _fma(R01, vy, R02 * vz))
         K[C + b] = _fma(R10, vx, _fma(R11, vy, R12 * vz))
         K[2 * C + b] = _fma(R20, vx, _fma(R21, vy, R22 * vz))

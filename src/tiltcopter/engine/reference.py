@@ -13,8 +13,8 @@ current), ``motor_derivative`` (dynamic) or ``speed_lag_derivative``; the wrench
 ``model.kinematics.rotor_wrench`` at the servo angles and motor speeds with
 ``omega_dot = domega/dt`` (the spinning part's inertia reaction) and, with ``gyroscopic``, the
 body rate and the joints' rates ``dalpha/dt``, ``dbeta/dt`` of the stage, plus ``plant.aero.aero_wrench`` of the
-airspeed (a table with configuration axes at ``plant.aero.aero_configuration`` of the stage's
-servo angles); with ``servo_reaction``, plus the servos' reaction torque
+airspeed and body rate (a table with configuration axes at ``plant.aero.aero_configuration`` of the stage's
+servo angles) and, with rotor drag, ``plant.aero.rotor_drag_wrench`` at the stage's angles and speeds; with ``servo_reaction``, plus the servos' reaction torque
 ``plant.servo.servo_reaction_torque`` of the joint accelerations ``servo_acceleration`` (at the
 stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``.
 After each RK4 step: quaternion normalised, ``servo_project``,
@@ -55,7 +55,8 @@ from ..control.estimator import DelayEstimator
 from ..model.kinematics import rotor_wrench_unchecked as rotor_wrench
 from ..model.rigid_body import state_derivative
 from ..model.rotations import quat_to_rot
-from ..plant.aero import CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B
+from ..plant.aero import (CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B,
+                          rotor_drag_wrench)
 from ..plant.esc import speed_to_voltage
 from ..plant.motor import (DC, LAG, motor_derivative, motor_params, motor_project, propeller_load,
                            speed_derivative, speed_lag_derivative, steady_state_voltage)
@@ -165,8 +166,12 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         F, M = rotor_wrench(vehicle, ta, tb, w, dw, omega_B=x[10:13], alpha_dot=dta, beta_dot=dtb,
                             gyroscopic=opts.gyroscopic)
         config = aero_configuration(vehicle, ta, tb)[picked] if picked else None
-        Fa, Ma = aero_wrench(airspeed_B(x[7:10], x[3:7], wind_W), ap, config)
+        v_air = airspeed_B(x[7:10], x[3:7], wind_W)
+        Fa, Ma = aero_wrench(v_air, ap, config, omega_B=x[10:13])
         F, M = F + Fa, M + Ma
+        if ap.rotor_drag or ap.rolling_moment:
+            Fr, Mr = rotor_drag_wrench(vehicle, ta, tb, w, v_air, x[10:13], ap)
+            F, M = F + Fr, M + Mr
         if opts.servo_reaction:
             M = M + servo_reaction_torque(A.R_BA, ta, servo_acceleration(ta, tda, u[:N], sa),
                                           servo_acceleration(tb, tdb, u[N:2 * N], sb), sa.inertia, sb.inertia,

@@ -1,9 +1,12 @@
-"""Aerodynamic force and torque on the centre of gravity, from the body-axis airspeed.
+"""Aerodynamic force and torque on the body, from the airspeed.
 
-Airspeed: ``v_air_B = v_B - R_WB^T v_wind_W`` (m/s, ``(..., 3)``; :func:`airspeed_B`).
+Airspeed: ``v_air_B = v_B - R_WB^T v_wind_W`` (m/s, ``(..., 3)``; :func:`airspeed_B`) at the
+centre of mass; at a point ``r`` of the body it is ``v_air_B + omega_B x r``.
 
-* linear drag (the default): ``F_B = -D * v_air_B`` per body axis, ``D = linear_drag``
-  (N/(m/s), ``(3,)``), ``M_B = 0``.
+* linear drag (the default): the hull's ``F_B = -D * v_cp`` per body axis, ``D = linear_drag``
+  (N/(m/s), ``(3,)``), of the airspeed ``v_cp = v_air_B + omega_B x r_cp`` at the centre of
+  pressure ``r_cp`` (``Aero.centre_of_pressure``), where it acts: ``M_B = r_cp x F_B``
+  (0 for ``r_cp = 0``).
 * lookup table (the paper's Sec. 4: "a lookup table that relates quadrotor configuration and
   velocities"): ``(F_B, M_B)`` interpolated multilinearly from a table on a regular grid over
   ``(u, v, w) = v_air_B`` and, optionally, configuration axes.  The configuration this package
@@ -12,6 +15,17 @@ Airspeed: ``v_air_B = v_B - R_WB^T v_wind_W`` (m/s, ``(..., 3)``; :func:`airspee
   exact at the nodes, linear along each axis between them.  Outside: each coordinate is
   clamped to its axis range, so the table holds its edge values (a stated policy, chosen
   because extrapolating a quadratic drag linearly is no better and can change sign).
+
+* rotor drag, with either model (:func:`rotor_drag_wrench`): the first-order rotor drag of
+  Martin and Salauen ("The True Role of Accelerometer Feedback in Quadrotor Control", ICRA
+  2010), as RotorS's motor model applies it (Furrer et al., "RotorS - A Modular Gazebo MAV
+  Simulator Framework", Robot Operating System, Springer 2016): each rotor ``i`` at its hub
+  ``r_i`` (``model.kinematics.rotor_position``, which moves with the joints), of speed ``w_i``
+  and thrust direction ``n_i`` (the tilt sets its plane), meets the air at
+  ``v_i = v_air_B + omega_B x r_i``, whose in-plane part ``v_perp = v_i - (v_i . n_i) n_i``
+  gives the drag ``F_i = -lambda_1 |w_i| v_perp`` at the hub (moment ``r_i x F_i``) and the
+  rolling moment ``-mu_1 |w_i| v_perp`` (the source's form: along the in-plane airspeed,
+  whatever the spin direction).  ``lambda_1 = rotor_drag``, ``mu_1 = rolling_moment``.
 
 Table file (CSV; ``#`` lines are comments and carry the source): a header
 ``u,v,w[,<config axes>],Fx,Fy,Fz,Mx,My,Mz`` then one row per grid node, every combination of
@@ -26,7 +40,7 @@ Interpolation, per axis with nodes ``g_0 < ... < g_{n-1}``: ``x_c = clip(x, g_0,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 
@@ -40,6 +54,7 @@ __all__ = [
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
     "aero_wrench", "airspeed_B", "hull_drag_table", "rotor_hull_drag_table", "write_aero_table",
     "aero_configuration", "shipped_tables", "MAX_TABLE_BYTES", "NONE", "LINEAR", "TABLE",
+    "rotor_drag_wrench", "feedforward_drag",
 ]
 
 NONE, LINEAR, TABLE = 0, 1, 2
@@ -92,6 +107,12 @@ class AeroParams:
     D: np.ndarray
     """Linear drag per body axis, N/(m/s), ``(3,)``."""
     table: AeroTable | None
+    rotor_drag: float = 0.0
+    """``lambda_1``, N/((m/s) (rad/s)) (:func:`rotor_drag_wrench`)."""
+    rolling_moment: float = 0.0
+    """``mu_1``, N m/((m/s) (rad/s))."""
+    centre_of_pressure: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """Where the linear drag acts, body axes, m, ``(3,)``."""
 
 
 MAX_TABLE_BYTES = 16 << 20
@@ -172,9 +193,43 @@ def aero_params(vehicle) -> AeroParams:
     a = vehicle.aero
     if a is None:
         return AeroParams(NONE, np.zeros(3), None)
+    extra = dict(rotor_drag=float(a.rotor_drag), rolling_moment=float(a.rolling_moment),
+                 centre_of_pressure=np.asarray(a.centre_of_pressure, dtype=float))
     if a.model == "table":
-        return AeroParams(TABLE, np.asarray(a.linear_drag, dtype=float), load_aero_table(a.table))
-    return AeroParams(LINEAR, np.asarray(a.linear_drag, dtype=float), None)
+        return AeroParams(TABLE, np.asarray(a.linear_drag, dtype=float), load_aero_table(a.table), **extra)
+    return AeroParams(LINEAR, np.asarray(a.linear_drag, dtype=float), None, **extra)
+
+
+def feedforward_drag(vehicle) -> np.ndarray:
+    """The drag per body axis a controller feeds forward, N/(m/s), ``(3,)``: ``linear_drag`` plus,
+    with rotor drag, the rotors' in-plane drag at the level hover, ``N lambda_1 w_hover`` in
+    body x and y (``w_hover`` the speed at which every rotor carries ``m g / N``)."""
+    a = vehicle.aero
+    if a is None:
+        return np.zeros(3)
+    D = np.asarray(a.linear_drag, dtype=float).copy()
+    if a.rotor_drag:
+        A = vehicle.arrays
+        w_hover = np.sqrt(A.mass * A.gravity / (vehicle.n_arms * A.k))
+        D[:2] += a.rotor_drag * float(np.sum(w_hover))
+    return D
+
+
+def rotor_drag_wrench(vehicle, alpha, beta, omega, v_air_B, omega_B, params: AeroParams
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The rotors' drag and rolling moments (module doc), summed: ``(F_B, M_B)``, N and N m,
+    each ``(..., 3)``; ``alpha``, ``beta``, ``omega`` ``(..., N)``, ``v_air_B`` and ``omega_B``
+    ``(..., 3)``."""
+    from ..model.kinematics import rotor_position, thrust_direction
+
+    n = thrust_direction(vehicle, alpha, beta)
+    r = rotor_position(vehicle, alpha, beta)
+    v = np.asarray(v_air_B, dtype=float)[..., None, :] + np.cross(np.asarray(omega_B, dtype=float)[..., None, :], r)
+    perp = v - np.sum(v * n, axis=-1, keepdims=True) * n
+    aw = np.abs(np.asarray(omega, dtype=float))[..., None]
+    F = -params.rotor_drag * aw * perp
+    M = np.cross(r, F) - params.rolling_moment * aw * perp
+    return F.sum(axis=-2), M.sum(axis=-2)
 
 
 def airspeed_B(v_B, q_WB, wind_W=0.0) -> np.ndarray:
@@ -235,15 +290,21 @@ def linear_drag(v_air_B, D) -> np.ndarray:
     return -np.asarray(D, dtype=float) * np.asarray(v_air_B, dtype=float)
 
 
-def aero_wrench(v_air_B, params: AeroParams, config=None) -> tuple[np.ndarray, np.ndarray]:
-    """``(F_B, M_B)`` at the centre of gravity, N and N m, each ``(..., 3)``; ``config`` as
-    :func:`interpolate_table` (for a table with configuration axes)."""
+def aero_wrench(v_air_B, params: AeroParams, config=None, omega_B=None) -> tuple[np.ndarray, np.ndarray]:
+    """The hull's ``(F_B, M_B)`` about the centre of mass, N and N m, each ``(..., 3)``, without
+    the rotors' drag (:func:`rotor_drag_wrench`); ``config`` as :func:`interpolate_table` (for
+    a table with configuration axes); ``omega_B`` (rad/s, ``(..., 3)``; None: 0) moves the air
+    at the centre of pressure."""
     x = np.asarray(v_air_B, dtype=float)
     if params.kind == TABLE:
         fm = interpolate_table(params.table, x, config)
         return fm[..., :3], fm[..., 3:]
     if params.kind == LINEAR:
-        return linear_drag(x, params.D), np.zeros_like(x)
+        r = params.centre_of_pressure
+        if omega_B is not None:
+            x = x + np.cross(np.asarray(omega_B, dtype=float), r)
+        F = linear_drag(x, params.D)
+        return F, np.cross(np.broadcast_to(r, F.shape), F)
     return np.zeros_like(x), np.zeros_like(x)
 
 
