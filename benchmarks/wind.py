@@ -11,8 +11,8 @@ worst of the flights' maximum position error (mm) and attitude error (mrad); the
 one JSON object of the same numbers.
 ``--old-limits`` caps the integrators as before the authority-based limits (position m g / 4,
 attitude m g lever / 20): with ``--disturbance off`` the controller as it was.
-Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--old-limits]
-[--position-bandwidth W]``.
+Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--torque-tau S]
+[--old-limits] [--position-bandwidth W]`` (``ControllerConfig.for_wind``: ``--disturbance on --position-bandwidth 4``).
 """
 
 import argparse
@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 import tiltcopter as tc  # noqa: E402
 from tiltcopter.control.config import AllocationConfig, AllocationMethod, ControllerConfig  # noqa: E402
 from tiltcopter.control.pid import attitude_error  # noqa: E402
+from tiltcopter.plant.aero import hover_drag  # noqa: E402
 from tiltcopter.plant.wind import Wind  # noqa: E402
 from tiltcopter.scenario import PaperManoeuvre  # noqa: E402
 
@@ -57,11 +58,41 @@ def rows_of(ref, pre):
     return np.vstack([hold, rows]), np.r_[0.0, pre + ref.t]
 
 
+def least_step_drift(drag, gravity, rate, tilt_max, dt=2e-5):
+    """The least peak drift (m) after a step of drag ``drag`` (N/kg) on a vehicle whose thrust can
+    turn only at the servos' rate limit ``rate`` (rad/s), known at once and with no other lag:
+    tilt at +rate, then at -rate, so that the tilt reaches its trim ``atan(drag/g)`` as the
+    drift's speed reaches 0 (bisection on the turn-back time; the thrust keeps the height, so
+    the tilt stays below ``tilt_max`` = acos(m g / T_max); where even that cannot stop the drift,
+    the drift when the tilt is back at trim, still growing).  A lower bound on any controller's
+    error in a step of mean wind that holds the attitude."""
+    th_eq = np.arctan(drag / gravity)
+
+    def fly(t1):
+        th = x = v = t = 0.0
+        while True:
+            th += (rate if t < t1 else -rate) * dt
+            if t >= t1 and th <= th_eq:
+                return x, v
+            v += (drag - gravity * np.tan(th)) * dt
+            x += v * dt
+            t += dt
+
+    lo, hi = th_eq / rate, tilt_max / rate
+    for _ in range(40):
+        m = (lo + hi) / 2
+        x, v = fly(m)
+        lo, hi = (m, hi) if v > 0 else (lo, m)
+    return x
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--disturbance", choices=("default", "on", "off"), default="default")
     ap.add_argument("--start", choices=("settled", "step"), default="settled")
     ap.add_argument("--tau", type=float, default=None, help="the force estimate's time constant, s (with --disturbance on)")
+    ap.add_argument("--torque-tau", type=float, default=None,
+                    help="the torque estimate's time constant, s (with --disturbance on; default: none)")
     ap.add_argument("--old-limits", action="store_true")
     ap.add_argument("--position-bandwidth", type=float, default=2.0, help="rad/s (ControllerConfig.for_vehicle)")
     args = ap.parse_args()
@@ -73,8 +104,9 @@ def main():
     if args.disturbance != "default":
         from tiltcopter.control.config import DisturbanceConfig
         dist = DisturbanceConfig.tuned() if args.disturbance == "on" else DisturbanceConfig()
-        if args.tau is not None and args.disturbance == "on":
-            dist = DisturbanceConfig(force_time_constant=args.tau)
+        if args.disturbance == "on" and (args.tau is not None or args.torque_tau is not None):
+            dist = DisturbanceConfig(force_time_constant=args.tau if args.tau is not None else dist.force_time_constant,
+                                     torque_time_constant=args.torque_tau)
         kw["disturbance"] = dist
     gains = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method=AllocationMethod.EXACT),
                                          position_bandwidth=args.position_bandwidth, **kw)
@@ -115,7 +147,17 @@ def main():
         f = (lambda x: f"{x:9.1f}" if x is not None else "        -")
         print(f"{name:28s} {ok:4d}/8 {f(row['pos_mean_mm'])} {f(row['pos_max_mm'])[1:]} "
               f"{f(row['att_mean_mrad'])} {f(row['att_max_mrad'])[1:]}")
-    print(json.dumps({"disturbance": args.disturbance, "start": args.start, "tau": args.tau,
+    bound = {}
+    if args.start == "step":
+        # the servos' rate limit alone bounds what any controller can do against the step
+        D = float(hover_drag(v)[0]) / v.mass
+        rate = min(a.alpha.servo.rate_limit for a in v.arms)
+        t_max = sum(a.rotor.k * a.rotor.max_speed ** 2 for a in v.arms)
+        for kt in (15, 30, 45):
+            bound[f"{kt} kt"] = least_step_drift(D * kt * KT, v.gravity, rate, np.arccos(v.weight / t_max)) * 1e3
+        print("least peak drift in a step of mean wind at the servos' rate limit (mm): "
+              + ", ".join(f"{k} {x:.1f}" for k, x in bound.items()))
+    print(json.dumps({"least_step_drift_mm": bound, "disturbance": args.disturbance, "start": args.start, "tau": args.tau, "torque_tau": args.torque_tau,
                       "old_limits": args.old_limits, "position_bandwidth": args.position_bandwidth, "levels": table}))
 
 

@@ -11,7 +11,7 @@ from tiltcopter.engine.batch import pack_parameters, rotor_slots, tag_of, to_chu
 from tiltcopter.errors import InputError
 from tiltcopter.model.kinematics import rotor_position, thrust_direction
 from tiltcopter.model.rotations import euler_to_quat
-from tiltcopter.plant.aero import aero_params, aero_wrench, feedforward_drag, rotor_drag_wrench
+from tiltcopter.plant.aero import aero_params, aero_wrench, hover_drag, rotor_drag_wrench
 from tiltcopter.plant.wind import Wind, wind_filter
 
 V = Vehicle.from_preset("double-tilt")
@@ -137,20 +137,20 @@ def test_a_table_with_a_centre_of_pressure_is_refused():
         V.replace(aero__model="table", aero__table="hull-drag.csv", aero__centre_of_pressure=(0.0, 0.0, 0.1))
 
 
-def test_feedforward_drag_is_the_linear_drag_plus_the_rotors_at_hover():
+def test_hover_drag_is_the_linear_drag_plus_the_rotors_at_hover():
     A = V.arrays
     w_h = np.sqrt(A.mass * A.gravity / (V.n_arms * A.k))
     expect = np.asarray(V.aero.linear_drag) + np.array([1.0, 1.0, 0.0]) * V.n_arms * LAM * w_h[0]
-    np.testing.assert_allclose(feedforward_drag(V), expect, rtol=1e-14)
+    np.testing.assert_allclose(hover_drag(V), expect, rtol=1e-14)
     # the preset splits Faessler et al.'s identified 0.465 N/(m/s) between the hull and the rotors
-    np.testing.assert_allclose(feedforward_drag(V)[:2], 0.465, rtol=1e-5)
+    np.testing.assert_allclose(hover_drag(V)[:2], 0.465, rtol=1e-5)
 
 
 def test_wind_reaches_the_attitude_through_the_moments():
     """A hover in a mean wind ramping to 12 m/s (true state, no observer): with the moments the
     attitude error is three times what the same total drag at the centre of mass (no moment)
     makes.  The moments' vehicle (the preset) flies the same in the reference loop (test_engine)."""
-    lumped = V.replace(aero__linear_drag=tuple(feedforward_drag(V)), aero__rotor_drag=0.0, aero__rolling_moment=0.0)
+    lumped = V.replace(aero__linear_drag=tuple(hover_drag(V)), aero__rotor_drag=0.0, aero__rolling_moment=0.0)
     ref = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     wind = Wind(mean_W=(12.0, 0.0, 0.0), ramp_time=0.3)
     r = simulate([V, lumped], 1.5, reference=ref, sensors=False,
@@ -163,3 +163,28 @@ def test_wind_reaches_the_attitude_through_the_moments():
     # measured: 10.8 mrad against 3.4 (the translation's own coupling)
     assert with_moments > 2.5 * without
     assert with_moments - without > 5e-3
+
+
+def test_the_drag_fed_forward_holds_each_rotor_in_its_plane():
+    """``Controller.drag_feedforward``: level, rotors at rest (thrust along body z), a reference
+    velocity along x: ``(D_x + N lambda_1 w) v``; along z only the hull's D_z (0); with the
+    rotors tilted, each rotor's part is perpendicular to its thrust."""
+    from tiltcopter.control.config import ControllerConfig
+    from tiltcopter.control.controller import Controller, Reference
+
+    ctl = Controller(V, ControllerConfig.for_vehicle(V, lead_time=0.0))
+    x = still()
+    a, b = rest(V)
+    w = np.full(V.n_arms, W0)
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    ff = ctl.drag_feedforward(x, Reference(np.zeros(3), q, v_W=np.array([2.0, 0.0, 0.0])), (a, b, w))
+    np.testing.assert_allclose(ff, [(V.aero.linear_drag[0] + V.n_arms * LAM * W0) * 2.0, 0.0, 0.0], rtol=1e-14,
+                               atol=1e-15)
+    ff_z = ctl.drag_feedforward(x, Reference(np.zeros(3), q, v_W=np.array([0.0, 0.0, 2.0])), (a, b, w))
+    np.testing.assert_allclose(ff_z, 0.0, atol=1e-15)
+    a1 = a + np.radians([30.0, -20.0, 10.0, 40.0])
+    g = np.array([1.0, -2.0, 0.5])
+    n = thrust_direction(V, a1, b)
+    ff1 = ctl.drag_feedforward(x, Reference(np.zeros(3), q, v_W=g), (a1, b, w))
+    expect = np.asarray(V.aero.linear_drag) * g + sum(LAM * W0 * (g - (g @ ni) * ni) for ni in n)
+    np.testing.assert_allclose(ff1, expect, rtol=1e-13)

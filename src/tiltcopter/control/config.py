@@ -247,8 +247,8 @@ class ControllerConfig(_Frozen):
     rotors to where the body will be when they arrive (0: no lead)."""
     drag_feedforward: bool = False
     """Add the vehicle's linear drag at the reference velocity, ``D (R_pred^T v_ref_W)``
-    (``D = plant.aero.feedforward_drag``: ``aero.linear_drag`` and the rotors' drag at the level
-    hover, body axes), to the body force."""
+    (``D = aero.linear_drag``, body axes) and every rotor's in-plane drag at the measured
+    actuators (``Controller.drag_feedforward``), to the body force."""
     estimator: EstimatorConfig = EstimatorConfig()
     """With sensors: what the controller sees (``control.estimator``)."""
     disturbance: DisturbanceConfig = DisturbanceConfig()

@@ -12,8 +12,8 @@ One control step at period ``dt = 1 / config.rate`` (s), from the state ``x`` (1
 ``E = expm([omega_B tau]x)`` with ``tau = config.lead_time`` (the servo-lag lead): the force is
 expressed in the body axes predicted ``tau`` ahead, ``R_pred = R_WB E``, where lagging servos
 will have turned the rotors (``E = I`` for ``tau = 0``).  ``d = D (R_pred^T v_ref_W)``, the
-vehicle's drag (``plant.aero.feedforward_drag``: ``aero.linear_drag`` and the rotors' drag
-at the level hover, body axes) at the reference velocity, when
+vehicle's drag at the reference velocity (``aero.linear_drag``, body axes, and every rotor's drag
+in its plane at the actuators the allocator starts from, ``plant.aero``), when
 ``config.drag_feedforward`` and the reference carries ``v_W`` (else 0).  ``E`` by Rodrigues:
 ``E^T f = f - s (u x f) + c (u x (u x f))``, ``u = tau omega_B``, ``th = |u|``,
 ``s = sin(th)/th``, ``c = 2 sin^2(th/2)/th^2`` (``s = 1``, ``c = 1/2`` at ``th = 0``).
@@ -57,9 +57,8 @@ from typing import Callable
 import numpy as np
 
 from ..integrate import RotorInputs
-from ..model.kinematics import rotor_forces
+from ..model.kinematics import rotor_forces, thrust_direction
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
-from ..plant.aero import feedforward_drag
 from .allocation import Allocation, make_allocator
 from .config import ControllerConfig
 from .pid import attitude_error, gain_arrays, initial_state, pid_step
@@ -120,7 +119,9 @@ class Controller:
         self.allocator = make_allocator(vehicle, self.config.allocation, period=self.config.period)
         self.gains = gain_arrays(self.config)
         self.active = None if active is None else np.asarray(active, dtype=bool)
-        self.drag = feedforward_drag(vehicle)
+        a = vehicle.aero
+        self.drag = np.asarray(a.linear_drag, dtype=float) if a is not None else np.zeros(3)
+        self.rotor_drag = float(a.rotor_drag) if a is not None else 0.0
 
     def errors(self, x, reference: Reference) -> np.ndarray:
         """Position error (world, m) and attitude error (body, rad), stacked (6,)."""
@@ -137,7 +138,7 @@ class Controller:
                                np.array(A.beta_fixed if beta is None else beta, dtype=float),
                                np.zeros(n) if omega is None else np.array(omega, dtype=float))
 
-    def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None
+    def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None, actuators=None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The PIDs and feed-forward only: ``(F_B (3,) N, M_B (3,) N m, new PID state (18,))``;
         ``disturbance``: the estimates ``(d_W, d_M)`` to subtract (module docstring)."""
@@ -172,18 +173,27 @@ class Controller:
             F_W = F_W - disturbance[0]
             M_B = M_B - disturbance[1]
         F_B = lead_rotate(R_WB.T @ F_W, self.config.lead_time * x[10:13])
-        drag = self.drag_feedforward(x, reference)
+        drag = self.drag_feedforward(x, reference, (state.alpha, state.beta, state.omega) if actuators is None
+                                     else actuators)
         if drag is not None:
             F_B = F_B + drag
         return F_B, M_B, pid
 
-    def drag_feedforward(self, x, reference: Reference) -> np.ndarray | None:
-        """The drag feed-forward ``D (R_pred^T v_ref_W)`` (3,) N (module docstring), or None without it."""
+    def drag_feedforward(self, x, reference: Reference, actuators=None) -> np.ndarray | None:
+        """The drag feed-forward (3,) N (module docstring), or None without it: ``D g`` of
+        ``g = R_pred^T v_ref_W`` and, with rotor drag and the actuators ``(alpha, beta, omega)``,
+        every rotor's in-plane drag ``lambda_1 |w_i| (g - (g . n_i) n_i)`` (``plant.aero``)."""
         if not (self.config.drag_feedforward and reference.v_W is not None):
             return None
         x = np.asarray(x, dtype=float)
         R_WB = quat_to_rot(x[3:7])
-        return self.drag * lead_rotate(R_WB.T @ np.asarray(reference.v_W, dtype=float), self.config.lead_time * x[10:13])
+        g = lead_rotate(R_WB.T @ np.asarray(reference.v_W, dtype=float), self.config.lead_time * x[10:13])
+        d = self.drag * g
+        if self.rotor_drag and actuators is not None:
+            a, b, w = actuators
+            n = thrust_direction(self.vehicle, a, b)
+            d = d + ((self.rotor_drag * np.abs(np.asarray(w, dtype=float)))[:, None] * (g - (n @ g)[:, None] * n)).sum(axis=0)
+        return d
 
     def disturbance(self, state: ControllerState, x, reference: Reference, specific_force, actuators
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -199,7 +209,7 @@ class Controller:
         m, J = self.vehicle.mass, self.vehicle.arrays.J
         w = x[10:13]
         f = m * np.asarray(specific_force, dtype=float) - rotor_forces(self.vehicle, *actuators).sum(axis=0)
-        drag = self.drag_feedforward(x, reference)
+        drag = self.drag_feedforward(x, reference, actuators)
         if drag is not None:
             f = f + drag
         d_W = a_F * s[0:3] + (1.0 - a_F) * (quat_to_rot(x[3:7]) @ f)
@@ -217,7 +227,7 @@ class Controller:
         x = np.asarray(x, dtype=float)
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
         dist = self.disturbance(state, x, reference, specific_force, (a0, b0, w0)) if self.config.disturbance.enabled else None
-        F_B, M_B, pid = self.wrench(state, x, reference, dist)
+        F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0))
         alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=self.active,
                                         up_B=quat_to_rot(x[3:7])[2, :])
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_B])

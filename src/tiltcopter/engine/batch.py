@@ -11,7 +11,7 @@ from ..errors import InputError
 from ..control.allocation import ExactAllocator, RotorGeometry
 from ..control.config import AllocationMethod, EstimatorConfig
 from ..control.pid import gain_arrays
-from ..plant.aero import CONFIG_AXES, LINEAR, TABLE, aero_params, feedforward_drag
+from ..plant.aero import CONFIG_AXES, LINEAR, TABLE, aero_params
 from ..plant.motor import motor_params
 from ..plant.sensors import ImuParams, bias_step
 from ..plant.servo import servo_params
@@ -196,8 +196,8 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     r[k.V_GYRO] = float(gyroscopic)
     r[k.V_WEIGHT] = vehicle.weight
     ap = aero_params(vehicle)
-    # the controller's drag feed-forward uses linear_drag (and the rotors' at hover) whatever the plant's model
-    r[k.V_DRAG:k.V_DRAG + 3] = feedforward_drag(vehicle)
+    # the controller's drag feed-forward uses linear_drag (and rotor_drag, V_RDRAG) whatever the plant's model
+    r[k.V_DRAG:k.V_DRAG + 3] = ap.D
     r[k.V_PDRAG:k.V_PDRAG + 3] = ap.D if ap.kind == LINEAR else 0.0
     r[k.V_RDRAG], r[k.V_RROLL] = ap.rotor_drag, ap.rolling_moment
     r[k.V_CP:k.V_CP + 3] = ap.centre_of_pressure if ap.kind == LINEAR else 0.0

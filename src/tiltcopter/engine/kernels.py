@@ -1430,6 +1430,24 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         g0, g1, g2 = _lead_apply(ls, lc, R00 * vr0 + R10 * vr1 + R20 * vr2, R01 * vr0 + R11 * vr1 + R21 * vr2,
                                  R02 * vr0 + R12 * vr1 + R22 * vr2, l0, l1, l2)
         dff = P[V_DFF * C + b] > 0.5
+        # the drag fed forward: D g and every rotor's in-plane drag lambda_1 |w| (g - (g . n) n) at the
+        # plant's servo angles and motor speeds (Controller.drag_feedforward)
+        lam = P[V_RDRAG * C + b]
+        ff0, ff1, ff2 = P[V_DRAG * C + b] * g0, P[(V_DRAG + 1) * C + b] * g1, P[(V_DRAG + 2) * C + b] * g2
+        if lam != 0.0:
+            for i in range(NA):
+                def pn(f):
+                    return P[(NV + f * N) * C + i * C + b]
+                sa, ca = sincos(Z[13 * C + i * C + b])
+                sb, cb = sincos(Z[(13 + 2 * N) * C + i * C + b])
+                nx = sb * (ca * pn(R_RBA + 1) + sa * pn(R_RBA + 2)) - cb * pn(R_RBA)
+                ny = sb * (ca * pn(R_RBA + 4) + sa * pn(R_RBA + 5)) - cb * pn(R_RBA + 3)
+                nz = sb * (ca * pn(R_RBA + 7) + sa * pn(R_RBA + 8)) - cb * pn(R_RBA + 6)
+                aw = lam * abs(Z[(13 + 4 * N) * C + i * C + b])
+                gn = g0 * nx + g1 * ny + g2 * nz
+                ff0 += aw * (g0 - gn * nx)
+                ff1 += aw * (g1 - gn * ny)
+                ff2 += aw * (g2 - gn * nz)
         # disturbance observer (control.controller): the accelerometer (less the estimator's bias)
         # against the rotors' force and the drag fed forward, the body rate's change against the
         # last update's torque
@@ -1439,8 +1457,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         sx = m * (Y[10 * C + b] - Y[Y_EBA * C + b]) - W6[b]
         sy = m * (Y[11 * C + b] - Y[(Y_EBA + 1) * C + b]) - W6[C + b]
         sz = m * (Y[12 * C + b] - Y[(Y_EBA + 2) * C + b]) - W6[2 * C + b]
-        sx, sy, sz = ((sx + P[V_DRAG * C + b] * g0, sy + P[(V_DRAG + 1) * C + b] * g1,
-                       sz + P[(V_DRAG + 2) * C + b] * g2) if dff else (sx, sy, sz))
+        sx, sy, sz = (sx + ff0, sy + ff1, sz + ff2) if dff else (sx, sy, sz)
         dWx = aF * S[18 * C + b] + (1.0 - aF) * (R00 * sx + R01 * sy + R02 * sz)
         dWy = aF * S[19 * C + b] + (1.0 - aF) * (R10 * sx + R11 * sy + R12 * sz)
         dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
@@ -1459,9 +1476,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         FWx, FWy, FWz = (FWx - dWx, FWy - dWy, FWz - dWz) if dob else (FWx, FWy, FWz)
         f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
                                  R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
-        W6[b] = f0 + P[V_DRAG * C + b] * g0 if dff else f0
-        W6[C + b] = f1 + P[(V_DRAG + 1) * C + b] * g1 if dff else f1
-        W6[2 * C + b] = f2 + P[(V_DRAG + 2) * C + b] * g2 if dff else f2
+        W6[b] = f0 + ff0 if dff else f0
+        W6[C + b] = f1 + ff1 if dff else f1
+        W6[2 * C + b] = f2 + ff2 if dff else f2
         W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)

@@ -7,7 +7,7 @@ packed from a :class:`tiltcopter.Vehicle` by ``servo_params``, ``motor_params``,
 """
 
 from .aero import (AeroParams, AeroTable, aero_params, aero_wrench, airspeed_B, hull_drag_table,
-                   feedforward_drag, interpolate_table, linear_drag, load_aero_table, rotor_drag_wrench,
+                   hover_drag, interpolate_table, linear_drag, load_aero_table, rotor_drag_wrench,
                    write_aero_table)
 from .esc import speed_to_voltage
 from .motor import (MotorParams, check_step, electrical_power, electrical_time_constant, esc_voltage,
@@ -35,7 +35,7 @@ __all__ = [
     "supply_current", "check_step", "speed_to_voltage",
     # aerodynamics and wind
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
-    "aero_wrench", "airspeed_B", "hull_drag_table", "write_aero_table", "rotor_drag_wrench", "feedforward_drag",
+    "aero_wrench", "airspeed_B", "hull_drag_table", "write_aero_table", "rotor_drag_wrench", "hover_drag",
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
     "wind_velocity_W", "WIND_STATE_SIZE",
     # sensors

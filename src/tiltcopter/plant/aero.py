@@ -54,7 +54,7 @@ __all__ = [
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
     "aero_wrench", "airspeed_B", "hull_drag_table", "rotor_hull_drag_table", "write_aero_table",
     "aero_configuration", "shipped_tables", "MAX_TABLE_BYTES", "NONE", "LINEAR", "TABLE",
-    "rotor_drag_wrench", "feedforward_drag",
+    "rotor_drag_wrench", "hover_drag",
 ]
 
 NONE, LINEAR, TABLE = 0, 1, 2
@@ -200,10 +200,10 @@ def aero_params(vehicle) -> AeroParams:
     return AeroParams(LINEAR, np.asarray(a.linear_drag, dtype=float), None, **extra)
 
 
-def feedforward_drag(vehicle) -> np.ndarray:
-    """The drag per body axis a controller feeds forward, N/(m/s), ``(3,)``: ``linear_drag`` plus,
-    with rotor drag, the rotors' in-plane drag at the level hover, ``N lambda_1 w_hover`` in
-    body x and y (``w_hover`` the speed at which every rotor carries ``m g / N``)."""
+def hover_drag(vehicle) -> np.ndarray:
+    """The vehicle's whole drag per body axis at the level hover, N/(m/s), ``(3,)``: ``linear_drag``
+    plus, with rotor drag, the rotors' in-plane drag ``N lambda_1 w_hover`` in body x and y
+    (rotors at rest, ``w_hover`` the speed at which every rotor carries ``m g / N``)."""
     a = vehicle.aero
     if a is None:
         return np.zeros(3)
