@@ -174,8 +174,9 @@ class DisturbanceConfig(_Frozen):
     def tuned(cls) -> DisturbanceConfig:
         """The force estimate at 8 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
         and mean wind with noisy sensors (``benchmarks/wind.py``: at 50 and 15 ms gusts were
-        rejected less, calm air the same); no torque estimate, as the plant's wind makes no
-        moment and the differentiated gyro only adds noise to the attitude loop."""
+        rejected less, calm air the same); no torque estimate: the wind's moments (the rotors'
+        drag at their hubs, ``plant.aero``) are left to the attitude integrators, as a torque
+        estimate at 20 ms lost every flight of that benchmark, calm air's too."""
         return cls(force_time_constant=0.008, torque_time_constant=None)
 
 
