@@ -12,7 +12,7 @@ one JSON object of the same numbers.
 ``--old-limits`` caps the integrators as before the authority-based limits (position m g / 4,
 attitude m g lever / 20): with ``--disturbance off`` the controller as it was.
 Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--torque-tau S]
-[--old-limits] [--position-bandwidth W]`` (``ControllerConfig.for_wind``: ``--disturbance on --position-bandwidth 4``).
+[--old-limits] [--position-bandwidth W] [--preset NAME]`` (``ControllerConfig.for_wind``: ``--disturbance on --position-bandwidth 4``).
 """
 
 import argparse
@@ -95,9 +95,10 @@ def main():
                     help="the torque estimate's time constant, s (with --disturbance on; default: none)")
     ap.add_argument("--old-limits", action="store_true")
     ap.add_argument("--position-bandwidth", type=float, default=2.0, help="rad/s (ControllerConfig.for_vehicle)")
+    ap.add_argument("--preset", default="double-tilt", help="double-tilt-aero: with the rotors' drag and its moments")
     args = ap.parse_args()
     pre = PRE if args.start == "settled" else 0.0
-    v = tc.Vehicle.from_preset("double-tilt")
+    v = tc.Vehicle.from_preset(args.preset)
     ref = PaperManoeuvre(np.radians(55.0)).sample(1e-3)
     x0 = np.r_[ref.p_W[0], ref.q_WB[0], np.zeros(6)]
     kw = {}
@@ -157,7 +158,7 @@ def main():
             bound[f"{kt} kt"] = least_step_drift(D * kt * KT, v.gravity, rate, np.arccos(v.weight / t_max)) * 1e3
         print("least peak drift in a step of mean wind at the servos' rate limit (mm): "
               + ", ".join(f"{k} {x:.1f}" for k, x in bound.items()))
-    print(json.dumps({"least_step_drift_mm": bound, "disturbance": args.disturbance, "start": args.start, "tau": args.tau, "torque_tau": args.torque_tau,
+    print(json.dumps({"preset": args.preset, "least_step_drift_mm": bound, "disturbance": args.disturbance, "start": args.start, "tau": args.tau, "torque_tau": args.torque_tau,
                       "old_limits": args.old_limits, "position_bandwidth": args.position_bandwidth, "levels": table}))
 
 

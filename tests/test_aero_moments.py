@@ -14,7 +14,7 @@ from tiltcopter.model.rotations import euler_to_quat
 from tiltcopter.plant.aero import aero_params, aero_wrench, hover_drag, rotor_drag_wrench
 from tiltcopter.plant.wind import Wind, wind_filter
 
-V = Vehicle.from_preset("double-tilt")
+V = Vehicle.from_preset("double-tilt-aero")
 LAM, MU = V.aero.rotor_drag, V.aero.rolling_moment
 W0 = 540.0  # rad/s, every rotor
 
@@ -142,14 +142,14 @@ def test_hover_drag_is_the_linear_drag_plus_the_rotors_at_hover():
     w_h = np.sqrt(A.mass * A.gravity / (V.n_arms * A.k))
     expect = np.asarray(V.aero.linear_drag) + np.array([1.0, 1.0, 0.0]) * V.n_arms * LAM * w_h[0]
     np.testing.assert_allclose(hover_drag(V), expect, rtol=1e-14)
-    # the preset splits Faessler et al.'s identified 0.465 N/(m/s) between the hull and the rotors
-    np.testing.assert_allclose(hover_drag(V)[:2], 0.465, rtol=1e-5)
+    # the preset splits Faessler et al.'s identified 0.465 N/(m/s) (double-tilt's) between the hull and the rotors
+    np.testing.assert_allclose(hover_drag(V)[:2], Vehicle.from_preset("double-tilt").aero.linear_drag[:2], rtol=1e-5)
 
 
 def test_wind_reaches_the_attitude_through_the_moments():
     """A hover in a mean wind ramping to 12 m/s (true state, no observer): with the moments the
-    attitude error is three times what the same total drag at the centre of mass (no moment)
-    makes.  The moments' vehicle (the preset) flies the same in the reference loop (test_engine)."""
+    attitude error is three times what the same total drag at the centre of mass (no moment,
+    the double-tilt preset's 0.465 N/(m/s)) makes."""
     lumped = V.replace(aero__linear_drag=tuple(hover_drag(V)), aero__rotor_drag=0.0, aero__rolling_moment=0.0)
     ref = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     wind = Wind(mean_W=(12.0, 0.0, 0.0), ramp_time=0.3)

@@ -114,6 +114,16 @@ def test_full_loop_equals_reference_with_turbulence_and_without_the_moving_parts
     compare(V, 0.15, tilted_ref(0.2), wind=wind, gyroscopic=False, servo_reaction=False, seed=3)
 
 
+def test_aerodynamic_moments_in_turbulence_equal_reference():
+    """The rotors' drag at their hubs and rolling moments (double-tilt-aero), the hull's drag at a
+    centre of pressure off the centre of mass, the drag fed forward in the rotors' planes, in a
+    turbulent mean wind with noisy sensors: the engine equals the reference step by step."""
+    va = Vehicle.from_preset("double-tilt-aero").replace(aero__centre_of_pressure=(0.01, -0.02, 0.03))
+    wind = Wind(mean_W=(8.0, -3.0, 0.5), turbulence="dryden")
+    ref = PaperManoeuvre(np.radians(30)).sample(DT)
+    compare(va, 0.2, ref, wind=wind, seed=7)
+
+
 def test_disturbance_observer_force_and_torque_in_a_ramping_wind_equal_reference():
     """The observer's force and torque parts (the default estimates only the force) with noisy
     sensors, a mean wind ramping in and turbulence: the engine equals the reference step by step."""

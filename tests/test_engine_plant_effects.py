@@ -26,7 +26,8 @@ X0 = np.r_[0.0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]
 
 
 def with_table(name):
-    return V.replace(aero__model="table", aero__table=name)
+    # the shipped tables hold the rotors' drag themselves (plant.aero.rotor_hull_drag_table)
+    return V.replace(aero__model="table", aero__table=name, aero__rotor_drag=0.0, aero__rolling_moment=0.0)
 
 
 def tilted_ref(roll=0.3):
@@ -154,8 +155,10 @@ def test_servo_step_gives_the_body_minus_I_theta_ddot_about_the_joint_axis(joint
     cmd[j] += step
 
     def run(on):
-        # the reaction alone: the rotors' gyroscopic torque off in both runs
-        return simulate(V, 0.002, controller=lambda t, y: cmd, sensors=False, log_rate=1000, servo_reaction=on,
+        # the reaction alone: the rotors' gyroscopic torque and their drag's damping of the body
+        # rate (plant.aero) off in both runs
+        return simulate(V.replace(aero__rotor_drag=0.0, aero__rolling_moment=0.0), 0.002,
+                        controller=lambda t, y: cmd, sensors=False, log_rate=1000, servo_reaction=on,
                         gyroscopic=False)
 
     on, off = run(True), run(False)
