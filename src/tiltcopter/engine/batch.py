@@ -197,9 +197,11 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     r[k.V_GYRO] = float(gyroscopic)
     r[k.V_WEIGHT] = vehicle.weight
     ap = aero_params(vehicle)
-    # the controller's drag feed-forward uses linear_drag whatever the plant's model
+    # the controller's drag feed-forward uses linear_drag (and rotor_drag, V_RDRAG) whatever the plant's model
     r[k.V_DRAG:k.V_DRAG + 3] = ap.D
     r[k.V_PDRAG:k.V_PDRAG + 3] = ap.D if ap.kind == LINEAR else 0.0
+    r[k.V_RDRAG], r[k.V_RROLL] = ap.rotor_drag, ap.rolling_moment
+    r[k.V_CP:k.V_CP + 3] = ap.centre_of_pressure if ap.kind == LINEAR else 0.0
     r[k.V_TAB] = -1.0
     if ap.kind == TABLE:
         if tables is None:

@@ -280,7 +280,10 @@ V_INVM = 144       # 1 / mass
 # disturbance observer (control.config.DisturbanceConfig): on flag, filter coefficients a_F, a_M
 V_DOB, V_DOBF, V_DOBM = 145, 146, 147
 V_WRAMP = 148      # the mean wind's ramp time, s (0: none; plant.wind.Wind.ramp_time)
-NV = 149
+# aerodynamic moments (plant.aero): the rotors' drag lambda_1 and rolling moment mu_1, the
+# linear drag's centre of pressure (3, m)
+V_RDRAG, V_RROLL, V_CP = 149, 150, 151
+NV = 154
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -500,6 +503,7 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 # ---- plant ---------------------------------------------------------------------------
 MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES, MODE_NEAR = 1, 2, 4, 8, 16, 32
+MODE_AERO = 64     # a vehicle with rotor drag, rolling moment or a centre of pressure off the centre of mass
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -544,7 +548,7 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
     """The ``mode`` bits of ``derivative`` and ``rk4_step`` for a chunk, found once per run: the
     gyroscopic and servo-reaction terms on; the lean rotor loop (every servo first order, every
     motor a DC motor with quasi-static current); a motor with Coulomb friction; a vehicle with a
-    table; every servo's rate limit so low that no RK4 stage moves an angle by half of
+    table; a vehicle with aerodynamic moments (rotor drag, rolling moment, centre of pressure); every servo's rate limit so low that no RK4 stage moves an angle by half of
     ``SMALL_TURN`` (a joint's rate is within its limit in every servo model)."""
     C = len(tag[0])
     N = len(tag[1])
@@ -559,14 +563,18 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
         for base in (R_SA, R_SB):
             near &= (P[(NV + base * N) * C + j] == 0.0) | (dt * P[(NV + (base + 4) * N) * C + j] <= 0.5 * SMALL_TURN)
     tabled = False
+    aero = False
     for b in range(C):
         tabled |= P[V_TAB * C + b] >= 0.0
+        for f in range(V_RDRAG, V_CP + 3):
+            aero |= P[f * C + b] != 0.0
     return ((MODE_GYRO if gyro_on else 0) | (MODE_REACT if react_on else 0) | (MODE_LEAN if lean else 0)
-            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0))
+            | (MODE_COULOMB if coulomb else 0) | (MODE_TABLES if tabled else 0) | (MODE_NEAR if near else 0)
+            | (MODE_AERO if aero else 0))
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o, aero_on):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
     other models left out.  The servo angles' sines and cosines by angle addition
@@ -702,6 +710,26 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         Mx -= tc * gx + (oy * Hz - oz * Hy)
         My -= tc * gy + (oz * Hx - ox * Hz)
         Mz -= tc * gz + (ox * Hy - oy * Hx)
+    if aero_on:
+        # rotor drag -lambda_1 |w| v_perp at the hub and rolling moment -mu_1 |w| v_perp, v_perp
+        # the in-plane part of the hub's airspeed v_B + omega x r - R^T wind_W (plant.aero.rotor_drag_wrench)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
+        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
+        ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        vx = (Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + (oy * rz - oz * ry)
+        vy = (Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + (oz * rx - ox * rz)
+        vz = (Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + (ox * ry - oy * rx)
+        vn = vx * Dx + vy * Dy + vz * Dz
+        px, py, pz = vx - vn * Dx, vy - vn * Dy, vz - vn * Dz
+        cd = -P[V_RDRAG * C + b] * abs(w)
+        cr = -P[V_RROLL * C + b] * abs(w)
+        dFx, dFy, dFz = cd * px, cd * py, cd * pz
+        Fx += dFx
+        Fy += dFy
+        Fz += dFz
+        Mx += (ry * dFz - rz * dFy) + cr * px
+        My += (rz * dFx - rx * dFz) + cr * py
+        Mz += (rx * dFy - ry * dFx) + cr * pz
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
@@ -749,6 +777,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     NA = tag[2]
     gyro_on = (mode & MODE_GYRO) != 0
     react_on = (mode & MODE_REACT) != 0
+    aero_on = (mode & MODE_AERO) != 0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
     for j in range(NA * C):
@@ -766,11 +795,11 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     if mode & MODE_LEAN:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o, aero_on)
     else:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o, aero_on)
     if C == 1:
         for f in range(NWR):
             s = 0.0
@@ -785,11 +814,26 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
-        # the plant's linear drag of the airspeed v_B - R^T wind_W
+        # the plant's linear drag of the airspeed v_B - R^T wind_W (+ omega x r_cp at its centre of
+        # pressure r_cp, whose moment r_cp x F it adds)
         ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
-        WR[b] += -P[V_PDRAG * C + b] * (vx - (R00 * ux + R10 * uy + R20 * uz))
-        WR[C + b] += -P[(V_PDRAG + 1) * C + b] * (vy - (R01 * ux + R11 * uy + R21 * uz))
-        WR[2 * C + b] += -P[(V_PDRAG + 2) * C + b] * (vz - (R02 * ux + R12 * uy + R22 * uz))
+        ax, ay, az = vx - (R00 * ux + R10 * uy + R20 * uz), vy - (R01 * ux + R11 * uy + R21 * uz), \
+            vz - (R02 * ux + R12 * uy + R22 * uz)
+        if aero_on:
+            cx, cy, cz = P[V_CP * C + b], P[(V_CP + 1) * C + b], P[(V_CP + 2) * C + b]
+            ax += wy * cz - wz * cy
+            ay += wz * cx - wx * cz
+            az += wx * cy - wy * cx
+        fx = -P[V_PDRAG * C + b] * ax
+        fy = -P[(V_PDRAG + 1) * C + b] * ay
+        fz = -P[(V_PDRAG + 2) * C + b] * az
+        WR[b] += fx
+        WR[C + b] += fy
+        WR[2 * C + b] += fz
+        if aero_on:
+            WR[3 * C + b] += cy * fz - cz * fy
+            WR[4 * C + b] += cz * fx - cx * fz
+            WR[5 * C + b] += cx * fy - cy * fx
         K[b] = _fma(R00, vx, _fma(R01, vy, R02 * vz))
         K[C + b] = _fma(R10, vx, _fma(R11, vy, R12 * vz))
         K[2 * C + b] = _fma(R20, vx, _fma(R21, vy, R22 * vz))
@@ -1414,6 +1458,24 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         g0, g1, g2 = _lead_apply(ls, lc, R00 * vr0 + R10 * vr1 + R20 * vr2, R01 * vr0 + R11 * vr1 + R21 * vr2,
                                  R02 * vr0 + R12 * vr1 + R22 * vr2, l0, l1, l2)
         dff = P[V_DFF * C + b] > 0.5
+        # the drag fed forward: D g and every rotor's in-plane drag lambda_1 |w| (g - (g . n) n) at the
+        # plant's servo angles and motor speeds (Controller.drag_feedforward)
+        lam = P[V_RDRAG * C + b]
+        ff0, ff1, ff2 = P[V_DRAG * C + b] * g0, P[(V_DRAG + 1) * C + b] * g1, P[(V_DRAG + 2) * C + b] * g2
+        if lam != 0.0:
+            for i in range(NA):
+                def pn(f):
+                    return P[(NV + f * N) * C + i * C + b]
+                sa, ca = sincos(Z[13 * C + i * C + b])
+                sb, cb = sincos(Z[(13 + 2 * N) * C + i * C + b])
+                nx = sb * (ca * pn(R_RBA + 1) + sa * pn(R_RBA + 2)) - cb * pn(R_RBA)
+                ny = sb * (ca * pn(R_RBA + 4) + sa * pn(R_RBA + 5)) - cb * pn(R_RBA + 3)
+                nz = sb * (ca * pn(R_RBA + 7) + sa * pn(R_RBA + 8)) - cb * pn(R_RBA + 6)
+                aw = lam * abs(Z[(13 + 4 * N) * C + i * C + b])
+                gn = g0 * nx + g1 * ny + g2 * nz
+                ff0 += aw * (g0 - gn * nx)
+                ff1 += aw * (g1 - gn * ny)
+                ff2 += aw * (g2 - gn * nz)
         # disturbance observer (control.controller): the accelerometer (less the estimator's bias)
         # against the rotors' force and the drag fed forward, the body rate's change against the
         # last update's torque
@@ -1423,8 +1485,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         sx = m * (Y[10 * C + b] - Y[Y_EBA * C + b]) - W6[b]
         sy = m * (Y[11 * C + b] - Y[(Y_EBA + 1) * C + b]) - W6[C + b]
         sz = m * (Y[12 * C + b] - Y[(Y_EBA + 2) * C + b]) - W6[2 * C + b]
-        sx, sy, sz = ((sx + P[V_DRAG * C + b] * g0, sy + P[(V_DRAG + 1) * C + b] * g1,
-                       sz + P[(V_DRAG + 2) * C + b] * g2) if dff else (sx, sy, sz))
+        sx, sy, sz = (sx + ff0, sy + ff1, sz + ff2) if dff else (sx, sy, sz)
         dWx = aF * S[18 * C + b] + (1.0 - aF) * (R00 * sx + R01 * sy + R02 * sz)
         dWy = aF * S[19 * C + b] + (1.0 - aF) * (R10 * sx + R11 * sy + R12 * sz)
         dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
@@ -1443,9 +1504,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         FWx, FWy, FWz = (FWx - dWx, FWy - dWy, FWz - dWz) if dob else (FWx, FWy, FWz)
         f0, f1, f2 = _lead_apply(ls, lc, R00 * FWx + R10 * FWy + R20 * FWz, R01 * FWx + R11 * FWy + R21 * FWz,
                                  R02 * FWx + R12 * FWy + R22 * FWz, l0, l1, l2)
-        W6[b] = f0 + P[V_DRAG * C + b] * g0 if dff else f0
-        W6[C + b] = f1 + P[(V_DRAG + 1) * C + b] * g1 if dff else f1
-        W6[2 * C + b] = f2 + P[(V_DRAG + 2) * C + b] * g2 if dff else f2
+        W6[b] = f0 + ff0 if dff else f0
+        W6[C + b] = f1 + ff1 if dff else f1
+        W6[2 * C + b] = f2 + ff2 if dff else f2
         W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
