@@ -45,19 +45,79 @@ def cache_dir() -> str | None:
     return os.path.join(base, "tiltcopter")
 
 
+_SOURCES: list = []
+
+
+def compiled_sources() -> list[str]:
+    """The package's files whose code is compiled: those that define kernels (``njit``,
+    ``cfunc``, intrinsics) and the package modules they import (a kernel compiles functions of
+    other files: the random draws, the allocators' limits, the plug-ins' kernels), so that each
+    cached kernel is as fresh as all of them, not its own file alone."""
+    import re
+
+    if not _SOURCES:
+        texts = {}
+        for root, _, names in os.walk(PACKAGE):
+            for name in names:
+                if name.endswith(".py"):
+                    path = os.path.join(root, name)
+                    with open(path, encoding="utf-8", errors="replace") as f:
+                        texts[path] = f.read()
+        found = {p for p, t in texts.items() if re.search(r"njit|cfunc|@intrinsic", t)}
+        for path in list(found):
+            here = os.path.dirname(path)
+            # module-level imports (those inside functions serve the Python side)
+            for dots, mod, names in re.findall(r"^from (\.+)([\w.]*) import ([\w, ]+)", texts[path], re.M):
+                base = here
+                for _ in range(len(dots) - 1):
+                    base = os.path.dirname(base)
+                target = os.path.join(base, *mod.split(".")) if mod else base
+                cands = [target + ".py"] if mod else [os.path.join(target, n.split()[0] + ".py")
+                                                      for n in names.split(",") if n.strip()]
+                found.update(c for c in cands if c in texts)
+        _SOURCES.extend(sorted(found))
+    return _SOURCES
+
+
+def source_stamp() -> str:
+    """A digest of the compiled sources' names, sizes and modification times (and Numba's version)."""
+    import hashlib
+
+    import numba
+
+    h = hashlib.sha1(numba.__version__.encode())
+    for path in compiled_sources():
+        st = os.stat(path)
+        h.update(f"{os.path.relpath(path, PACKAGE)}:{st.st_mtime_ns}:{st.st_size};".encode())
+    return h.hexdigest()
+
+
 class EngineCacheLocator(UserProvidedCacheLocator):
-    """Numba cache locator for the files of the tiltcopter package alone (others fall through)."""
+    """Numba cache locator for the files of the tiltcopter package alone (others fall through):
+    in ``cache_dir()`` (or Numba's ``NUMBA_CACHE_DIR``), fresh while every compiled source is."""
 
     def __init__(self, py_func, py_file):
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
-        rel = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), PACKAGE)
-        self._cache_path = os.path.join(cache_dir(), rel)
+        base = cache_dir()
+        if base is None:
+            from numba.core import config
+            self._cache_path = os.path.join(config.CACHE_DIR, self.get_suitable_cache_subpath(py_file))
+        else:
+            rel = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), PACKAGE)
+            self._cache_path = os.path.join(base, rel)
+
+    def get_source_stamp(self):
+        return source_stamp()
 
     @classmethod
     def from_function(cls, py_func, py_file):
-        if cache_dir() is None or not os.path.abspath(py_file).startswith(PACKAGE + os.sep):
+        if not os.path.abspath(py_file).startswith(PACKAGE + os.sep):
             return None
+        if cache_dir() is None:
+            from numba.core import config
+            if not config.CACHE_DIR:
+                return None
         return super(UserProvidedCacheLocator, cls).from_function(py_func, py_file)
 
 
@@ -198,15 +258,7 @@ def _folder() -> str:
 
 
 def _stamp() -> str:
-    import hashlib
-
-    import numba
-
-    h = hashlib.sha1(numba.__version__.encode())
-    for name in ("kernels.py", "random.py"):
-        st = os.stat(os.path.join(PACKAGE, "engine", name))
-        h.update(f"{name}{st.st_mtime_ns}{st.st_size}".encode())
-    return h.hexdigest()[:16]
+    return source_stamp()[:16]
 
 
 def _marker(C: int, slots: int) -> str:
