@@ -305,3 +305,43 @@ def test_rotor_weights_shift_effort():
     heavy = ExactAllocator(v, AllocationConfig(rotor_weights=(4.0, 1.0, 4.0, 1.0))).allocate(F, np.zeros(3), rest, rest)
     assert wrench_error(v, heavy, F, np.zeros(3)) < 1e-9
     assert np.all(heavy.thrust[[0, 2]] < base.thrust[[0, 2]])
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), name=st.sampled_from(["double-tilt", "single-tilt", "traditional", "crazyflie"]),
+       mask=masks, scale=st.sampled_from([1.0, 3.0, 10.0]))
+def test_exact_and_paper_never_command_outside_travel_or_speed_cap(seed, name, mask, scale):
+    """Wrenches up to ten times the vehicle's weight in any direction: the exact and paper
+    allocators clip the rotors that would leave their travel or exceed the speed cap and solve
+    the rest again, so every command is within the limits and no rotor switched off turns."""
+    v = VEHICLES[name]
+    rng = np.random.default_rng(seed)
+    active = np.array(mask)
+    a0, b0, _ = random_state(v, rng, active)
+    F = rng.normal(0, scale * v.weight, 3) + [0, 0, v.weight]
+    M = rng.normal(0, scale * v.weight * 0.05, 3)
+    for alloc in (EXACT[name], PAPER[name]):
+        r = alloc.allocate(F, M, a0, b0, active=active)
+        assert r.within_limits and np.all(r.omega[~active] == 0)
+        assert np.all(np.abs(r.omega) <= v.arrays.max_speed * (1 + 1e-12))
+
+
+def test_saturating_demand_is_served_by_the_other_rotors():
+    """A torque beyond what the rotors' min-norm split can give within the speed cap: the rotors
+    that saturate are held at the cap and the rest solved again for what is left, so the wrench
+    is met more closely than by clipping each rotor's speed alone."""
+    v = VEHICLES["double-tilt"]
+    alloc = EXACT["double-tilt"]
+    g = alloc.geo
+    a0 = b0 = np.full(4, np.pi / 2)
+    F, M = np.array([0.0, 0.0, 2.2 * v.weight]), np.array([0.4, 0.0, 0.0])
+    r = alloc.allocate(F, M, a0, b0)
+    z = alloc._solver(alloc._rest_lever, np.ones(4, dtype=bool), np.arange(4)) @ np.r_[F, M]
+    raw = [recover_rotor(g, i, z[3 * i:3 * i + 3], a0[i], b0[i]) for i in range(4)]
+    T_raw = np.array([t for _, _, t in raw])
+    assert np.any(T_raw > g.thrust_max) and r.within_limits and np.any(np.isclose(r.thrust, g.thrust_max))
+    clipped = np.minimum(T_raw, g.thrust_max)
+    F1, M1 = g.wrench(np.array([a for a, _, _ in raw]), np.array([b for _, b, _ in raw]), clipped)
+    err_clip = np.linalg.norm(np.r_[F1 - F, (M1 - M) / g.l_ref])
+    err = np.linalg.norm(np.r_[r.force_B - F, (r.moment_B - M) / g.l_ref])
+    assert err < 0.5 * err_clip

@@ -182,24 +182,61 @@ def test_servos_that_turn_far_within_a_stage_take_full_sines_and_cosines():
 
 
 @pytest.mark.parametrize("method", ["exact", "paper"])
-def test_compiled_allocation_equals_the_allocators(method):
-    """One control update from random states: the allocator twin gives the reference's angles and speeds."""
+@pytest.mark.parametrize("vehicle", [V, Vehicle.from_preset("single-tilt")], ids=["double-tilt", "single-tilt"])
+def test_compiled_allocation_equals_the_allocators(method, vehicle):
+    """One control update from random states: the allocator twin gives the reference's angles and
+    speeds, for wrenches within reach, beyond the servos' travel and the speed cap (clipped and
+    solved again) and with a rotor switched off (its weight column 0), each case several times."""
     rng = np.random.default_rng(4)
-    cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method=method))
-    alloc = (ExactAllocator if method == "exact" else PaperAllocator)(V, cfg.allocation)
-    rows = pack_parameters([V], [cfg], gyroscopic=False, sensors=False, noise=False, wind_filter=wind_filter(Wind(), DT))
-    P = to_chunks(rows, 1)[0]
-    N = V.n_arms
-    for _ in range(40):
-        w6 = np.r_[rng.normal(0, 3, 3) + [0, 0, 9.81], rng.normal(0, 0.2, 3)]
+    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method))
+    alloc = (ExactAllocator if method == "exact" else PaperAllocator)(vehicle, cfg.allocation)
+    rows = pack_parameters([vehicle], [cfg], gyroscopic=False, sensors=False, noise=False,
+                           wind_filter=wind_filter(Wind(), DT))
+    N = vehicle.n_arms
+    NS = rotor_slots(N)
+    SW = np.zeros(k.sw_fields(NS))
+    saturated = off = 0
+    for j in range(60):
+        active = np.ones(N, dtype=bool)
+        if j % 3 == 1:
+            active[rng.integers(N)] = False
+        scale = (3.0, 15.0, 40.0)[j % 3]
+        w6 = np.r_[rng.normal(0, scale, 3) + [0, 0, 9.81], rng.normal(0, scale / 10, 3)]
         a0, b0 = rng.uniform(0.1, 3.0, N), rng.uniform(0.1, 3.0, N)
+        P = to_chunks(rows, 1)[0]
+        P[k.NV + k.R_WCOL * NS + np.flatnonzero(~active)] = 0.0
         oa, ob, oT = np.empty(N), np.empty(N), np.empty(N)
-        (k.allocate_exact if method == "exact" else k.allocate_paper)(P, rotor_slots(N), N, 1, 0, w6, a0, b0, oa, ob,
-                                                                         oT)
-        ref = alloc.allocate(w6[:3], w6[3:], a0, b0, np.zeros(N))
+        (k.allocate_exact if method == "exact" else k.allocate_paper)(P, NS, N, 1, 0, w6, a0, b0, oa, ob, oT, SW)
+        ref = alloc.allocate(w6[:3], w6[3:], a0, b0, np.zeros(N), active=active)
+        free = alloc.allocate(w6[:3], w6[3:], a0, b0, np.zeros(N))
+        saturated += bool(active.all() and not alloc.geo.within_limits(*_unlimited(alloc, w6, a0, b0), active))
+        off += not active.all()
+        assert ref.within_limits and np.all(ref.omega[~active] == 0) and free.within_limits
         np.testing.assert_allclose(oa, ref.alpha, rtol=RTOL, atol=RTOL)
         np.testing.assert_allclose(ob, ref.beta, rtol=RTOL, atol=RTOL)
         np.testing.assert_allclose(oT, ref.thrust, rtol=RTOL, atol=RTOL * 10)
+    assert saturated >= 15 and off == 20
+
+
+def _unlimited(alloc, w6, a0, b0):
+    """The allocation without limits (every rotor, the first pass alone): angles and speeds."""
+    from tiltcopter.control.allocation import recover_rotor
+
+    g = alloc.geo
+    if isinstance(alloc, ExactAllocator):
+        z = alloc._solver(alloc._rest_lever, np.ones(g.n, dtype=bool), np.arange(g.n)) @ w6
+        out = [recover_rotor(g, i, g.basis[i] @ z[sum(e.shape[1] for e in g.basis[:i]):][:g.basis[i].shape[1]],
+                             a0[i], b0[i]) for i in range(g.n)]
+    else:
+        lim = alloc._limits
+        alloc._limits = lambda *a, **kw: None
+        try:
+            r = alloc.allocate(w6[:3], w6[3:], a0, b0)
+        finally:
+            alloc._limits = lim
+        out = list(zip(r.alpha, r.beta, r.thrust))
+    a, b, T = (np.array(x) for x in zip(*out))
+    return a, b, g.speed(T)
 
 
 def test_vehicle_result_independent_of_batch_size_and_position():

@@ -299,6 +299,211 @@ def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) ->
     return best[1]
 
 
+# ---- limits: clip and re-solve ---------------------------------------------------------
+# Plain scalar code on flat arrays: the engine compiles these very functions (engine.kernels),
+# so the NumPy allocators and the compiled ones take the same steps in the same order.
+# Per rotor, ``NLG`` fields of ``g``: the joints' tilt flags and travel, the thrust range (N),
+# drag-to-thrust ratio ``c``, the fixed angles, the number of subspace columns, ``R_BA``
+# (row-major), the lever ``rho`` and the subspace's columns ``E`` (arm frame, one after another).
+LG_ATILT, LG_BTILT, LG_AMIN, LG_AMAX, LG_BMIN, LG_BMAX, LG_TMIN, LG_TMAX, LG_C, LG_AFIX, LG_BFIX, LG_NE = range(12)
+LG_RBA, LG_RHO, LG_E = 12, 21, 24
+NLG = 33
+LIMIT_TOL = 1e-12
+"""A pivot of the re-solve's 6 x 6 system below this, relative to its largest diagonal entry, is rank lost."""
+
+
+def limit_violation(g, i, a, b, T) -> int:
+    """How rotor ``i``'s ``(a, b, T)`` leaves its limits: 0 not (to ``ANGLE_TOL`` and 1e-12 of the
+    thrust range), 2 only alpha's travel while beta tilts (its force can stay in the plane of the
+    nearest alpha), 1 otherwise (thrust, or beta's travel)."""
+    o = i * NLG
+    bad = T > g[o + LG_TMAX] * (1.0 + 1e-12) or T < g[o + LG_TMIN] * (1.0 + 1e-12)
+    if g[o + LG_BTILT] > 0.5 and (b < g[o + LG_BMIN] - ANGLE_TOL or b > g[o + LG_BMAX] + ANGLE_TOL):
+        bad = True
+    if bad:
+        return 1
+    if g[o + LG_ATILT] > 0.5 and (a < g[o + LG_AMIN] - ANGLE_TOL or a > g[o + LG_AMAX] + ANGLE_TOL):
+        return 2 if g[o + LG_BTILT] > 0.5 else 1
+    return 0
+
+
+def limit_clip(g, i, fx, fy, fz, a, b):
+    """Rotor ``i`` saturated: its angles clipped into their travel and the thrust along that direction
+    nearest the desired force ``f`` (arm frame, N), clipped to the thrust range: ``(a, b, T)``."""
+    o = i * NLG
+    ac = min(max(a, g[o + LG_AMIN]), g[o + LG_AMAX]) if g[o + LG_ATILT] > 0.5 else g[o + LG_AFIX]
+    bc = min(max(b, g[o + LG_BMIN]), g[o + LG_BMAX]) if g[o + LG_BTILT] > 0.5 else g[o + LG_BFIX]
+    sb = math.sin(bc)
+    t = -math.cos(bc) * fx + math.cos(ac) * sb * fy + math.sin(ac) * sb * fz
+    return ac, bc, min(max(t, g[o + LG_TMIN]), g[o + LG_TMAX])
+
+
+def limit_residual(g, n, fixed, a, b, T, w, s, r) -> None:
+    """``r`` (6) = the scaled wrench ``S w`` less what the fixed rotors give (moments times ``s = 1/l_ref``)."""
+    for j in range(6):
+        r[j] = w[j] if j < 3 else s * w[j]
+    for i in range(n):
+        if fixed[i] != 1.0:
+            continue
+        o = i * NLG
+        sb = math.sin(b[i])
+        dx, dy, dz = -math.cos(b[i]), math.cos(a[i]) * sb, math.sin(a[i]) * sb
+        Fx = T[i] * (g[o + LG_RBA] * dx + g[o + LG_RBA + 1] * dy + g[o + LG_RBA + 2] * dz)
+        Fy = T[i] * (g[o + LG_RBA + 3] * dx + g[o + LG_RBA + 4] * dy + g[o + LG_RBA + 5] * dz)
+        Fz = T[i] * (g[o + LG_RBA + 6] * dx + g[o + LG_RBA + 7] * dy + g[o + LG_RBA + 8] * dz)
+        rx, ry, rz, c = g[o + LG_RHO], g[o + LG_RHO + 1], g[o + LG_RHO + 2], g[o + LG_C]
+        r[0] -= Fx
+        r[1] -= Fy
+        r[2] -= Fz
+        r[3] -= s * (ry * Fz - rz * Fy + c * Fx)
+        r[4] -= s * (rz * Fx - rx * Fz + c * Fy)
+        r[5] -= s * (rx * Fy - ry * Fx + c * Fz)
+
+
+def _limit_axis(g, o, k, fixed, pin):
+    """Column ``k`` (arm frame) of a rotor's force subspace: ``E``'s, or for a rotor pinned at the
+    alpha ``pin`` (``fixed`` 2) ``e_x`` and ``(0, cos pin, sin pin)``."""
+    if fixed == 2.0:
+        if k == 0:
+            return 1.0, 0.0, 0.0
+        return 0.0, math.cos(pin), math.sin(pin)
+    return g[o + LG_E + 3 * k], g[o + LG_E + 3 * k + 1], g[o + LG_E + 3 * k + 2]
+
+
+def _limit_column(g, o, ex, ey, ez, s, v, j) -> None:
+    """``v[j:j + 6]`` = a rotor's scaled wrench of a unit force ``e`` (arm frame): ``(R_BA e, s (rho x + c) R_BA e)``."""
+    Bx = g[o + LG_RBA] * ex + g[o + LG_RBA + 1] * ey + g[o + LG_RBA + 2] * ez
+    By = g[o + LG_RBA + 3] * ex + g[o + LG_RBA + 4] * ey + g[o + LG_RBA + 5] * ez
+    Bz = g[o + LG_RBA + 6] * ex + g[o + LG_RBA + 7] * ey + g[o + LG_RBA + 8] * ez
+    rx, ry, rz, c = g[o + LG_RHO], g[o + LG_RHO + 1], g[o + LG_RHO + 2], g[o + LG_C]
+    v[j], v[j + 1], v[j + 2] = Bx, By, Bz
+    v[j + 3] = s * (ry * Bz - rz * By + c * Bx)
+    v[j + 4] = s * (rz * Bx - rx * Bz + c * By)
+    v[j + 5] = s * (rx * By - ry * Bx + c * Bz)
+
+
+def limit_solve(g, n, fixed, pin, wc2, s, r, W, F) -> None:
+    """Weighted minimum-norm forces ``F`` (3 n, arm frame) of the rotors not fixed (``fixed`` 0, or 2:
+    in the plane of their pinned alpha ``pin``) for the scaled residual ``r``: ``z_i = wc2_i A_i^T y``
+    with ``(sum_i wc2_i A_i A_i^T) y = r`` by Cholesky, a pivot below ``LIMIT_TOL`` times the largest
+    diagonal entry dropped (its entry of ``y`` 0: a direction the rotors cannot reach); ``W`` (48) is
+    scratch: the factor, ``y``, a column."""
+    for j in range(48):
+        W[j] = 0.0
+    for i in range(n):
+        if fixed[i] == 1.0 or wc2[i] == 0.0:
+            continue
+        o = i * NLG
+        for k in range(2 if fixed[i] == 2.0 else int(g[o + LG_NE])):
+            ex, ey, ez = _limit_axis(g, o, k, fixed[i], pin[i])
+            _limit_column(g, o, ex, ey, ez, s, W, 42)
+            for p in range(6):
+                for q in range(p + 1):
+                    W[6 * p + q] += wc2[i] * (W[42 + p] * W[42 + q])
+    big = 0.0
+    for j in range(6):
+        big = max(big, W[7 * j])
+    for i in range(n):
+        if fixed[i] != 1.0:
+            F[3 * i], F[3 * i + 1], F[3 * i + 2] = 0.0, 0.0, 0.0
+    if not big > 0.0:
+        return
+    tol = LIMIT_TOL * big
+    for j in range(6):
+        d = W[7 * j]
+        for k in range(j):
+            d -= W[6 * j + k] * W[6 * j + k]
+        # a pivot at round-off: that direction is out of the rotors' reach (rank lost); y's entry 0
+        d = math.sqrt(d) if d > tol else 0.0
+        W[7 * j] = d
+        for p in range(j + 1, 6):
+            x = W[6 * p + j]
+            for k in range(j):
+                x -= W[6 * p + k] * W[6 * j + k]
+            W[6 * p + j] = x / d if d > 0.0 else 0.0
+    for j in range(6):
+        x = r[j]
+        for k in range(j):
+            x -= W[6 * j + k] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    for j in range(5, -1, -1):
+        x = W[36 + j]
+        for k in range(j + 1, 6):
+            x -= W[6 * k + j] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    for i in range(n):
+        if fixed[i] == 1.0 or wc2[i] == 0.0:
+            continue
+        o = i * NLG
+        for k in range(2 if fixed[i] == 2.0 else int(g[o + LG_NE])):
+            ex, ey, ez = _limit_axis(g, o, k, fixed[i], pin[i])
+            _limit_column(g, o, ex, ey, ez, s, W, 42)
+            z = 0.0
+            for p in range(6):
+                z += W[42 + p] * W[36 + p]
+            z *= wc2[i]
+            F[3 * i] += z * ex
+            F[3 * i + 1] += z * ey
+            F[3 * i + 2] += z * ez
+
+
+def limit_check(g, n, F, a, b, T, fixed, pin) -> bool:
+    """After an allocation or a re-solve and its recovery: each rotor not fixed that leaves its
+    limits is fixed: pinned at the nearest alpha (``fixed`` 2, ``pin``) when only alpha's travel is
+    left and it is not pinned yet, else saturated (``limit_clip``, ``fixed`` 1).  Returns whether
+    any was (then ``limit_solve`` solves for the rest again)."""
+    any_fixed = False
+    for i in range(n):
+        if fixed[i] == 1.0:
+            continue
+        v = limit_violation(g, i, a[i], b[i], T[i])
+        if v == 0:
+            continue
+        if v == 2 and fixed[i] == 0.0:
+            o = i * NLG
+            pin[i] = min(max(a[i], g[o + LG_AMIN]), g[o + LG_AMAX])
+            fixed[i] = 2.0
+        else:
+            a[i], b[i], T[i] = limit_clip(g, i, F[3 * i], F[3 * i + 1], F[3 * i + 2], a[i], b[i])
+            fixed[i] = 1.0
+        any_fixed = True
+    return any_fixed
+
+
+def limit_start(g, n, wc2, a0, b0, F, a, b, T, fixed, pin, resolve_off) -> bool:
+    """The first pass of the limits on an allocation ``(a, b, T)`` made for the desired forces ``F``
+    (3 n, arm frame) from the angles ``a0, b0``: a rotor switched off (``wc2 = 0``) is fixed at zero
+    thrust and its angles; with one off and ``resolve_off`` (an allocation that counted it), the
+    rest must be solved again; else ``limit_check``.  Returns whether the others must be solved
+    again (``limit_solve``)."""
+    off = False
+    for i in range(n):
+        fixed[i] = 0.0
+        pin[i] = 0.0
+        if wc2[i] == 0.0:
+            a[i], b[i], T[i] = a0[i], b0[i], 0.0
+            fixed[i] = 1.0
+            off = True
+    if off and resolve_off:
+        return True
+    return limit_check(g, n, F, a, b, T, fixed, pin)
+
+
+def limit_geometry(geo: RotorGeometry, lever) -> np.ndarray:
+    """The ``NLG`` fields per rotor of the limits (``lever``: ``rho``, (N, 3)), flat ``(N NLG,)``."""
+    g = np.zeros((geo.n, NLG))
+    g[:, LG_ATILT], g[:, LG_BTILT] = geo.alpha_tilt, geo.beta_tilt
+    g[:, LG_AMIN], g[:, LG_AMAX], g[:, LG_BMIN], g[:, LG_BMAX] = geo.alpha_min, geo.alpha_max, geo.beta_min, geo.beta_max
+    g[:, LG_TMIN], g[:, LG_TMAX] = geo.thrust_min, geo.thrust_max
+    g[:, LG_C], g[:, LG_AFIX], g[:, LG_BFIX] = geo.c, geo.alpha_fixed, geo.beta_fixed
+    g[:, LG_RBA:LG_RBA + 9] = geo.R_BA.reshape(geo.n, 9)
+    g[:, LG_RHO:LG_RHO + 3] = lever
+    for i, E in enumerate(geo.basis):
+        g[i, LG_NE] = E.shape[1]
+        g[i, LG_E:LG_E + 3 * E.shape[1]] = E.T.ravel()
+    return g.ravel()
+
+
 # ---- the allocators -------------------------------------------------------------------
 class _Allocator:
     """Common interface and batching; subclasses implement ``_one``."""
@@ -358,6 +563,44 @@ class _Allocator:
         out["within_limits"] = out["within_limits"].astype(bool)
         return Allocation(**out)
 
+    def _limits(self, w, a0, b0, F, a, b, T, active, lever, alpha0, beta0, resolve_off) -> list:
+        """Keep every rotor within its travel and thrust range, in place on ``a, b, T`` (N,):
+        ``limit_start``, then up to 2 N passes of ``limit_solve`` for the rotors not fixed,
+        ``recover_rotor`` and ``limit_check`` (the engine's allocators take the same steps).
+        ``F`` (N, 3): the desired forces in the arm frames; ``a0, b0``: the angles held.
+        Returns the fixed flags (1.0: saturated or off, 2.0: alpha pinned)."""
+        g = self.geo
+        n = g.n
+        geo = self._limit_geo(lever)
+        wcol = self.rotor_weights ** -0.5
+        wc2 = [float(wcol[i] * wcol[i]) if active[i] else 0.0 for i in range(n)]
+        fixed, pin = [0.0] * n, [0.0] * n
+        Fl = [float(x) for x in np.ravel(F)]
+        if not limit_start(geo, n, wc2, [float(x) for x in a0], [float(x) for x in b0], Fl, a, b, T, fixed, pin,
+                           resolve_off):
+            return fixed
+        r, W = [0.0] * 6, [0.0] * 48
+        s = 1.0 / g.l_ref
+        wl = [float(x) for x in w]
+        for _ in range(2 * n):
+            limit_residual(geo, n, fixed, a, b, T, wl, s, r)
+            limit_solve(geo, n, fixed, pin, wc2, s, r, W, Fl)
+            for i in range(n):
+                if fixed[i] != 1.0:
+                    a[i], b[i], T[i] = recover_rotor(g, i, Fl[3 * i:3 * i + 3], alpha0[i], beta0[i])
+            if not limit_check(geo, n, Fl, a, b, T, fixed, pin):
+                break
+        return fixed
+
+    def _limit_geo(self, lever) -> list:
+        cache = self.__dict__.setdefault("_limit_cache", {})
+        key = np.asarray(lever, dtype=float).tobytes()
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            cache[key] = limit_geometry(self.geo, lever).tolist()
+        return cache[key]
+
     def _result(self, alpha, beta, thrust, active) -> Allocation:
         g = self.geo
         a, b = g.angles(alpha, beta)
@@ -410,6 +653,22 @@ class ExactAllocator(_Allocator):
         """``(alpha, beta, thrust)`` (N,) for the stacked wrench ``w = (F_B, M_B)`` (6,)."""
         g = self.geo
         a, b = g.angles(alpha0, beta0)
+        if g.lever_constant:
+            # every rotor from the one cached solve; the limits take rotors switched off out (re-solving the rest)
+            every = np.ones(g.n, dtype=bool)
+            z = self._solver(self._rest_lever, every, np.arange(g.n)) @ w
+            a_new, b_new = np.array(a), np.array(b)
+            T = np.zeros(g.n)
+            F = np.zeros((g.n, 3))
+            j = 0
+            for i in range(g.n):
+                E = g.basis[i]
+                n = E.shape[1]
+                F[i] = E @ z[j:j + n]
+                a_new[i], b_new[i], T[i] = recover_rotor(g, i, F[i], alpha0[i], beta0[i])
+                j += n
+            self._limits(w, a, b, F, a_new, b_new, T, active, self._rest_lever, alpha0, beta0, True)
+            return a_new, b_new, T
         idx = np.flatnonzero(active)
         for _ in range(12):
             lever = self._rest_lever if g.lever_constant else g.levers(a, b)
@@ -422,10 +681,29 @@ class ExactAllocator(_Allocator):
                 n = E.shape[1]
                 a_new[i], b_new[i], T[i] = recover_rotor(g, i, E @ z[j:j + n], alpha0[i], beta0[i])
                 j += n
-            if g.lever_constant or np.max(np.abs(g.levers(a_new, b_new) - lever)) < 1e-15:
-                return a_new, b_new, T
+            if np.max(np.abs(g.levers(a_new, b_new) - lever)) < 1e-15:
+                return self._limited(w, alpha0, beta0, a_new, b_new, T, active)
             a, b = a_new, b_new
-        return self._newton(w, a_new, b_new, T, active)
+        return self._limited(w, alpha0, beta0, *self._newton(w, a_new, b_new, T, active), active)
+
+    def _limited(self, w, alpha0, beta0, a, b, T, active):
+        """An angle-dependent lever's allocation kept within the limits (levers frozen at its angles)."""
+        g = self.geo
+        if g.within_limits(a, b, g.speed(T), active):
+            return a, b, T
+        F = T[:, None] * _direction(a, b)
+        a0, b0 = g.angles(alpha0, beta0)
+        start = (np.array(a), np.array(b), np.array(T))
+        lever = g.levers(a, b)
+        for _ in range(12):       # the levers at the limited angles, to a fixed point
+            a, b, T = (np.array(x) for x in start)
+            fixed = self._limits(w, a0, b0, F, a, b, T, active, lever, alpha0, beta0, False)
+            moved = np.max(np.abs(g.levers(a, b) - lever))
+            lever = g.levers(a, b)
+            if moved < 1e-15:
+                break
+        # Gauss-Newton on the rotors not fixed finishes what the frozen levers left
+        return self._newton(w, a, b, T, active & (np.asarray(fixed) == 0.0))
 
     def _newton(self, w, a, b, T, active):
         """Gauss-Newton on ``(alpha, beta, T)`` (minimum-norm steps) from a fixed point that stalled."""
@@ -505,9 +783,13 @@ class PaperAllocator(_Allocator):
         w = np.concatenate([F_B, M_B])
         Ts = wcol * (np.linalg.pinv(g.row_scale[:, None] * A * wcol, rcond=1e-10) @ (g.row_scale * w))
         T = np.zeros(g.n)
+        F = np.zeros((g.n, 3))
+        held_a, held_b = np.array(a), np.array(b)
         for i, t in zip(idx, Ts):
-            f = t * _direction(a[i], b[i])
-            a[i], b[i], T[i] = recover_rotor(g, i, f, a[i], b[i])
+            F[i] = t * _direction(a[i], b[i])
+            a[i], b[i], T[i] = recover_rotor(g, i, F[i], a[i], b[i])
+        a0, b0 = g.angles(alpha, beta)
+        self._limits(np.concatenate([F_B, M_B]), a0, b0, F, a, b, T, active, lever, held_a, held_b, False)
         return self._result(a, b, T, active)
 
 

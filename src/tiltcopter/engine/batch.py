@@ -117,6 +117,7 @@ def _allocation_fields(vehicle, config) -> np.ndarray:
     rows[k.R_RHO:k.R_RHO + 3] = alloc._rest_lever.T
     rows[k.R_C] = g.c
     rows[k.R_WCOL] = alloc.rotor_weights ** -0.5
+    rows[k.R_TMAX] = g.thrust_max
     _ALLOCATION_FIELDS[key] = (rows, 1.0 / g.l_ref)
     return _ALLOCATION_FIELDS[key]
 
@@ -252,6 +253,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
                              "Python controller")
         rows, scale = _allocation_fields(vehicle, config)
         rot[k.R_AK:k.R_WCOL + 1] = rows[k.R_AK:k.R_WCOL + 1]
+        rot[k.R_TMAX] = rows[k.R_TMAX]
         r[k.V_SCALE] = scale
     return r
 

@@ -43,6 +43,9 @@ from numba.core.compiler_machinery import register_pass
 from numba.core.lowering import Lower
 from numba.core.typed_passes import NativeLowering
 
+from ..control import allocation as _alloc
+from ..control.allocation import LG_AFIX, LG_AMAX, LG_AMIN, LG_ATILT, LG_BFIX, LG_BMAX, LG_BMIN, LG_BTILT, LG_C, \
+    LG_E, LG_NE, LG_RBA, LG_RHO, LG_TMAX, LG_TMIN, NLG
 from .random import cos_tail_nb, normal, normal_pair, sin_tail_nb
 
 
@@ -265,7 +268,8 @@ R_IA, R_IB = 101, 102  # servos' moving inertia about the alpha and beta axes, k
 # reciprocals of R, J, L, tau_up, tau_down (0 where the parameter is 0): the derivative
 # multiplies, as a division would cost more than the rest of the motor model
 M_INVR, M_INVJ, M_INVL, M_INVTUP, M_INVTDN = range(103, 108)
-NR = 108
+R_TMAX = 108           # the allocators' thrust cap k w_max^2, N (RotorGeometry.thrust_max)
+NR = 109
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
@@ -990,11 +994,100 @@ def _recover_both(a0, b0, fx, fy, fz, a_min, a_max, b_min, b_max):
     return (a0 if zero else ra), (b0 if zero else rb), T
 
 
+# the limits' steps: control.allocation's own functions compiled (each calling the compiled others)
+def _twin(fn, **callees):
+    g = dict(fn.__globals__)
+    g.update(callees)
+    return nb.njit(**_LEAF)(type(fn)(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__))
+
+
+_limit_violation = _twin(_alloc.limit_violation)
+_limit_clip = _twin(_alloc.limit_clip)
+_limit_axis = _twin(_alloc._limit_axis)
+_limit_column = _twin(_alloc._limit_column)
+_limit_residual = _twin(_alloc.limit_residual)
+_limit_solve = _twin(_alloc.limit_solve, _limit_axis=_limit_axis, _limit_column=_limit_column)
+_limit_check = _twin(_alloc.limit_check, limit_violation=_limit_violation, limit_clip=_limit_clip)
+_limit_start = _twin(_alloc.limit_start, limit_check=_limit_check)
+
+
+@nb.njit(forceinline=True, cache=True)
+def sw_fields(N):
+    """Scratch of the limits (``limits``) for ``N`` rotor slots."""
+    return N * (NLG + 8) + 54
+
+
+@nb.njit(forceinline=True, cache=True)
+def cw_fields(N, C):
+    """Fields of ``control_update``'s scratch ``CW`` (its comment gives the layout)."""
+    return 6 + 5 * N + 8 * C + sw_fields(N)
+
+
 @nb.njit(**_LEAF)
-def allocate_exact(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
-    """Twin of ``ExactAllocator.solve`` for a constant lever (``f_i = Y_i w``) for vehicle ``b``."""
+def limits(P, N, NA, C, b, w6, a_meas, b_meas, ra, rb, out_a, out_b, out_T, SW, resolve_off):
+    """Twin of ``_Allocator._limits`` for vehicle ``b``: every rotor kept within its joints' travel
+    and thrust cap, clipping and re-solving the rest (``control.allocation``'s limit functions).
+    ``SW`` (``sw_fields(N)``): the geometry, then the desired forces ``F`` (3 N, arm frame; the
+    caller's), fixed flags, weights, the held angles, the pinned alphas, the residual and the 6 x 6 system;
+    ``ra, rb``: the angles ``recover`` keeps near; a rotor whose ``R_WCOL`` is 0 is switched off."""
+    G = SW[0:N * NLG]
+    F = SW[N * NLG:N * (NLG + 3)]
+    fixed = SW[N * (NLG + 3):N * (NLG + 4)]
+    wc2 = SW[N * (NLG + 4):N * (NLG + 5)]
+    a0 = SW[N * (NLG + 5):N * (NLG + 6)]
+    b0 = SW[N * (NLG + 6):N * (NLG + 7)]
+    pin = SW[N * (NLG + 7):N * (NLG + 8)]
+    r = SW[N * (NLG + 8):N * (NLG + 8) + 6]
+    W = SW[N * (NLG + 8) + 6:N * (NLG + 8) + 54]
+    for i in range(NA):
+        def p(f):
+            return P[(NV + f * N) * C + i * C + b]
+        o = i * NLG
+        wc = p(R_WCOL)
+        wc2[i] = wc * wc
+        at, bt = p(R_ATILT) > 0.5, p(R_BTILT) > 0.5
+        a0[i] = a_meas[i] if at else p(R_AFIX)
+        b0[i] = b_meas[i] if bt else p(R_BFIX)
+        G[o + LG_ATILT], G[o + LG_BTILT] = p(R_ATILT), p(R_BTILT)
+        G[o + LG_AMIN], G[o + LG_AMAX], G[o + LG_BMIN], G[o + LG_BMAX] = p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX)
+        G[o + LG_TMAX] = p(R_TMAX)
+        G[o + LG_TMIN] = -p(R_TMAX) if p(R_BIDIR) > 0.5 else 0.0
+        G[o + LG_C], G[o + LG_AFIX], G[o + LG_BFIX] = p(R_C), p(R_AFIX), p(R_BFIX)
+        for j in range(9):
+            G[o + LG_RBA + j] = p(R_RBA + j)
+            G[o + LG_E + j] = 0.0
+        for j in range(3):
+            G[o + LG_RHO + j] = p(R_RHO + j)
+        kind = p(R_AK)
+        if kind == KIND_BOTH:
+            G[o + LG_NE] = 3.0
+            G[o + LG_E], G[o + LG_E + 4], G[o + LG_E + 8] = 1.0, 1.0, 1.0
+        else:
+            ne = 1 if kind == KIND_FIXED else 2
+            G[o + LG_NE] = float(ne)
+            for j in range(3 * ne):
+                G[o + LG_E + j] = p(R_E + j)
+    if not _limit_start(G, NA, wc2, a0, b0, F, out_a, out_b, out_T, fixed, pin, resolve_off):
+        return
+    s = P[V_SCALE * C + b]
+    for _ in range(2 * NA):
+        _limit_residual(G, NA, fixed, out_a, out_b, out_T, w6, s, r)
+        _limit_solve(G, NA, fixed, pin, wc2, s, r, W, F)
+        for i in range(NA):
+            if fixed[i] != 1.0:
+                out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, F[3 * i], F[3 * i + 1], F[3 * i + 2],
+                                                       ra[i], rb[i])
+        if not _limit_check(G, NA, F, out_a, out_b, out_T, fixed, pin):
+            break
+
+
+@nb.njit(**_LEAF)
+def allocate_exact(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T, SW):
+    """Twin of ``ExactAllocator.solve`` for a constant lever (``f_i = Y_i w``, then ``limits``) for
+    vehicle ``b``; ``SW`` scratch (``sw_fields(N)``)."""
     def p(i, f):
         return P[(NV + f * N) * C + i * C + b]
+    F = SW[N * NLG:N * (NLG + 3)]
     for i in range(NA):
         f0 = 0.0
         f1 = 0.0
@@ -1003,13 +1096,15 @@ def allocate_exact(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
             f0 += p(i, R_Y + j) * w6[j]
             f1 += p(i, R_Y + 6 + j) * w6[j]
             f2 += p(i, R_Y + 12 + j) * w6[j]
+        F[3 * i], F[3 * i + 1], F[3 * i + 2] = f0, f1, f2
         out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, f0, f1, f2, a_meas[i], b_meas[i])
+    limits(P, N, NA, C, b, w6, a_meas, b_meas, a_meas, b_meas, out_a, out_b, out_T, SW, True)
 
 
 @nb.njit(**_OPT)
-def allocate_paper(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
-    """Twin of ``PaperAllocator._one`` for vehicle ``b`` (it allocates, so it is kept apart
-    from the kernels compiled without reference counting)."""
+def allocate_paper(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T, SW):
+    """Twin of ``PaperAllocator._one`` for vehicle ``b``, then ``limits`` (it allocates, so it is
+    kept apart from the kernels compiled without reference counting); ``SW`` scratch (``sw_fields(N)``)."""
     def p(i, f):
         return P[(NV + f * N) * C + i * C + b]
     nF = math.sqrt(w6[0] ** 2 + w6[1] ** 2 + w6[2] ** 2)
@@ -1048,13 +1143,18 @@ def allocate_paper(P, N, NA, C, b, w6, a_meas, b_meas, out_a, out_b, out_T):
     sc = P[V_SCALE * C + b]
     for j in range(6):
         sw[j] = w6[j] if j < 3 else sc * w6[j]
+    F = SW[N * NLG:N * (NLG + 3)]
+    ra, rb = np.empty(NA), np.empty(NA)
     for i in range(NA):
         s = 0.0
         for j in range(6):
             s += Ap[i, j] * sw[j]
         t = p(i, R_WCOL) * s
+        F[3 * i], F[3 * i + 1], F[3 * i + 2] = t * dirs[i, 0], t * dirs[i, 1], t * dirs[i, 2]
+        ra[i], rb[i] = out_a[i], out_b[i]
         out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, t * dirs[i, 0], t * dirs[i, 1], t * dirs[i, 2],
                                                out_a[i], out_b[i])
+    limits(P, N, NA, C, b, w6, a_meas, b_meas, ra, rb, out_a, out_b, out_T, SW, False)
 
 
 @nb.njit(forceinline=True, **_OPT)
@@ -1304,7 +1404,7 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
-    ``CW`` (``6 + 5 N + 7 C``) is scratch, allocated by the caller once per run.  Every
+    ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run.  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
@@ -1313,10 +1413,12 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     N = len(tag[1])
     NA = tag[2]
     # CW: one vehicle's wrench (6), its servo angles and its allocated angles and thrusts (N each),
-    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C); sliced in each kernel, as
+    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C), the chunk's flags of a fast
+    # allocation outside the limits (C), the limits' scratch (sw_fields(N)); sliced in each kernel, as
     # a helper compiled without reference counting must not return arrays to one that counts them
     W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
     oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
+    SW = CW[6 + 5 * N + 8 * C:6 + 5 * N + 8 * C + sw_fields(N)]
     # the rotors' force at the plant's servo angles and motor speeds (``model.kinematics.rotor_forces``
     # summed), for the disturbance observer; W6 is its scratch until the vehicle's wrench is written
     for j in range(3):
@@ -1443,6 +1545,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     # loop across rotors and vehicles (``_recover_both``), any other by ``allocate_exact``: decided
     # per vehicle, so that its allocation does not depend on the other vehicles of its chunk
     FAST = CW[6 + 5 * N + 6 * C:6 + 5 * N + 7 * C]
+    SAT = CW[6 + 5 * N + 7 * C:6 + 5 * N + 8 * C]
+    for b in range(C):
+        SAT[b] = 0.0
     n_fast = 0
     for b in range(C):
         ok = 1.0
@@ -1468,16 +1573,23 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 a, bb, T = _recover_both(Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b], f0, f1, f2,
                                          p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
                 omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
+                # outside the travel or the cap, or switched off: the vehicle takes ``allocate_exact``'s limits
+                out = ((a < p(R_AMIN) - ANGLE_TOL) | (a > p(R_AMAX) + ANGLE_TOL) | (bb < p(R_BMIN) - ANGLE_TOL)
+                       | (bb > p(R_BMAX) + ANGLE_TOL) | (T > p(R_TMAX) * (1.0 + 1e-12)) | (p(R_WCOL) == 0.0))
+                SAT[b] = 1.0 if out else SAT[b]
                 run = (status[b] == RUNNING) & (FAST[b] > 0.5)
                 _st(U, i0 + b, a if run else Ui[b])
                 _st(U, i0 + (N) * C + b, bb if run else Ui[(N) * C + b])
                 _st(U, i0 + (2 * N) * C + b, omega if run else Ui[(2 * N) * C + b])
-    if n_fast < C:
+    n_sat = 0
+    for b in range(C):
+        n_sat += 1 if SAT[b] > 0.5 else 0
+    if n_fast < C or n_sat > 0:
         for b in range(C):
-            if status[b] != RUNNING or FAST[b] > 0.5:
+            if status[b] != RUNNING or (FAST[b] > 0.5 and SAT[b] < 0.5):
                 continue
             _gather(N, NA, C, b, Z, W6, w6, am, bm)
-            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT)
+            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
             _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
@@ -1516,11 +1628,12 @@ def paper_update(tag, Z, P, U, status, CW):
     # a helper compiled without reference counting must not return arrays to one that counts them
     W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
     oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
+    SW = CW[6 + 5 * N + 8 * C:6 + 5 * N + 8 * C + sw_fields(N)]
     for b in range(C):
         if status[b] != RUNNING:
             continue
         _gather(N, NA, C, b, Z, W6, w6, am, bm)
-        allocate_paper(P, N, NA, C, b, w6, am, bm, oa, ob, oT)
+        allocate_paper(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
         _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
@@ -1731,6 +1844,50 @@ def wind_advance(tag, k, P, XW, KEY, WS):
 
 
 # ---- the loop ------------------------------------------------------------------------
+# ---- faults (plant.faults): a vehicle's events, each taking effect at its step --------------
+FAULT_COAST, FAULT_BRAKE, FAULT_STUCK_ALPHA, FAULT_STUCK_BETA, FAULT_TOLD = 1, 2, 3, 4, 5
+OPEN_R = 1e300      # ohm: the resistance of an open bridge, so the recorded current (V - K_e w) / R is 0
+
+
+@nb.njit(**_LEAF)
+def apply_faults(tag, k, Z, P, EV):
+    """The faults of step ``k``: ``EV`` (events, 3 C) holds per event and vehicle its step, rotor and
+    kind (``FAULT_*``; step -1: none).  A fault changes the rotor's parameters from then on:
+    coasting (the ESC off: no current, whatever the back-EMF, and 0 V), braking (0 V across the
+    windings), a servo stuck at its angle (travel and rate 0 from there), or the allocator told the
+    rotor is off (its weight column 0: ``limits`` takes it out)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    kf = float(k)
+    for j in range(EV.shape[0]):
+        for b in range(C):
+            if EV[j, b] != kf:
+                continue
+            i = int(EV[j, C + b])
+            kind = int(EV[j, 2 * C + b])
+            o = NV * C + i * C + b      # field f of the rotor at o + f N C
+            if kind == FAULT_COAST:
+                P[o + M_INVR * N * C] = 0.0
+                P[o + M_INVL * N * C] = 0.0
+                P[o + M_R * N * C] = OPEN_R
+                Z[(13 + 5 * N) * C + i * C + b] = 0.0
+            if kind == FAULT_COAST or kind == FAULT_BRAKE:
+                P[o + M_VS * N * C] = 0.0
+                P[o + M_VMIN * N * C] = 0.0
+                P[o + M_WMAX * N * C] = 0.0      # a speed lag's (and an ideal motor's) reference: 0
+                P[o + M_WMIN * N * C] = 0.0
+            if kind == FAULT_STUCK_ALPHA or kind == FAULT_STUCK_BETA:
+                s = 0 if kind == FAULT_STUCK_ALPHA else 1
+                base = R_SA if s == 0 else R_SB
+                th = Z[(13 + 2 * s * N) * C + i * C + b]
+                P[o + (base + 4) * N * C] = 0.0
+                P[o + (base + 5) * N * C] = th
+                P[o + (base + 6) * N * C] = th
+                Z[(13 + (2 * s + 1) * N) * C + i * C + b] = 0.0
+            if kind == FAULT_TOLD:
+                P[o + R_WCOL * N * C] = 0.0
+
+
 @nb.njit(**_LEAF)
 def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     """Mark vehicles that left the envelope; ``limits`` = (ground_z, bound, max_speed, max_rate)."""
@@ -1793,14 +1950,14 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
 
 @nb.njit(**_OPT)
 def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt,
-              dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB):
+              dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV):
     """Steps ``k0 <= k < k1`` of one chunk (``t = k dt``), and the observation at ``k1`` when it
     is ``n_steps``; returns the number still running.  ``opt`` (int64): ctl_every, imu_every,
     pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction; ``TAB``
     the aerodynamic tables (``table_lookup``).  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
     log (row ``k // log_every`` of each vehicle's ``LZ, LU, LY, LR, LW``, ``(C, rows, fields)``
-    each), RK4 rest, wind step, envelope.
+    each), RK4 rest, wind step, envelope; before all of it the step's faults (``EV``, ``apply_faults``).
     The kernels it calls are compiled without reference counting; the reference row is read
     in place (a view taken per step would count references every step)."""
     C = len(tag[0])
@@ -1817,7 +1974,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     WR = np.zeros(NWR * C)
     FR = np.zeros(fr_fields(N, C))
     FW = np.zeros(NWR * N * C)
-    CW = np.empty(6 + 5 * N + 7 * C)
+    CW = np.empty(cw_fields(N, C))
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
@@ -1825,8 +1982,11 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     mode = chunk_mode(tag, P, gyro_on, react_on, dt)
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
+    faults = EV.shape[0] > 0
     for k in range(k0, kend):
         ref_row = ref_idx[k]
+        if faults:
+            apply_faults(tag, k, Z, P, EV)
         if wind_on:
             wind_set(tag, P, U, XW, k * dt)
         if sensors and not (presensed and k == k0):
@@ -1872,7 +2032,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
 
 @nb.njit(nogil=True, **_OPT)
 def run_serial(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt,
-               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB):
+               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV):
     """``run_chunk`` over every chunk (leading axis) in turn; returns the number still running.
 
     Releases the GIL, so threads over disjoint ranges of chunks run it in parallel
@@ -1889,7 +2049,7 @@ def run_serial(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n
                 continue
         alive += run_chunk(tag, Z[c], P[c], U[c], S[c], Y[c], BIAS[c], XW[c], RING[c], KEY[c], REFT[c], ref_idx,
                            k0, k1, n_steps, presensed, ctl_on, opt, dt, pose_dt, LZ[c], LU[c], LY[c], LR[c], LW[c],
-                           X0[c], status[c], t_exit[c], limits, TAB)
+                           X0[c], status[c], t_exit[c], limits, TAB, EV[c])
     return alive
 
 
@@ -1957,13 +2117,13 @@ def py_command(tag, u, Z, P, U):
 
 @nb.njit(nogil=True, **_OPT)
 def py_cycle(tag, u, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, opt, dt, pose_dt,
-             LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, y):
+             LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV, y):
     """One update of a Python controller on one thread: hold ``u`` (``py_command``), run steps
     ``k0 .. k1`` (``run_serial``, sensed at ``k0`` already), then sense at the next control step
     into ``y`` (``py_sense``) when it is within the run.  Returns the number still running."""
     py_command(tag, u, Z, P, U)
     alive = run_serial(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, True, False, opt,
-                       dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB)
+                       dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV)
     if alive > 0 and k0 + opt[0] <= n_steps:
         py_sense(tag, k0 + opt[0], Z, P, Y, BIAS, RING, KEY, opt, pose_dt, y)
     return alive

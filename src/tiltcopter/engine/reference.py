@@ -41,12 +41,16 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    the E block gives the voltage; at ``k = 0`` the PIDs start from ``initial_state(e(y_0))``;
 4. log (``k % log_every == 0``), RK4 step, projection, envelope check.
 
+Before step 1, the faults of step ``k`` (``plant.faults``, rows of ``fault_events``): a motor
+coasting (``enabled=False`` in ``plant.motor`` and the E block), braking (0 V), a servo stuck
+(its travel and rate limit 0 from its angle then), the allocator told (``Controller.active``).
+
 Random draws come from ``engine.random`` (counter-based, seeded per vehicle).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -117,14 +121,14 @@ def initial_plant_state(vehicle, x0, parts=None) -> tuple[np.ndarray, np.ndarray
 
 
 def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_rows, ff: bool, seed: int,
-                   wind: Wind | None = None) -> dict:
+                   wind: Wind | None = None, faults=None) -> dict:
     """Fly one vehicle ``n_steps`` plant steps (module docstring); ``ref_rows`` (n_steps + 1, 19) per step.
 
     Returns per log sample: ``state`` (T, 13), ``servo`` (T, 4N), ``motor`` (T, 2N),
     ``commands`` (T, 4N: alpha_cmd, beta_cmd, omega_ref, voltage), ``measurement`` (T, 16:
     p, q, gyro, accel, v_hat_W; the estimate's p, q, v_W with the estimator on), ``reference``
     (T, 19), ``wrench`` (T, 6), and ``status``,
-    ``exit_time``.
+    ``exit_time``.  ``faults``: rows ``(step, rotor, code)`` of ``plant.faults.fault_events``.
     """
     A = vehicle.arrays
     N = vehicle.n_arms
@@ -150,6 +154,12 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     # the table's configuration axes, as columns of aero_configuration
     picked = [CONFIG_AXES.index(n) for n in ap.table.config_names] if ap.kind == TABLE else []
 
+    from ..plant.faults import FAULT_KINDS, TOLD
+
+    events = [] if faults is None else [(int(r[0]), int(r[1]), int(r[2])) for r in np.asarray(faults).reshape(-1, 3)]
+    on = np.ones(N, dtype=bool)        # the ESC's bridge (coasting: off)
+    zero_v = np.zeros(N, dtype=bool)   # 0 V applied (coasting or braking)
+
     def f(z, u):
         x = z[:13]
         ta, tda, tb, tdb, w, cur = z[13:].reshape(6, N)
@@ -157,9 +167,9 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         dtb, ddtb = servo_derivative(tb, tdb, u[N:2 * N], sb)
         volt, wref, wind_W = u[3 * N:4 * N], u[2 * N:3 * N], u[4 * N:]
         load = propeller_load(w, mp.b)
-        dw_dyn, di_dyn = motor_derivative(w, cur, volt, load, mp)
-        dw = np.where(is_dc, np.where(mp.dynamic, dw_dyn, speed_derivative(w, volt, load, mp)),
-                      np.where(is_lag, speed_lag_derivative(w, wref, mp), 0.0))
+        dw_dyn, di_dyn = motor_derivative(w, cur, volt, load, mp, on)
+        dw = np.where(is_dc, np.where(mp.dynamic, dw_dyn, speed_derivative(w, volt, load, mp, on)),
+                      np.where(is_lag, speed_lag_derivative(w, wref, mp, on), 0.0))
         di = np.where(is_dc & mp.dynamic, di_dyn, 0.0)
         # the joints' rates at the stage (dtheta/dt) turn the rotors' momentum: the gyroscopic tilt-rate part
         F, M = rotor_wrench(vehicle, ta, tb, w, dw, omega_B=x[10:13], alpha_dot=dta, beta_dot=dtb,
@@ -190,6 +200,29 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     status, t_exit = RUNNING, n_steps * dt
     ground, bound, vmax, wmax = opts.limits
     for k in range(n_steps + 1):
+        for step, i, code in events:
+            if step != k:
+                continue
+            if code == FAULT_KINDS["coast"]:
+                on[i] = False
+                z[13 + 5 * N + i] = 0.0
+            if code in (FAULT_KINDS["coast"], FAULT_KINDS["brake"]):
+                zero_v[i] = True
+                on[i] = on[i] and bool(is_dc[i])      # a speed lag's or ideal motor's reference: 0
+            if code in (FAULT_KINDS["stuck-alpha"], FAULT_KINDS["stuck-beta"]):
+                j = 0 if code == FAULT_KINDS["stuck-alpha"] else 1
+                sp = sa if j == 0 else sb
+                th = float(z[13 + 2 * j * N + i])
+                lim = [np.array(a, dtype=float) for a in (sp.rate_limit, sp.theta_min, sp.theta_max)]
+                for a, v in zip(lim, (0.0, th, th)):
+                    a[i] = v
+                sp = replace(sp, rate_limit=lim[0], theta_min=lim[1], theta_max=lim[2])
+                sa, sb = (sp, sb) if j == 0 else (sa, sp)
+                z[13 + (2 * j + 1) * N + i] = 0.0
+            if code == TOLD:
+                act = np.ones(N, dtype=bool) if ctl.active is None else ctl.active.copy()
+                act[i] = False
+                ctl.active = act
         x = z[:13]
         u[4 * N:] = wind_velocity_W(xw, filt, k * dt)
         hist.append(x[:7].copy())
@@ -227,7 +260,7 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
                 state = ctl.initial_state(y, reference)
             ta, tb, w = z[13:13 + N], z[13 + 2 * N:13 + 3 * N], z[13 + 4 * N:13 + 5 * N]
             alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
-            volt = np.where(is_dc, speed_to_voltage(alloc.omega, w, mp), 0.0)
+            volt = np.where(is_dc & ~zero_v, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
         if k % opts.log_every == 0:
             _, wr = f(z, u)
@@ -245,7 +278,7 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         z[3:7] /= np.linalg.norm(z[3:7])
         ta, tda = servo_project(z[13:13 + N], z[13 + N:13 + 2 * N], u[:N], sa)
         tb, tdb = servo_project(z[13 + 2 * N:13 + 3 * N], z[13 + 3 * N:13 + 4 * N], u[N:2 * N], sb)
-        w, cur = motor_project(z[13 + 4 * N:13 + 5 * N], z[13 + 5 * N:], u[3 * N:4 * N], u[2 * N:3 * N], mp)
+        w, cur = motor_project(z[13 + 4 * N:13 + 5 * N], z[13 + 5 * N:], u[3 * N:4 * N], u[2 * N:3 * N], mp, on)
         z = np.concatenate([z[:13], ta, tda, tb, tdb, w, cur])
         xw = wind_step(xw, normals(keys[STREAM_WIND], 5 * (k + 1), 5), filt)
         x = z[:13]

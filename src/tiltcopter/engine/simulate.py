@@ -270,7 +270,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
              gyroscopic: bool = True, ground_z: float | None = None, bound: float = 100.0,
              max_speed: float = 100.0, max_rate: float = 100.0, parallel: bool | None = None,
-             servo_reaction: bool = True) -> SimulationResult:
+             servo_reaction: bool = True, faults=None) -> SimulationResult:
     """Fly one vehicle or a heterogeneous batch in closed loop; the whole plant compiled, RK4 at ``dt``.
 
     The loop is ``tiltcopter.engine.reference``'s (its docstring gives the order of a step):
@@ -339,6 +339,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite; ``ground_z=None``: no
         ground, so a vehicle falling inside ``bound`` at ``t_final`` is FINISHED: give a ground to see it.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
+    faults : ``tiltcopter.plant.faults.Fault`` (a motor coasting or braking, a servo stuck, from a
+        time on; told to the allocator after a delay or never), a list of them for every vehicle,
+        or a list of B lists (each vehicle its own); default none.  Applied in the compiled loop
+        at their steps, as the reference loop does.
     """
     from ..control.config import AllocationMethod
     from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_velocity_W
@@ -467,6 +471,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         if len(seed_list) != B:
             raise InputError(f"seeds must be one int or {B} ints, got {len(seed_list)}")
 
+    from ..plant.faults import fault_events, fault_lists
+
+    events = [fault_events(f, N, dt) for f in fault_lists(faults, B)]
+    n_ev = max(len(e) for e in events)
     C = chunk_width(B)
     tag = tag_of(C, N)
     tables = TablePack()
@@ -518,18 +526,24 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
+    # the faults (the kernels change P and Z at their steps); rows of step -1 pad the shorter lists
+    ev = np.full((B, n_ev, 3), -1.0)
+    for b, e in enumerate(events):
+        ev[b, :len(e)] = e
+    EV = np.ascontiguousarray(np.stack([to_chunks(ev[:, j, :], C) for j in range(n_ev)], axis=1)) if n_ev else \
+        np.zeros((nc, 0, 3 * C))
     logs = [LZ, LU, LY, LR, LW, Xinit, status, t_exit]
 
     def run(k0, k1, presensed, ctl_on):
         if threads == 1:
             return k.run_serial(tag, *arrays, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt, dt, pose_dt, *logs[:5],
-                                *logs[5:], limits, TAB)
+                                *logs[5:], limits, TAB, EV)
         edges = np.linspace(0, nc, threads + 1).astype(int)
 
         def part(j):
             sl = slice(edges[j], edges[j + 1])
             return k.run_serial(tag, *(a[sl] for a in arrays), ref_idx, k0, k1, n_steps, presensed, ctl_on, opt, dt,
-                                pose_dt, *(a[sl] for a in logs), limits, TAB)
+                                pose_dt, *(a[sl] for a in logs), limits, TAB, EV[sl])
         return sum(_pool(threads).map(part, range(threads)))
 
     def finish() -> SimulationResult:
@@ -559,7 +573,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         """The commands ``u`` (B, 3N) held from step ``k0`` for one control period; the vehicles still running."""
         k1 = min(k0 + ctl_every, n_steps)
         if threads == 1:
-            return k.py_cycle(tag, u, *arrays, ref_idx, k0, k1, n_steps, opt, dt, pose_dt, *logs, limits, TAB, y)
+            return k.py_cycle(tag, u, *arrays, ref_idx, k0, k1, n_steps, opt, dt, pose_dt, *logs, limits, TAB, EV, y)
         k.py_command(tag, u, Z, P, U)
         alive = run(k0, k1, True, False)
         if alive > 0 and k0 + ctl_every <= n_steps:
