@@ -3,11 +3,13 @@
 Every vehicle of the batch flies the paper's manoeuvre (roll to 0 or 55 deg, hold, 1 m along the
 line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (exact allocation,
 sensors with noise); in each, one rotor's ESC switches off (coasting) at one time, and the allocator
-is told after a latency (``--told``, s; ``none``: never).  Prints per roll, failed rotor and failure
+is told after a latency (``--told``, s) or never (``none``, the default: the controller's feedback,
+with ``--observer`` the disturbance observer, absorbs the lost rotor).  Prints per roll, failed rotor and failure
 time the largest attitude error after the failure (mrad), the largest position error (mm) and the
-exit status, then the worst per roll and the fault-free flights beside them; the last line is one
+exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is one
 JSON object.
-Run: ``python benchmarks/faults.py [--told 0.05] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast]``.
+Run: ``python benchmarks/faults.py [--told none|0.05] [--observer 0.02 0.03] [--times 0.5 1.5 ...]
+[--rolls 0 55] [--kind coast|brake]``.
 """
 
 import argparse
@@ -17,6 +19,7 @@ import time
 import numpy as np
 
 from tiltcopter import Vehicle
+from tiltcopter.control.config import AllocationConfig, ControllerConfig, DisturbanceConfig
 from tiltcopter.engine import simulate
 from tiltcopter.metrics import attitude_error_angle
 from tiltcopter.plant.faults import Fault
@@ -30,8 +33,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--rolls", type=float, nargs="+", default=[0.0, 55.0], help="roll set-points, deg")
     ap.add_argument("--times", type=float, nargs="+", default=[0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5],
                     help="failure times, s (the manoeuvre: roll 0-2 s, hold 2-3 s, line 3-7 s, hold 7-9 s)")
-    ap.add_argument("--told", default="0.05", help="delay before the allocator is told, s, or 'none'")
+    ap.add_argument("--told", default="none", help="delay before the allocator is told, s, or 'none' (default)")
     ap.add_argument("--kind", default="coast", choices=["coast", "brake"])
+    ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
+                    help="the disturbance observer's force and torque time constants, s (default: off)")
     args = ap.parse_args(argv)
     told = None if args.told == "none" else float(args.told)
     v = Vehicle.from_preset("double-tilt")
@@ -48,11 +53,18 @@ def main(argv=None) -> dict:
                 rows.append((roll, i, t))
     t_final = round(refs[0].t[-1], 6)
     t0 = time.perf_counter()
-    r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))))
+    x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
+    dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
+                                                                              torque_time_constant=args.observer[1])
+    cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob)
+    r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
+                 ground_z=0.0, gains=cfg)
     wall = time.perf_counter() - t0
     out = []
     print(f"double-tilt, paper manoeuvre, one rotor {args.kind} at a time, allocator told "
-          f"{'never' if told is None else f'after {told * 1e3:g} ms'}; {len(refs)} vehicles in one batch, {wall:.1f} s")
+          f"{'never' if told is None else f'after {told * 1e3:g} ms'}, disturbance observer "
+          f"{'off' if args.observer is None else f'tau_F {args.observer[0]:g} s, tau_M {args.observer[1]:g} s'}; "
+          f"{len(refs)} vehicles in one batch, {wall:.1f} s")
     print(f"{'roll':>5} {'rotor':>5} {'t_fail':>6}  {'peak att. err after [mrad]':>26} {'peak pos. err [mm]':>18}  status")
     for b, (roll, i, t) in enumerate(rows):
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
@@ -75,7 +87,7 @@ def main(argv=None) -> dict:
         print(f"roll {roll:g} deg: worst peak attitude error after a failure "
               f"{summary[f'{roll:g}']['worst_attitude_error_mrad']:.1f} mrad; "
               f"{summary[f'{roll:g}']['finished']}/{len(fl)} flights finished")
-    res = dict(kind=args.kind, told_after_s=told, batch=len(refs), wall_s=wall, summary=summary, flights=out)
+    res = dict(kind=args.kind, told_after_s=told, observer=args.observer, batch=len(refs), wall_s=wall, summary=summary, flights=out)
     print(json.dumps(res))
     return res
 

@@ -115,3 +115,43 @@ def test_bad_faults_are_refused_with_a_message():
         Fault(0, -1.0)
     with pytest.raises(InputError, match="list of 2 lists"):
         simulate([V, V], 0.01, faults=[[Fault(0, 0.0)]])
+
+
+def test_one_rotor_lost_untold_at_55_deg_is_held_by_the_feedback_and_the_observer():
+    """Rotor 1 coasting from 2.5 s of the 55 deg manoeuvre (the hold), never told: with the
+    disturbance observer (force and torque, 0.2 s each) the vehicle keeps flying, its attitude
+    error within 0.1 rad (benchmarks/faults.py gives the table over rotors and times); without a
+    fault the same controller tracks within 10 mrad."""
+    from tiltcopter.control.config import DisturbanceConfig
+    from tiltcopter.metrics import attitude_error_angle
+    from tiltcopter.scenario import PaperManoeuvre
+
+    ref = PaperManoeuvre(np.radians(55.0)).sample(DT)
+    x0 = np.r_[ref.p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
+    cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"),
+                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2))
+    r = simulate([V, V], 4.0, reference=[ref, ref], x0=x0, gains=cfg, ground_z=0.0, seeds=[1, 2],
+                 faults=[[Fault(1, 2.5, "coast")], []])
+    att = [attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13]) for b in range(2)]
+    assert list(r.status) == [ExitStatus.FINISHED] * 2
+    assert np.max(att[1]) < 0.01
+    assert 0.03 < np.max(att[0][r.t >= 2.5]) < 0.1 and np.max(att[0][r.t < 2.5]) < 0.01
+    assert np.max(r.motor[0, -1, 1]) < 0.5 * np.max(r.motor[0, 0, 1])     # it coasted down
+
+
+def test_scenario_file_faults_fly_as_simulate_with_them():
+    """``[[faults]]`` in a scenario file: the run equals the roll sweep flown with the same faults."""
+    from tiltcopter import scenariofile as sf
+    from tiltcopter.sweep import roll_sweep
+
+    d = {"reference": {"kind": "paper", "roll_deg": 30.0, "roll_time": 0.3, "hold_time": 0.1, "move_time": 0.3,
+                       "settle_time": 0.1}, "faults": [{"rotor": 2, "time": 0.2, "told_after": 0.05}], "seed": 3}
+    run = sf.run_scenario(sf.scenario_from_dict(d))
+    with pytest.raises(InputError, match="faults"):
+        sf.scenario_from_dict({**d, "faults": [{"rotor": 2, "time": 0.2, "kind": "melt"}]})
+    man = dict(roll_time=0.3, hold_time=0.1, move_time=0.3, settle_time=0.1)
+    _, res = roll_sweep(V, [30.0], [sf._setup(sf.scenario_from_dict(d).controller, 250.0)], seeds=[3], manoeuvre=man,
+                        return_results=True, faults=[Fault(2, 0.2, told_after=0.05)])
+    (one,) = res.values()
+    np.testing.assert_array_equal(run.result.state, one.state)
+    assert np.all(run.result.commands[0, 26:, 2 * V.n_arms + 2] == 0.0)

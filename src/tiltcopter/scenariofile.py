@@ -213,6 +213,22 @@ class PlantSpec(_Model):
     gyroscopic: bool = True
 
 
+class FaultSpec(_Model):
+    """A rotor's fault from ``time`` (s) on (``plant.faults.Fault``): ``kind`` coast (ESC off),
+    brake (0 V), stuck-alpha or stuck-beta (the servo holds its angle); ``told_after`` (s): the
+    allocator is told that long after (absent: never)."""
+
+    rotor: int = Field(ge=0, le=63)
+    time: float = Field(ge=0, le=3600)
+    kind: Literal["coast", "brake", "stuck-alpha", "stuck-beta"] = "coast"
+    told_after: float | None = Field(default=None, ge=0, le=3600)
+
+    def fault(self):
+        from .plant.faults import Fault
+
+        return Fault(self.rotor, self.time, self.kind, self.told_after)
+
+
 class RangeSpec(_Model):
     """``start`` to ``stop`` inclusive in steps of ``step``."""
 
@@ -249,6 +265,8 @@ class Scenario(_Model):
     sensors: SensorsSpec = SensorsSpec()
     rates: RatesSpec = RatesSpec()
     plant: PlantSpec = PlantSpec()
+    faults: list[FaultSpec] = Field(default=[], max_length=1000)
+    """In-flight faults (``[[faults]]`` tables); none when absent."""
     duration: float | None = Field(default=None, gt=0, le=3600)
     """s: fly this long, the reference holding its last pose after its end; absent: the reference's length."""
     seed: int = Field(default=0, ge=0, le=2**63 - 1)
@@ -634,10 +652,11 @@ def waypoint_scenario(sc: Scenario, vehicle):
 
 
 def _group_key(sc: Scenario) -> str:
-    """Points that can fly in one batch: equal but for the seed, the wind and the paper's roll."""
+    """Points that can fly in one batch: equal but for the seed, the wind, the faults and the paper's roll."""
     d = sc.model_dump(mode="json")
     d.pop("seed")
     d.pop("wind")
+    d.pop("faults")
     if d["reference"]["kind"] == "paper":
         d["reference"].pop("roll_deg")
     return json.dumps(d, sort_keys=True)
@@ -667,7 +686,7 @@ def _fly_group(scs: list[Scenario], origin: str) -> list[ScenarioRun]:
     winds = [s.wind for s in scs]
     seeds = np.array([s.seed for s in scs], dtype=np.int64)
     kw = dict(noise=sc0.sensors.noise, dt=dt, log_rate=sc0.rates.log_hz, servo_reaction=sc0.plant.servo_reaction,
-              gyroscopic=sc0.plant.gyroscopic)
+              gyroscopic=sc0.plant.gyroscopic, faults=[[f.fault() for f in s.faults] for s in scs])
     if sc0.reference.kind == "paper":
         from .scenario import PaperManoeuvre
         from .sweep import roll_sweep
