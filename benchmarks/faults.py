@@ -37,6 +37,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--kind", default="coast", choices=["coast", "brake"])
     ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
                     help="the disturbance observer's force and torque time constants, s (default: off)")
+    ap.add_argument("--attitude-bandwidth", type=float, default=10.0, help="the controller's, rad/s (default 10)")
     args = ap.parse_args(argv)
     told = None if args.told == "none" else float(args.told)
     v = Vehicle.from_preset("double-tilt")
@@ -56,7 +57,8 @@ def main(argv=None) -> dict:
     x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
     dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
                                                                               torque_time_constant=args.observer[1])
-    cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob)
+    cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
+                                       attitude_bandwidth=args.attitude_bandwidth)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
                  ground_z=0.0, gains=cfg)
     wall = time.perf_counter() - t0
