@@ -8,12 +8,14 @@ largest position and attitude errors at 55 deg and the worst case of the roll sw
 * engine (whole sweep, both compiled set-ups): the paper's model (the spinning part's reaction
   ``spin I_s dw/dt`` only); the gyroscopic torque (body rate and tilt rate), with the spinning
   inertia ``I_s = I_p + I_m`` and, as the engine had it, ``I_p`` alone; the servos' reaction;
-  both;
+  both; the moving mass distribution (``moving_mass``: the parts of the vehicle file move the
+  centre of mass and the inertia, the full coupled equations, ``tiltcopter.model.mass``);
 * NumPy reference loop (the engine's twin; 55 deg and the sweep's worst roll, our set-up):
   the gyroscopic torque without its tilt-rate part (as the loops had it), and the
   configuration-dependent mass distribution: the plant's body accelerations from the
   independent multibody model ``tests/multibody.py`` with the preset's moving parts (servo,
-  motor and propeller per arm, below), against the model with every other effect on.
+  motor and propeller per arm, below), against the model with every other effect on and
+  against the reference loop's own moving mass distribution (the vehicle file's parts).
 
 Run: ``python benchmarks/moving_parts.py [--quick]`` (``--quick``: the engine part only).
 """
@@ -82,7 +84,8 @@ def engine_table(rolls):
                 ("+ gyroscopic, I_s = I_p + I_m", {**off, "gyroscopic": True}),
                 ("+ gyroscopic, body terms with I_p alone", {**off, "gyroscopic": True, "old": True}),
                 ("+ servo reaction", {**off, "servo_reaction": True}),
-                ("+ gyroscopic + servo reaction (the default)", dict(gyroscopic=True, servo_reaction=True))]
+                ("+ gyroscopic + servo reaction (the default)", dict(gyroscopic=True, servo_reaction=True)),
+                ("+ gyroscopic + moving mass distribution", dict(gyroscopic=True, moving_mass=True))]
     out = {}
     for setup in (paper_setup(), tuned_setup("exact")):
         for name, kw in variants:
@@ -97,7 +100,8 @@ def engine_table(rolls):
     return out
 
 
-def reference_flight(vehicle, roll_deg, seed, *, gyroscopic, servo_reaction, tilt_rate=True, plant=None):
+def reference_flight(vehicle, roll_deg, seed, *, gyroscopic, servo_reaction, tilt_rate=True, plant=None,
+                     moving_mass=False):
     """The NumPy reference loop as ``roll_sweep`` flies one set-point with our set-up; returns
     ``(max position error m, max attitude error rad)``.  ``tilt_rate=False`` drops the
     gyroscopic tilt-rate part; ``plant=(body, trees)`` takes the body accelerations from the
@@ -113,7 +117,8 @@ def reference_flight(vehicle, roll_deg, seed, *, gyroscopic, servo_reaction, til
     log_every = 10
     opts = reference.LoopOptions(dt, int(round(1 / (cfg.rate * dt))), int(round(1 / (s.imu.rate_hz * dt))),
                                  int(round(1 / (s.pose.rate_hz * dt))), int(np.ceil(s.pose.latency / dt - 1e-9)),
-                                 log_every, True, True, gyroscopic, (-np.inf, 10.0, 100.0, 50.0), servo_reaction)
+                                 log_every, True, True, gyroscopic, (-np.inf, 10.0, 100.0, 50.0), servo_reaction,
+                                 moving_mass)
     n = int(round(man.duration / dt))
     rt, rows = reference_rows(ref, None, 1, x0[None])
     idx = np.searchsorted(rt, np.arange(n + 1) * dt + 1e-9 * dt, side="right") - 1
@@ -190,7 +195,9 @@ def main(argv=None):
                 ("parts' servo inertias: model, every effect on, constant J", dict(vehicle=model, gyroscopic=True,
                                                                                   servo_reaction=True)),
                 ("parts' servo inertias: multibody plant (J, CoM moving)",
-                 dict(vehicle=model, gyroscopic=True, servo_reaction=True, plant=(body, trees)))]
+                 dict(vehicle=model, gyroscopic=True, servo_reaction=True, plant=(body, trees))),
+                ("moving mass distribution (model.mass), every effect", dict(vehicle=V, gyroscopic=True,
+                                                                             servo_reaction=True, moving_mass=True))]
         for name, kw in rows:
             t1 = time.perf_counter()
             p, q = reference_flight(roll_deg=roll, seed=rolls.index(roll), **kw)

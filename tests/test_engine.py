@@ -36,16 +36,16 @@ def close(a, b):
 
 
 def compare(vehicle, t_final, ref, *, method="exact", sensors=True, noise=True, wind=None, seed=5, ctl_rate=250.0,
-            gyroscopic=True, servo_reaction=True, x0=X0, disturbance=None):
+            gyroscopic=True, servo_reaction=True, x0=X0, disturbance=None, moving_mass=False):
     cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), rate=ctl_rate,
                                        disturbance=disturbance)
     r = simulate(vehicle, t_final, reference=ref, gains=cfg, sensors=sensors, noise=noise, wind=wind, seeds=seed,
-                 log_rate=1000, gyroscopic=gyroscopic, servo_reaction=servo_reaction, x0=x0)
+                 log_rate=1000, gyroscopic=gyroscopic, servo_reaction=servo_reaction, x0=x0, moving_mass=moving_mass)
     n = int(round(t_final / DT))
     s = vehicle.sensors
     opts = LoopOptions(DT, int(round(1 / (ctl_rate * DT))), int(round(1 / (s.imu.rate_hz * DT))),
                        int(round(1 / (s.pose.rate_hz * DT))), int(np.ceil(s.pose.latency / DT - 1e-9)), 1, sensors,
-                       noise, gyroscopic, (-np.inf, 100.0, 100.0, 100.0), servo_reaction)
+                       noise, gyroscopic, (-np.inf, 100.0, 100.0, 100.0), servo_reaction, moving_mass)
     rt, rows = reference_rows(ref, None, 1, np.asarray(x0)[None])
     idx = np.searchsorted(rt, np.arange(n + 1) * DT + 1e-9 * DT, side="right") - 1
     out = reference_loop(vehicle, cfg, opts, n, x0, rows[0, idx], True, seed, wind)

@@ -153,11 +153,12 @@ def test_each_moving_part_effect_is_needed(dropped):
 
 
 # ---- the compiled derivative ------------------------------------------------------------
-def compiled_acceleration(vehicles, xs, ms):
+def compiled_acceleration(vehicles, xs, ms, moving_mass=False):
     """The compiled ``derivative`` for a chunk of the vehicles (one kernel set for one vehicle,
     the other for 8): servo states and commands and motor voltages set so that the second-order
     servos and the DC motors take the joint and rotor motions ``ms``; returns per vehicle
-    ``(a_O, domega_B)`` and the motions the kernel took (rates, accelerations, rotor accelerations)."""
+    ``(a_O, domega_B)`` and the motions the kernel took (rates, accelerations, rotor accelerations);
+    ``moving_mass``: in the moving mass distribution's mode."""
     B, N = len(vehicles), vehicles[0].n_arms
     C = 1 if B == 1 else 8
     z, u = np.zeros((B, 13 + 6 * N)), np.zeros((B, 4 * N))
@@ -178,6 +179,8 @@ def compiled_acceleration(vehicles, xs, ms):
     tag = tag_of(C, N)
     NM = rotor_slots(N)
     mode = k.chunk_mode(tag, P[0], True, True, 1e-3)
+    if moving_mass:      # as run_chunk sets it
+        mode = (mode | k.MODE_MASS) & ~k.MODE_REACT
     K, WR = np.zeros_like(Z), np.zeros(6 * C)
     k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, C)), np.zeros(6 * NM * C), mode, np.zeros(1))
     Kv = K.reshape(-1, C)

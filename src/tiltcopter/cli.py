@@ -597,7 +597,7 @@ def _cmd_run_manoeuvre(args) -> int:
     try:
         recs, results = roll_sweep(v, [args.roll_deg], [setup], noise=not args.no_noise, seed=args.seed,
                                    servo_reaction=args.servo_reaction, gyroscopic=args.gyroscopic,
-                                   wind=wind, return_results=True)
+                                   moving_mass=args.moving_mass, wind=wind, return_results=True)
     except BaseException:
         release_run_folder(out)                        # nothing written: the name is free again
         raise
@@ -605,7 +605,7 @@ def _cmd_run_manoeuvre(args) -> int:
     m = PaperManoeuvre(math.radians(args.roll_deg))
     scenario = {"vehicle": v.name, "vehicle_source": v.source, "roll_deg": args.roll_deg, "setup": setup.name,
                 "allocator": setup.allocator, "noise": not args.no_noise, "seed": args.seed,
-                "servo_reaction": args.servo_reaction, "gyroscopic": args.gyroscopic,
+                "servo_reaction": args.servo_reaction, "gyroscopic": args.gyroscopic, "moving_mass": args.moving_mass,
                 "wind": None if wind is None else wind.model_dump(mode="json"),
                 "manoeuvre": {k: getattr(m, k) for k in ("roll_time", "hold_time", "move_time", "settle_time",
                                                           "distance", "heading", "start_W")},
@@ -713,6 +713,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="the servos' reaction torque on the body (default on; off as the paper's analysis)")
     sp.add_argument("--gyroscopic", action=argparse.BooleanOptionalAction, default=True,
                     help="the spinning rotors' gyroscopic torque (default on; off as the paper's analysis)")
+    sp.add_argument("--moving-mass", action=argparse.BooleanOptionalAction, default=False,
+                    help="the joints' moving parts move the centre of mass and the inertia (the vehicle file's "
+                         "[arm.alpha.part], [arm.beta.part]; they replace the servo reaction; default off)")
     sp.add_argument("--seed", type=_SEED, default=0)
     sp.add_argument("--out", help="run folder (default runs/paper-manoeuvre, with a file runs/<its name>; if it "
                                   "holds another run: <out>-2, ...)")

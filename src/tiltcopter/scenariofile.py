@@ -211,6 +211,8 @@ class RatesSpec(_Model):
 class PlantSpec(_Model):
     servo_reaction: bool = True
     gyroscopic: bool = True
+    moving_mass: bool = False
+    """The configuration-dependent mass distribution (``simulate``'s ``moving_mass``)."""
 
 
 class RangeSpec(_Model):
@@ -667,7 +669,7 @@ def _fly_group(scs: list[Scenario], origin: str) -> list[ScenarioRun]:
     winds = [s.wind for s in scs]
     seeds = np.array([s.seed for s in scs], dtype=np.int64)
     kw = dict(noise=sc0.sensors.noise, dt=dt, log_rate=sc0.rates.log_hz, servo_reaction=sc0.plant.servo_reaction,
-              gyroscopic=sc0.plant.gyroscopic)
+              gyroscopic=sc0.plant.gyroscopic, moving_mass=sc0.plant.moving_mass)
     if sc0.reference.kind == "paper":
         from .scenario import PaperManoeuvre
         from .sweep import roll_sweep

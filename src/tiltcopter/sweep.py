@@ -220,7 +220,7 @@ class _PythonController:
 def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, setups: Sequence[SweepSetup] | None = None,
                *, sensors: bool = True, noise: bool = True, seed: int = 0, seeds=None, dt: float = 1e-3,
                log_rate: float = 100.0, manoeuvre: dict | None = None, servo_reaction: bool = True,
-               gyroscopic: bool = True, wind=None, return_results: bool = False):
+               gyroscopic: bool = True, wind=None, return_results: bool = False, moving_mass: bool = False):
     """Fly the paper's manoeuvre for each roll set-point (deg) and set-up; one batch per set-up.
 
     Returns the records (one dict per set-up and set-point: ``setup``, ``allocator``,
@@ -231,7 +231,8 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
     ``SimulationResult`` per set-up.  Every vehicle gets seed ``seed + index`` (or ``seeds``, one
     per set-point) so a set-point's flight does not depend on the others in the sweep.
     ``servo_reaction`` and ``gyroscopic``: those plant effects (``simulate``; on by default, off
-    is the paper's analysis).
+    is the paper's analysis); ``moving_mass``: the configuration-dependent mass distribution
+    (``simulate``).
     ``wind``: a ``plant.Wind`` for every set-point or a list of one per set-point (``simulate``).
     """
     from .engine import simulate
@@ -266,7 +267,7 @@ def roll_sweep(vehicle=None, rolls_deg: Sequence[float] = EXTENDED_ROLLS_DEG, se
                        controller=_PythonController(vehicle, cfg, refs, s.feedforward, s.level_mixer) if python else None,
                        control_rate=cfg.rate if python else None,
                        sensors=sensors, noise=noise, seeds=seeds, log_rate=log_rate,
-                       servo_reaction=servo_reaction, gyroscopic=gyroscopic, wind=wind,
+                       servo_reaction=servo_reaction, gyroscopic=gyroscopic, wind=wind, moving_mass=moving_mass,
                        bound=10.0, max_rate=50.0, ground_z=ms[0].start_W[2] - GROUND_BELOW_START)
         records += _records(s, rolls, refs, res, vehicle, int(round(1.0 / (log_rate * dt))))
         results[s.name] = res

@@ -67,6 +67,9 @@ LIMITS: dict[tuple[str, str], tuple[float, float, str]] = {
     ("Servo", "damping"): (0.05, 10.0, "1"),
     ("Servo", "rate_limit"): (1e-3, 1000.0, "rad/s"),
     ("Servo", "inertia"): (0.0, 10.0, "kg m^2"),
+    ("MovingPart", "mass"): (0.0, 1000.0, "kg"),
+    ("MovingPart", "position"): (-10.0, 10.0, "m"),
+    ("MovingPart", "inertia"): (0.0, 1e4, "kg m^2"),
     ("Rotor", "k"): (1e-12, 1.0, "N/(rad/s)^2"),
     ("Rotor", "b"): (1e-14, 1.0, "N m/(rad/s)^2"),
     ("Rotor", "inertia"): (0.0, 10.0, "kg m^2"),
@@ -180,6 +183,33 @@ class Servo(_Frozen):
     """Inertia of the moving part about the joint axis, kg m^2, for the reaction torque on the body."""
 
 
+class MovingPart(_Frozen):
+    """What a tilt joint turns, as one rigid body, for the configuration-dependent mass
+    distribution (``tiltcopter.model.mass``).  Its mass and inertia are a share of the body's
+    (``Body`` holds the whole vehicle's with the joints at rest).
+
+    The alpha joint's part is what it turns and the beta joint does not (the alpha link: the
+    beta servo, say), placed in the arm frame ``A_i`` from the alpha joint; the beta joint's is
+    what both turn (motor, propeller), placed in the propeller frame ``P_i`` from the propeller
+    centre, its inertia about x including the spinning part's ``I_s`` (the spin's own momentum
+    is the gyroscopic term's)."""
+
+    mass: float = Field(ge=0)
+    """kg."""
+    position: Vec3 = (0.0, 0.0, 0.0)
+    """Centre of mass in the link's frame from its origin, m."""
+    inertia: Vec3 = (0.0, 0.0, 0.0)
+    """Principal moments about the centre of mass along the link frame's axes, kg m^2."""
+
+    @field_validator("inertia")
+    @classmethod
+    def _rigid(cls, v):
+        a, b, c = sorted(v)
+        if c > a + b + 1e-12 * c:
+            raise ValueError("violates the triangle inequality: no rigid body has it")
+        return v
+
+
 class Joint(_Frozen):
     """One tilt joint. ``tilt=False`` means the joint does not exist and stays at ``fixed``.
 
@@ -195,6 +225,8 @@ class Joint(_Frozen):
     fixed: float = math.pi / 2
     """Angle of an absent joint (and the rest angle of a present one), rad."""
     servo: Servo | None = None
+    part: MovingPart | None = None
+    """What the joint turns (``MovingPart``), for the moving mass distribution; ``None``: nothing."""
 
     @model_validator(mode="after")
     def _limits(self, info: ValidationInfo) -> Joint:
@@ -433,6 +465,24 @@ class Vehicle(_Frozen):
             raise ValueError(f"holds the control character {bad[0]!r}; give printable text")
         return v
 
+    @model_validator(mode="after")
+    def _parts_inside(self) -> Vehicle:
+        if not any(j.part is not None for a in self.arms for j in (a.alpha, a.beta)):
+            return self
+        A = self.arrays
+        m0, S0, J0 = A.body_part
+        if m0 <= 0:
+            raise ValueError(f"the joints' moving parts weigh {A.part_mass.sum():.6g} kg, not less than body.mass "
+                             f"{A.mass:.6g} kg (the whole vehicle's): give body.mass with the parts in it")
+        c0 = S0 / m0
+        J_own = J0 - m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0))
+        eig = np.linalg.eigvalsh(J_own)
+        if eig.min() <= 0:
+            raise ValueError(f"body.inertia less the moving parts' at rest leaves the body's own part an inertia with "
+                             f"eigenvalues {np.round(eig, 9).tolist()} kg m^2, not positive: body.inertia is the whole "
+                             f"vehicle's, parts included")
+        return self
+
     # ---- convenient views -------------------------------------------------------------
     @property
     def mass(self) -> float:
@@ -555,6 +605,7 @@ class VehicleArrays:
         "R_BA", "offset", "L", "l", "alpha_tilt", "beta_tilt", "alpha_fixed", "beta_fixed",
         "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "spin_inertia", "spin",
         "bidirectional", "max_speed", "mass", "J", "J_inv", "gravity",
+        "part_mass", "part_position", "part_inertia", "has_parts", "body_part",
     )
 
     @classmethod
@@ -591,10 +642,18 @@ class VehicleArrays:
         self.J = np.array(v.body.inertia, dtype=float)
         self.J_inv = np.linalg.inv(self.J)
         self.gravity = v.gravity
+        from .model.mass import body_part, part_arrays
+
+        # the joints' moving parts (tiltcopter.model.mass): alpha's, beta's on axis 1
+        self.part_mass, self.part_position, self.part_inertia = part_arrays(v)
+        self.has_parts = bool(self.part_mass.any() or self.part_inertia.any())
+        self.body_part = body_part(self)
         for name in cls.__slots__:
             val = getattr(self, name)
             if isinstance(val, np.ndarray):
                 val.setflags(write=False)
+        for val in self.body_part[1:]:
+            val.setflags(write=False)
         return self
 
 

@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..control.allocation import ExactAllocator, RotorGeometry
 from ..control.config import AllocationMethod, EstimatorConfig
 from ..control.pid import gain_arrays
+from ..model.mass import parts_at_rest
 from ..plant.aero import CONFIG_AXES, LINEAR, TABLE, aero_params
 from ..plant.motor import motor_params
 from ..plant.sensors import ImuParams, bias_step
@@ -227,6 +228,10 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_PHIG] = bias_step(1.0, 0.0, 0.0, imu.gyro_tau, imu.dt)
         r[k.V_PHIA] = bias_step(1.0, 0.0, 0.0, imu.accel_tau, imu.dt)
     _wind_fields(r, wind_filter)
+    if A.has_parts:
+        S, J = parts_at_rest(A)
+        r[k.V_S0:k.V_S0 + 3] = -S
+        r[k.V_JPR:k.V_JPR + 6] = J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]
     rot = r[k.NV:].reshape(k.NR, N)
     rot[k.R_RBA:k.R_RBA + 9] = A.R_BA.reshape(N, 9).T
     rot[k.R_OFF:k.R_OFF + 3] = A.offset.T
@@ -238,6 +243,8 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         for j, arr in enumerate((s.kind, s.omega_c, s.omega_n, s.zeta, s.rate_limit, s.theta_min, s.theta_max)):
             rot[base + j] = arr
     rot[k.R_IA], rot[k.R_IB] = sa.inertia, sb.inertia
+    for j, (fm, fc, fi) in enumerate(((k.R_PAM, k.R_PAC, k.R_PAI), (k.R_PBM, k.R_PBC, k.R_PBI))):
+        rot[fm], rot[fc:fc + 3], rot[fi:fi + 3] = A.part_mass[:, j], A.part_position[:, j].T, A.part_inertia[:, j].T
     for row, arr in zip(range(k.M_KIND, k.M_WMIN + 1),
                         (mp.kind, mp.R, mp.L, mp.K_t, mp.K_e, mp.tau_c, mp.c_v, mp.w_s, mp.J, mp.V_s, mp.V_min, mp.K_p,
                          mp.dynamic, mp.tau_up, mp.tau_down, mp.max_speed, mp.omega_min)):

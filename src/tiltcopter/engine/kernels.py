@@ -253,7 +253,10 @@ V_INVM = 144       # 1 / mass
 # disturbance observer (control.config.DisturbanceConfig): on flag, filter coefficients a_F, a_M
 V_DOB, V_DOBF, V_DOBM = 145, 146, 147
 V_WRAMP = 148      # the mean wind's ramp time, s (0: none; plant.wind.Wind.ramp_time)
-NV = 149
+# moving mass distribution (model.mass): the body's own part's first moment S_0 (3, kg m) and the
+# moving parts' inertia about O at rest (6: xx, yy, zz, xy, xz, yz; J less it is the body part's)
+V_S0, V_JPR = 149, 152
+NV = 158
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -265,7 +268,10 @@ R_IA, R_IB = 101, 102  # servos' moving inertia about the alpha and beta axes, k
 # reciprocals of R, J, L, tau_up, tau_down (0 where the parameter is 0): the derivative
 # multiplies, as a division would cost more than the rest of the motor model
 M_INVR, M_INVJ, M_INVL, M_INVTUP, M_INVTDN = range(103, 108)
-NR = 108
+# the joints' moving parts (Joint.part, model.mass): alpha's and beta's mass, position in its
+# link's frame (3) and principal inertia (3)
+R_PAM, R_PAC, R_PAI, R_PBM, R_PBC, R_PBI = 108, 109, 112, 115, 116, 119
+NR = 122
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
@@ -472,6 +478,7 @@ def tables_add(tag, Z, P, U, TAB, WR, S):
 
 # ---- plant ---------------------------------------------------------------------------
 MODE_GYRO, MODE_REACT, MODE_LEAN, MODE_COULOMB, MODE_TABLES, MODE_NEAR = 1, 2, 4, 8, 16, 32
+MODE_MASS = 64     # the moving mass distribution (``moving_mass``); set by ``run_chunk``, clears MODE_REACT
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -694,6 +701,157 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         WR[5 * C + b] += Mz
 
 
+@nb.njit(forceinline=True, **_OPT)
+def _cr(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _ax(a, s, b):
+    """``a + s b`` of 3-tuples."""
+    return (a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2])
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _in_frame(o, p0, p1, p2, c0, c1, c2):
+    """``o + R p`` with ``R``'s columns ``c0, c1, c2``."""
+    return _ax(_ax(_ax(o, p0, c0), p1, c1), p2, c2)
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _iv(I0, I1, I2, c0, c1, c2, v):
+    """``I v`` for the inertia ``sum_j I_j c_j c_j^T`` (principal moments along the columns)."""
+    return _ax(_ax(_ax((0.0, 0.0, 0.0), I0 * (c0[0] * v[0] + c0[1] * v[1] + c0[2] * v[2]), c0),
+                   I1 * (c1[0] * v[0] + c1[1] * v[1] + c1[2] * v[2]), c1),
+               I2 * (c2[0] * v[0] + c2[1] * v[1] + c2[2] * v[2]), c2)
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _part_terms(m, I0, I1, I2, c0, c1, c2, c, dc, ddc, rho, drho, w):
+    """One moving part's share (``model.mass``): ``m c``, its inertia about O (xx, yy, zz, xy,
+    xz, yz), ``m (2 w x c' + c'')`` and its moment ``m c x (..) + I psi + w x I rho + rho x I w
+    + rho x I rho``."""
+    rel = _ax(ddc, 2.0, _cr(w, dc))
+    Ir = _iv(I0, I1, I2, c0, c1, c2, rho)
+    Iw = _iv(I0, I1, I2, c0, c1, c2, w)
+    Ip = _iv(I0, I1, I2, c0, c1, c2, _ax(drho, 1.0, _cr(w, rho)))
+    mc = _cr(c, rel)
+    a, b, e = _cr(w, Ir), _cr(rho, Iw), _cr(rho, Ir)
+    qm = (m * mc[0] + Ip[0] + a[0] + b[0] + e[0], m * mc[1] + Ip[1] + a[1] + b[1] + e[1],
+          m * mc[2] + Ip[2] + a[2] + b[2] + e[2])
+    cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    jo = (I0 * c0[0] * c0[0] + I1 * c1[0] * c1[0] + I2 * c2[0] * c2[0] + m * (cc - c[0] * c[0]),
+          I0 * c0[1] * c0[1] + I1 * c1[1] * c1[1] + I2 * c2[1] * c2[1] + m * (cc - c[1] * c[1]),
+          I0 * c0[2] * c0[2] + I1 * c1[2] * c1[2] + I2 * c2[2] * c2[2] + m * (cc - c[2] * c[2]),
+          I0 * c0[0] * c0[1] + I1 * c1[0] * c1[1] + I2 * c2[0] * c2[1] - m * c[0] * c[1],
+          I0 * c0[0] * c0[2] + I1 * c1[0] * c1[2] + I2 * c2[0] * c2[2] - m * c[0] * c[2],
+          I0 * c0[1] * c0[2] + I1 * c1[1] * c1[2] + I2 * c2[1] * c2[2] - m * c[1] * c[2])
+    return (m * c[0], m * c[1], m * c[2]), jo, (m * rel[0], m * rel[1], m * rel[2]), qm
+
+
+@nb.njit(**_LEAF)
+def moving_mass(tag, Z, P, U, K, WR):
+    """The body's accelerations with the moving mass distribution (``MODE_MASS``), twin of
+    ``model.mass.moving_state_derivative``: ``K``'s velocity and body-rate rows rewritten from
+    the wrench ``WR`` (no servo reaction in it) and the joints' angles, the rates ``derivative``
+    left in ``K`` and the accelerations of ``servo_acceleration``.  A call of its own, not
+    inlined: the default path's code does not grow with it."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    for b in range(C):
+        w = (Z[10 * C + b], Z[11 * C + b], Z[12 * C + b])
+        S = (P[V_S0 * C + b], P[(V_S0 + 1) * C + b], P[(V_S0 + 2) * C + b])
+        # J_O = J - (the parts' at rest) + (the parts' now)
+        j00 = P[V_J * C + b] - P[V_JPR * C + b]
+        j11 = P[(V_J + 4) * C + b] - P[(V_JPR + 1) * C + b]
+        j22 = P[(V_J + 8) * C + b] - P[(V_JPR + 2) * C + b]
+        j01 = P[(V_J + 1) * C + b] - P[(V_JPR + 3) * C + b]
+        j02 = P[(V_J + 2) * C + b] - P[(V_JPR + 4) * C + b]
+        j12 = P[(V_J + 5) * C + b] - P[(V_JPR + 5) * C + b]
+        QF = (0.0, 0.0, 0.0)
+        QM = (0.0, 0.0, 0.0)
+        for i in range(NA):
+            def p(f):
+                return P[(NV + f * N + i) * C + b]
+            dd = (0.0, 0.0)
+            for s in range(2):
+                base = R_SA if s == 0 else R_SB
+                th = Z[(13 + 2 * s * N + i) * C + b]
+                kind = p(base)
+                v1 = p(base + 1) * (_clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6)) - th)
+                a1 = -p(base + 1) * v1 if abs(v1) < p(base + 4) else 0.0
+                a = a1 if kind == 1.0 else (K[(13 + (2 * s + 1) * N + i) * C + b] if kind == 2.0 else 0.0)
+                dd = (a, dd[1]) if s == 0 else (dd[0], a)
+            rt_a, rt_b = K[(13 + i) * C + b], K[(13 + 2 * N + i) * C + b]
+            sa, ca = sincos(Z[(13 + i) * C + b])
+            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
+            e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
+            e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
+            e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
+            g = _ax(_ax((0.0, 0.0, 0.0), ca, e1), sa, e2)
+            h = _ax(_ax((0.0, 0.0, 0.0), sa, e1), -ca, e2)
+            D = _ax(_ax((0.0, 0.0, 0.0), sb, g), -cb, e0)       # R_A = [e0, h, g], R_P = [D, h, E]
+            E = _ax(_ax((0.0, 0.0, 0.0), -sb, e0), -cb, g)
+            ja = (p(R_OFF), p(R_OFF + 1), p(R_OFF + 2))
+            jb = _in_frame(ja, p(R_L), p(R_L + 1), p(R_L + 2), e0, h, g)
+            rP = _in_frame(jb, p(R_LP), p(R_LP + 1), p(R_LP + 2), D, h, E)
+            ca_ = _in_frame(ja, p(R_PAC), p(R_PAC + 1), p(R_PAC + 2), e0, h, g)
+            cb_ = _in_frame(rP, p(R_PBC), p(R_PBC + 1), p(R_PBC + 2), D, h, E)
+            da, el, db = _ax(ca_, -1.0, ja), _ax(jb, -1.0, ja), _ax(cb_, -1.0, jb)
+            rho_a = (rt_a * e0[0], rt_a * e0[1], rt_a * e0[2])
+            drho_a = (dd[0] * e0[0], dd[0] * e0[1], dd[0] * e0[2])
+            rho_b = _ax(rho_a, rt_b, h)
+            drho_b = _ax(_ax(drho_a, dd[1], h), rt_a * rt_b, g)        # e0 x h = g
+            dc_a = _cr(rho_a, da)
+            ddc_a = _ax(_cr(drho_a, da), 1.0, _cr(rho_a, dc_a))
+            de, dl = _cr(rho_a, el), _cr(rho_b, db)
+            dc_b = _ax(de, 1.0, dl)
+            ddc_b = _ax(_ax(_ax(_cr(drho_a, el), 1.0, _cr(rho_a, de)), 1.0, _cr(drho_b, db)), 1.0, _cr(rho_b, dl))
+            for part in range(2):
+                if part == 0:
+                    ms, jo, mr, qm = _part_terms(p(R_PAM), p(R_PAI), p(R_PAI + 1), p(R_PAI + 2), e0, h, g, ca_, dc_a,
+                                                 ddc_a, rho_a, drho_a, w)
+                else:
+                    ms, jo, mr, qm = _part_terms(p(R_PBM), p(R_PBI), p(R_PBI + 1), p(R_PBI + 2), D, h, E, cb_, dc_b,
+                                                 ddc_b, rho_b, drho_b, w)
+                S = _ax(S, 1.0, ms)
+                j00, j11, j22, j01, j02, j12 = j00 + jo[0], j11 + jo[1], j22 + jo[2], j01 + jo[3], j02 + jo[4], j12 + jo[5]
+                QF = _ax(QF, 1.0, mr)
+                QM = _ax(QM, 1.0, qm)
+        M = P[V_MASS * C + b]
+        im = P[V_INVM * C + b]
+        QF = _ax(QF, 1.0, _cr(w, _cr(w, S)))
+        Jw = (j00 * w[0] + j01 * w[1] + j02 * w[2], j01 * w[0] + j11 * w[1] + j12 * w[2],
+              j02 * w[0] + j12 * w[1] + j22 * w[2])
+        Fr = (WR[b] - QF[0], WR[C + b] - QF[1], WR[2 * C + b] - QF[2])
+        t1, t2 = _cr(w, Jw), _cr(S, Fr)
+        r0 = WR[3 * C + b] - t1[0] - QM[0] - t2[0] * im
+        r1 = WR[4 * C + b] - t1[1] - QM[1] - t2[1] * im
+        r2 = WR[5 * C + b] - t1[2] - QM[2] - t2[2] * im
+        # J_c = J_O - (|S|^2 E - S S^T) / M, solved by its adjugate
+        ss = S[0] * S[0] + S[1] * S[1] + S[2] * S[2]
+        a00, a11, a22 = j00 - (ss - S[0] * S[0]) * im, j11 - (ss - S[1] * S[1]) * im, j22 - (ss - S[2] * S[2]) * im
+        a01, a02, a12 = j01 + S[0] * S[1] * im, j02 + S[0] * S[2] * im, j12 + S[1] * S[2] * im
+        c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+        c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+        idet = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+        dw = ((c00 * r0 + c01 * r1 + c02 * r2) * idet, (c01 * r0 + c11 * r1 + c12 * r2) * idet,
+              (c02 * r0 + c12 * r1 + c22 * r2) * idet)
+        wS = _cr(dw, S)
+        qx, qy, qz, qw = Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b]
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
+        gr = P[V_G * C + b]
+        v = (Z[7 * C + b], Z[8 * C + b], Z[9 * C + b])
+        wv = _cr(w, v)
+        K[7 * C + b] = -gr * R20 + (Fr[0] - wS[0]) * im - wv[0]
+        K[8 * C + b] = -gr * R21 + (Fr[1] - wS[1]) * im - wv[1]
+        K[9 * C + b] = -gr * R22 + (Fr[2] - wS[2]) * im - wv[2]
+        K[10 * C + b] = dw[0]
+        K[11 * C + b] = dw[1]
+        K[12 * C + b] = dw[2]
+
+
 @nb.njit(**_LEAF)
 def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     """``K = dZ/dt`` and ``WR`` = total (rotors + aero + servo reaction) ``F_B`` (N), ``M_B``
@@ -785,6 +943,8 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         K[10 * C + b] = _fma(P[Ji], ex, _fma(P[Ji + C], ey, P[Ji + 2 * C] * ez))
         K[11 * C + b] = _fma(P[Ji + 3 * C], ex, _fma(P[Ji + 4 * C], ey, P[Ji + 5 * C] * ez))
         K[12 * C + b] = _fma(P[Ji + 6 * C], ex, _fma(P[Ji + 7 * C], ey, P[Ji + 8 * C] * ez))
+    if mode & MODE_MASS:
+        moving_mass(tag, Z, P, U, K, WR)
 
 
 @nb.njit(**_LEAF)
@@ -1796,7 +1956,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB):
     """Steps ``k0 <= k < k1`` of one chunk (``t = k dt``), and the observation at ``k1`` when it
     is ``n_steps``; returns the number still running.  ``opt`` (int64): ctl_every, imu_every,
-    pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction; ``TAB``
+    pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction[, moving_mass]; ``TAB``
     the aerodynamic tables (``table_lookup``).  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
     log (row ``k // log_every`` of each vehicle's ``LZ, LU, LY, LR, LW``, ``(C, rows, fields)``
@@ -1823,6 +1983,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
     mode = chunk_mode(tag, P, gyro_on, react_on, dt)
+    if opt.shape[0] > 10 and opt[10] != 0:     # moving_mass: the parts' terms replace the servo reaction
+        mode = (mode | MODE_MASS) & ~MODE_REACT
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     for k in range(k0, kend):

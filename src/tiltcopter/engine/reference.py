@@ -16,7 +16,9 @@ body rate and the joints' rates ``dalpha/dt``, ``dbeta/dt`` of the stage, plus `
 airspeed (a table with configuration axes at ``plant.aero.aero_configuration`` of the stage's
 servo angles); with ``servo_reaction``, plus the servos' reaction torque
 ``plant.servo.servo_reaction_torque`` of the joint accelerations ``servo_acceleration`` (at the
-stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``.
+stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``, or
+with ``moving_mass`` the body with its moving parts ``model.mass.moving_state_derivative`` at the
+stage's joint angles, rates and accelerations (no servo reaction added: the parts' terms are it).
 After each RK4 step: quaternion normalised, ``servo_project``,
 ``motor_project``.
 
@@ -28,8 +30,9 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    (``plant.sensors.pose_measure``); the velocity estimate is the difference of the last two
    pose samples over the pose period (0 at the first);
 2. IMU, when ``k % imu_every == 0`` (sample ``j``): ``plant.sensors.imu_measure`` of the body
-   rate and the specific force (``specific_force`` of the plant derivative) with normals
-   ``6 + 12j ..`` of the IMU stream, biases from normals ``0..5`` at the start;
+   rate and the specific force (``specific_force`` of the plant derivative, at the inputs held
+   after step 3: the sample is first used at step ``k + 1``) with normals ``6 + 12j ..`` of the
+   IMU stream, biases from normals ``0..5`` at the start;
 2b. estimator, with sensors and ``config.estimator.enabled``: ``control.estimator.DelayEstimator``
    with the gyro of step 2, the accelerometer sample before step 2's and the pose of step 1
    when one was taken; its ``(p, q, v_W)`` replace ``(p_meas, q_meas, v_hat_W)`` below;
@@ -53,6 +56,7 @@ import numpy as np
 from ..control.controller import Controller, Reference
 from ..control.estimator import DelayEstimator
 from ..model.kinematics import rotor_wrench_unchecked as rotor_wrench
+from ..model.mass import moving_state_derivative
 from ..model.rigid_body import state_derivative
 from ..model.rotations import quat_to_rot
 from ..plant.aero import CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B
@@ -92,6 +96,8 @@ class LoopOptions:
     """ground_z (m), bound (m), max_speed (m/s), max_rate (rad/s)."""
     servo_reaction: bool = True
     """Apply the servos' reaction torque on the body (``simulate``'s default too)."""
+    moving_mass: bool = False
+    """The configuration-dependent mass distribution (``model.mass``; it supersedes ``servo_reaction``)."""
 
 
 def quiet_imu(p: ImuParams) -> ImuParams:
@@ -167,6 +173,11 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         config = aero_configuration(vehicle, ta, tb)[picked] if picked else None
         Fa, Ma = aero_wrench(airspeed_B(x[7:10], x[3:7], wind_W), ap, config)
         F, M = F + Fa, M + Ma
+        if opts.moving_mass:
+            # the parts' own inertial terms are the servos' whole reaction (model.mass)
+            dx = moving_state_derivative(vehicle, x, F, M, ta, tb, dta, dtb, servo_acceleration(ta, tda, u[:N], sa),
+                                         servo_acceleration(tb, tdb, u[N:2 * N], sb))
+            return np.concatenate([dx, dta, ddta, dtb, ddtb, dw, di]), np.concatenate([F, M])
         if opts.servo_reaction:
             M = M + servo_reaction_torque(A.R_BA, ta, servo_acceleration(ta, tda, u[:N], sa),
                                           servo_acceleration(tb, tdb, u[N:2 * N], sb), sa.inertia, sb.inertia,
@@ -201,25 +212,20 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
                 p_m, q_m = pose_measure(src[:3], src[3:7], normals(keys[STREAM_POSE], 6 * j, 6), pose)
                 v_hat = np.zeros(3) if p_prev is None else (p_m - p_prev) / pose.dt
                 p_prev = p_m
+            imu_at = None
             if k % opts.imu_every == 0:
                 j = k // opts.imu_every
-                dz, _ = f(z, u)
-                f_B = specific_force(x, dz[:13], A.gravity)
-                gyro, accel, bg_next, ba_next = imu_measure(x[10:13], f_B, bg, ba,
-                                                           normals(keys[STREAM_IMU], 6 + 12 * j, 12), imu)
-                bg, ba = bg_next, ba_next
+                # the gyro now; the accelerometer after the controller (step 3b)
+                imu_at = (bg, ba, normals(keys[STREAM_IMU], 6 + 12 * j, 12))
+                gyro, _, bg, ba = imu_measure(x[10:13], np.zeros(3), *imu_at, imu)
             p_y, q_y, v_y = p_m, q_m, v_hat
             if est is not None:
                 p_y, q_y, v_y = est.update(k, gyro, accel_before, (p_m, q_m) if k % opts.pose_every == 0 else None)
             y = np.concatenate([p_y, q_y, quat_to_rot(q_y).T @ v_y, gyro])
-            meas = np.concatenate([p_y, q_y, gyro, accel, v_y])
             f_ctl = None if accel_before is None else accel_before - (est.b_a if est is not None else 0.0)
         else:
             y = x
-            dz, _ = f(z, u)
-            meas = np.concatenate([x[:7], x[10:13], specific_force(x, dz[:13], A.gravity),
-                                   quat_to_rot(x[3:7]) @ x[7:10]])
-            f_ctl, f_prev = f_prev, meas[10:13]
+            f_ctl = f_prev
         r = ref_rows[k]
         reference = Reference(r[0:3], r[9:13], *((r[3:6], r[6:9], r[13:16], r[16:19]) if ff else ()))
         if k % opts.ctl_every == 0:
@@ -229,6 +235,17 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
             alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
             volt = np.where(is_dc, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
+        # 3b. the specific force of the inputs now held (of the servo commands too, with moving_mass)
+        if opts.sensors:
+            if imu_at is not None:
+                dz, _ = f(z, u)
+                _, accel, _, _ = imu_measure(x[10:13], specific_force(x, dz[:13], A.gravity), *imu_at, imu)
+            meas = np.concatenate([p_y, q_y, gyro, accel, v_y])
+        else:
+            dz, _ = f(z, u)
+            meas = np.concatenate([x[:7], x[10:13], specific_force(x, dz[:13], A.gravity),
+                                   quat_to_rot(x[3:7]) @ x[7:10]])
+            f_prev = meas[10:13]
         if k % opts.log_every == 0:
             _, wr = f(z, u)
             row = k // opts.log_every

@@ -270,7 +270,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
              gyroscopic: bool = True, ground_z: float | None = None, bound: float = 100.0,
              max_speed: float = 100.0, max_rate: float = 100.0, parallel: bool | None = None,
-             servo_reaction: bool = True) -> SimulationResult:
+             servo_reaction: bool = True, moving_mass: bool = False) -> SimulationResult:
     """Fly one vehicle or a heterogeneous batch in closed loop; the whole plant compiled, RK4 at ``dt``.
 
     The loop is ``tiltcopter.engine.reference``'s (its docstring gives the order of a step):
@@ -336,6 +336,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         changes the tuned controller's largest attitude error in the paper's manoeuvre by 10-30 %
         (the gyroscopic torque -15 % at 55 deg, nearly all of it the tilt-rate part; the servos'
         reaction +28 % in the sweep's worst case).
+    moving_mass : the configuration-dependent mass distribution (``model.mass``): the parts the
+        joints turn (``Joint.part``) move the centre of mass and the inertia with the angles, with
+        the full coupled equations of the body and its driven parts; their inertial terms replace
+        the servos' reaction (``servo_reaction`` is then unused).  Off by default.
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite; ``ground_z=None``: no
         ground, so a vehicle falling inside ``bound`` at ``t_final`` is FINISHED: give a ground to see it.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
@@ -514,7 +518,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     Xinit = to_chunks(X0, C)
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
-                    method, int(servo_reaction)], dtype=np.int64)
+                    method, int(servo_reaction), int(moving_mass)], dtype=np.int64)
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
