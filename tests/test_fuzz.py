@@ -289,7 +289,8 @@ def at_the_limits(draw) -> dict:
     """One to three fields of the double-tilt preset set to a bound of their plausibility range."""
     from tiltcopter.vehicle import LIMITS
 
-    keys = [k for k in LIMITS if k[0] != "SpeedLag" and k[1] != "azimuth"]
+    # a moving part at a bound outweighs the body or its inertia, which the vehicle refuses (test_moving_mass)
+    keys = [k for k in LIMITS if k[0] not in ("SpeedLag", "MovingPart") and k[1] != "azimuth"]
     changes = {}
     for model, field in draw(st.lists(st.sampled_from(keys), min_size=1, max_size=3, unique=True)):
         lo, hi, _ = LIMITS[(model, field)]

@@ -12,7 +12,6 @@ import pytest
 from multibody import ArmTree, Part, body_acceleration, mass_properties, preset_parts
 from test_multibody import compiled_acceleration, random_motion, random_state, relative_error
 from tiltcopter import Vehicle
-from tiltcopter.errors import DescriptionError
 from tiltcopter.model import mass as mm
 from tiltcopter.model.kinematics import rotor_wrench
 from tiltcopter.model.rigid_body import state_derivative
@@ -176,13 +175,19 @@ def test_preset_parts_are_the_multibody_helpers_and_move_the_centre_of_mass():
     assert 5e-3 < np.linalg.norm(c) < 1e-2
 
 
-def test_parts_heavier_than_the_vehicle_are_refused_on_one_line():
-    with pytest.raises(DescriptionError, match="body.mass") as e:
-        BASE.replace(arms__beta__part__mass=0.5)
-    assert "\n" not in str(e.value)
-    with pytest.raises(DescriptionError, match="body.inertia") as e:
-        BASE.replace(arms__alpha__part__position=(0.6, 0.0, 0.0))
-    assert "\n" not in str(e.value)
+def test_parts_the_body_cannot_hold_are_refused_on_one_line_for_moving_mass():
+    """Parts heavier than the vehicle, or whose inertia exceeds the body's, are refused where the
+    moving mass distribution would use them; the constant one ignores the parts (a vehicle that
+    extends the preset with more arms keeps flying it)."""
+    from tiltcopter.engine import simulate
+    from tiltcopter.errors import InputError
+
+    for bad, word in ((BASE.replace(arms__beta__part__mass=0.5), "body.mass"),
+                      (BASE.replace(arms__alpha__part__position=(0.6, 0.0, 0.0)), "body.inertia")):
+        with pytest.raises(InputError, match=word) as e:
+            simulate(bad, 0.002, moving_mass=True)
+        assert "\n" not in str(e.value)
+        assert simulate(bad, 0.002).exit_status(0)[0].name == "FINISHED"
 
 
 # ---- in flight: the engine's loop against the reference loop ----------------------------

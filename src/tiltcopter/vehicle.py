@@ -344,7 +344,8 @@ class Body(_Frozen):
     """kg."""
     inertia: tuple[Vec3, Vec3, Vec3]
     """Inertia tensor about the centre of mass in body axes, kg m^2: the whole vehicle's with the
-    joints at rest, held constant (``tiltcopter.model.rigid_body`` states the approximation)."""
+    joints at rest, held constant (``tiltcopter.model.rigid_body`` states the approximation), or
+    with ``moving_mass`` moving with the joints' parts (``Joint.part``, ``tiltcopter.model.mass``)."""
     size: Vec3
     """Box enclosing the hull (x, y, z extents), m; y is the paper's ``L_b``."""
 
@@ -464,24 +465,6 @@ class Vehicle(_Frozen):
         if bad:
             raise ValueError(f"holds the control character {bad[0]!r}; give printable text")
         return v
-
-    @model_validator(mode="after")
-    def _parts_inside(self) -> Vehicle:
-        if not any(j.part is not None for a in self.arms for j in (a.alpha, a.beta)):
-            return self
-        A = self.arrays
-        m0, S0, J0 = A.body_part
-        if m0 <= 0:
-            raise ValueError(f"the joints' moving parts weigh {A.part_mass.sum():.6g} kg, not less than body.mass "
-                             f"{A.mass:.6g} kg (the whole vehicle's): give body.mass with the parts in it")
-        c0 = S0 / m0
-        J_own = J0 - m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0))
-        eig = np.linalg.eigvalsh(J_own)
-        if eig.min() <= 0:
-            raise ValueError(f"body.inertia less the moving parts' at rest leaves the body's own part an inertia with "
-                             f"eigenvalues {np.round(eig, 9).tolist()} kg m^2, not positive: body.inertia is the whole "
-                             f"vehicle's, parts included")
-        return self
 
     # ---- convenient views -------------------------------------------------------------
     @property

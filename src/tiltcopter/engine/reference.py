@@ -56,7 +56,7 @@ import numpy as np
 from ..control.controller import Controller, Reference
 from ..control.estimator import DelayEstimator
 from ..model.kinematics import rotor_wrench_unchecked as rotor_wrench
-from ..model.mass import moving_state_derivative
+from ..model.mass import check_parts, moving_state_derivative
 from ..model.rigid_body import state_derivative
 from ..model.rotations import quat_to_rot
 from ..plant.aero import CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B
@@ -136,6 +136,8 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     N = vehicle.n_arms
     dt = opts.dt
     sa, sb, mp, ap = servo_params(vehicle, "alpha"), servo_params(vehicle, "beta"), motor_params(vehicle), aero_params(vehicle)
+    if opts.moving_mass:
+        check_parts(vehicle)
     ctl = Controller(vehicle, config)
     filt = wind_filter(wind if wind is not None else Wind(), dt)
     keys = {s: stream_key(seed, s) for s in (STREAM_IMU, STREAM_POSE, STREAM_WIND)}

@@ -357,6 +357,11 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     N = vs[0].n_arms
     if any(v.n_arms != N for v in reps):
         raise InputError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
+    if moving_mass:
+        from ..model.mass import check_parts
+
+        for v in {id(v): v for v in vs}.values():
+            check_parts(v)
     B = len(vs)
     dt = _positive(dt, "dt", "s")
     from ..plant.motor import check_step, motor_params

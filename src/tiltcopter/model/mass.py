@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .rotations import R_X, R_Y, quat_to_rot
 
-__all__ = ["part_arrays", "parts_at_rest", "body_part", "link_frames", "parts_motion", "mass_properties", "moving_acceleration",
+__all__ = ["part_arrays", "parts_at_rest", "body_part", "check_parts", "link_frames", "parts_motion", "mass_properties", "moving_acceleration",
            "moving_state_derivative"]
 
 
@@ -97,6 +98,25 @@ def body_part(A) -> tuple[float, np.ndarray, np.ndarray]:
     of the moving parts with the joints at rest."""
     S, J = parts_at_rest(A)
     return float(A.mass - A.part_mass.sum()), -S, A.J - J
+
+
+def check_parts(vehicle) -> None:
+    """Refuse (``InputError``, one line) a vehicle whose moving parts the body's mass and inertia
+    cannot hold: the body's own part must keep a positive mass and a positive definite inertia.
+    (Only the moving mass distribution uses the parts: a vehicle that extends a preset with more
+    arms may outweigh its body with them and still fly the constant one.)"""
+    A = vehicle.arrays
+    m0, S0, J0 = A.body_part
+    if m0 <= 0:
+        raise InputError(f"vehicle {vehicle.name!r}: its joints' moving parts weigh {A.part_mass.sum():.6g} kg, not "
+                         f"less than body.mass {A.mass:.6g} kg (the whole vehicle's): give body.mass with the parts in "
+                         f"it, or lighter parts, for moving_mass")
+    c0 = S0 / m0
+    eig = np.linalg.eigvalsh(J0 - m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0)))
+    if eig.min() <= 0:
+        raise InputError(f"vehicle {vehicle.name!r}: body.inertia less its moving parts' at rest leaves the body an "
+                         f"inertia with eigenvalues {np.round(eig, 9).tolist()} kg m^2, not positive: give body.inertia "
+                         f"of the whole vehicle, parts included, for moving_mass")
 
 
 def parts_motion(vehicle, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):

@@ -4,7 +4,8 @@ State ``x`` of shape ``(..., 13)``: ``p_W`` (m, 3), ``q_WB`` (scalar-last, 4), `
 body axes, 3), ``omega_B`` (rad/s, body axes, 3).  Gravity is ``(0, 0, -g)`` in the world, so
 its body-frame force is ``R_WB^T m g_W`` (the paper's Eq. 11 writes the rotation loosely).
 
-Mass distribution, an approximation: ``mass``, ``J`` and the centre of mass (B's origin) are the
+Mass distribution, an approximation (the default; ``model.mass`` is the exact option,
+``simulate(..., moving_mass=True)``): ``mass``, ``J`` and the centre of mass (B's origin) are the
 whole vehicle's with the joints at rest, held constant.  The parts that swing on the joints
 (servos, motors, propellers) move the centre of mass and change the inertia; of their dynamics
 the model keeps the spinning rotors' gyroscopic and reaction torques and the servos' reaction

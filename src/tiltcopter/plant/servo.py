@@ -27,7 +27,8 @@ the moving part (arm or motor) with ``I theta_ddot`` about the joint axis ``a_B`
 body receives ``-I theta_ddot a_B`` and the rest of the rate of the driven parts' momentum
 ``I theta_dot a_B`` (:func:`servo_reaction_torque`: the beta axis turned by alpha, the momentum
 turned by the body's rotation); the shift of the moving parts' centre of mass and the change of
-the body's inertia with the angles are neglected.
+the body's inertia with the angles are neglected (``tiltcopter.model.mass`` has them, and with
+it the parts' own inertial terms replace this torque).
 """
 
 from __future__ import annotations
