@@ -183,12 +183,14 @@ def main(argv=None):
     if args.quick:
         return
     worst = eng[("tuned-exact", "+ gyroscopic + servo reaction (the default)")]["q_roll"]
+    worst_mm = eng[("tuned-exact", "+ gyroscopic + moving mass distribution")]["p_roll"]
     from multibody import preset_parts
 
     body, trees, model = preset_parts(V)
-    print(f"\n# NumPy reference loop, tuned-exact, at 55 deg and at the sweep's worst roll {worst:+.0f} deg, the sweep's seeds")
+    print(f"\n# NumPy reference loop, tuned-exact, at 55 deg and at the sweep's worst rolls {worst:+.0f} deg (the default) "
+          f"and {worst_mm:+.0f} deg (the moving mass's position), the sweep's seeds")
     print(f"{'roll':>5s} {'variant':58s} {'pos mm':>8s} {'att mrad':>9s}")
-    for roll in dict.fromkeys([55.0, worst]):
+    for roll in dict.fromkeys([55.0, worst, worst_mm]):
         rows = [("gyroscopic (full)", dict(vehicle=V, gyroscopic=True, servo_reaction=False)),
                 ("gyroscopic without its tilt-rate part (as before)",
                  dict(vehicle=V, gyroscopic=True, servo_reaction=False, tilt_rate=False)),
