@@ -15,7 +15,7 @@ from tiltcopter import Vehicle
 from tiltcopter.model import mass as mm
 from tiltcopter.model.kinematics import rotor_wrench
 from tiltcopter.model.rigid_body import state_derivative
-from tiltcopter.model.rotations import R_X, R_Y, R_Z, euler_to_quat, quat_to_rot
+from tiltcopter.model.rotations import R_X, R_Y, R_Z, quat_to_rot
 from tiltcopter.plant.servo import servo_params, servo_reaction_torque
 from tiltcopter.vehicle import MovingPart
 
@@ -31,7 +31,8 @@ def random_parts_setup(rng, n_arms=4):
     for i in range(n_arms):
         az = i * 2 * np.pi / n_arms + rng.uniform(-0.3, 0.3)
         rpy = rng.uniform(-0.3, 0.3, 3)
-        offset, L, l = rng.uniform(-0.04, 0.04, 3), rng.uniform(-0.15, 0.2, 3), rng.uniform(-0.05, 0.05, 3)  # noqa: E741
+        offset, L = rng.uniform(-0.04, 0.04, 3), rng.uniform(-0.15, 0.2, 3)
+        l = rng.uniform(-0.05, 0.05, 3)  # noqa: E741
         spin = int(rng.choice([-1, 1]))
         I_p, I_m = rng.uniform(1e-5, 5e-5), rng.uniform(2e-6, 1e-5)
         I_s = I_p + I_m
@@ -41,7 +42,8 @@ def random_parts_setup(rng, n_arms=4):
         if rng.random() < 0.5:       # the beta link massive and off-centre, the rotor only its spin
             m_b, c_b = rng.uniform(0.02, 0.08), rng.uniform(-0.05, 0.05, 3)
             I_b = rng.uniform(1e-5, 2e-5, 3)
-            beta_link, rotor = Part(m_b, tuple(c_b), np.diag(I_b)), Part(0.0, (0.0, 0.0, 0.0), np.diag([I_s, I_s / 2, I_s / 2]))
+            beta_link = Part(m_b, tuple(c_b), np.diag(I_b))
+            rotor = Part(0.0, (0.0, 0.0, 0.0), np.diag([I_s, I_s / 2, I_s / 2]))
             part_b = MovingPart(mass=m_b, position=tuple(c_b - l), inertia=tuple(I_b + [I_s, I_s / 2, I_s / 2]))
         else:                        # a massive rotor with its centre on its axis
             m_r, s = rng.uniform(0.02, 0.08), rng.uniform(-0.02, 0.02)
@@ -59,8 +61,8 @@ def random_parts_setup(rng, n_arms=4):
             rotor=a.rotor.model_copy(update=dict(spin=spin, inertia=I_p, motor=a.rotor.motor.model_copy(
                 update=dict(rotor_inertia=I_m)))))))
         R_BA = R_Z(az) @ R_Z(rpy[2]) @ R_Y(rpy[1]) @ R_X(rpy[0])
-        trees.append(ArmTree(R_BA, offset, L, l, spin, a.rotor.k, a.rotor.b, alpha_link=Part(m_a, tuple(c_a), np.diag(I_a)),
-                             beta_link=beta_link, rotor=rotor))
+        trees.append(ArmTree(R_BA, offset, L, l, spin, a.rotor.k, a.rotor.b,
+                             alpha_link=Part(m_a, tuple(c_a), np.diag(I_a)), beta_link=beta_link, rotor=rotor))
     rest_a = np.array([a.alpha.fixed for a in arms_model])
     rest_b = np.array([a.beta.fixed for a in arms_model])
     m_arms, c_arms, _ = mass_properties(Part(), trees, rest_a, rest_b)

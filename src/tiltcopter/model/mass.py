@@ -35,8 +35,8 @@ import numpy as np
 from ..errors import InputError
 from .rotations import R_X, R_Y, quat_to_rot
 
-__all__ = ["part_arrays", "parts_at_rest", "body_part", "check_parts", "link_frames", "parts_motion", "mass_properties", "moving_acceleration",
-           "moving_state_derivative"]
+__all__ = ["part_arrays", "parts_at_rest", "body_part", "check_parts", "link_frames", "parts_motion",
+           "mass_properties", "moving_acceleration", "moving_state_derivative"]
 
 
 def part_arrays(vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -114,9 +114,9 @@ def check_parts(vehicle) -> None:
     c0 = S0 / m0
     eig = np.linalg.eigvalsh(J0 - m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0)))
     if eig.min() <= 0:
-        raise InputError(f"vehicle {vehicle.name!r}: body.inertia less its moving parts' at rest leaves the body an "
-                         f"inertia with eigenvalues {np.round(eig, 9).tolist()} kg m^2, not positive: give body.inertia "
-                         f"of the whole vehicle, parts included, for moving_mass")
+        raise InputError(f"vehicle {vehicle.name!r}: body.inertia less its moving parts' at rest leaves the body "
+                         f"an inertia with eigenvalues {np.round(eig, 9).tolist()} kg m^2, not positive: give "
+                         f"body.inertia of the whole vehicle, parts included, for moving_mass")
 
 
 def parts_motion(vehicle, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
