@@ -212,6 +212,8 @@ class RatesSpec(_Model):
 class PlantSpec(_Model):
     servo_reaction: bool = True
     gyroscopic: bool = True
+    moving_mass: bool = False
+    """The configuration-dependent mass distribution (``simulate``'s ``moving_mass``)."""
 
 
 class FaultSpec(_Model):
@@ -687,7 +689,8 @@ def _fly_group(scs: list[Scenario], origin: str) -> list[ScenarioRun]:
     winds = [s.wind for s in scs]
     seeds = np.array([s.seed for s in scs], dtype=np.int64)
     kw = dict(noise=sc0.sensors.noise, dt=dt, log_rate=sc0.rates.log_hz, servo_reaction=sc0.plant.servo_reaction,
-              gyroscopic=sc0.plant.gyroscopic, faults=[[f.fault() for f in s.faults] for s in scs])
+              gyroscopic=sc0.plant.gyroscopic, moving_mass=sc0.plant.moving_mass,
+              faults=[[f.fault() for f in s.faults] for s in scs])
     if sc0.reference.kind == "paper":
         from .scenario import PaperManoeuvre
         from .sweep import roll_sweep

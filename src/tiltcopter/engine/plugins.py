@@ -2,7 +2,8 @@
 
 The loop (``kernels.run_chunk``) reaches them through ``kernels._plug``, an indirect call to an
 address, so that its own compile, the first flight's, types, lowers and optimises none of their
-code (the paper's allocator and the aerodynamic tables were a fifth of it).  Each is a C-callable
+code (the paper's allocator and the aerodynamic tables were a fifth of it; the moving mass
+distribution would add a third again).  Each is a C-callable
 wrapper of a kernel, one per chunk width and rotor slots, cached on disk like the kernels: it
 compiles once per machine, in a few seconds, the first time a flight uses the feature.
 
@@ -45,11 +46,21 @@ def _tables(C: int, NM: int):
     return plug
 
 
-_MAKERS = {"paper": _paper, "tables": _tables}
+def _mass(C: int, NM: int):
+    tag0, slots = (0,) * C, (0,) * NM
+
+    @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
+    def plug(NA, z, nz, p, n_p, u, nu, kk, nk, wr, nwr, _x, _nx):
+        k.moving_mass((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
+                      nb.carray(u, nu, np.float64), nb.carray(kk, nk, np.float64), nb.carray(wr, nwr, np.float64))
+    return plug
+
+
+_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass}
 
 
 def address(name: str, C: int, NM: int) -> int:
-    """The address of plug-in ``name`` ("paper", "tables") for chunk width ``C`` and ``NM`` rotor
+    """The address of plug-in ``name`` ("paper", "tables", "mass") for chunk width ``C`` and ``NM`` rotor
     slots, compiled (or loaded from the cache) on first use, with the compile notice."""
     key = (name, C, NM)
     if key not in _DONE:

@@ -16,7 +16,9 @@ body rate and the joints' rates ``dalpha/dt``, ``dbeta/dt`` of the stage, plus `
 airspeed and body rate (a table with configuration axes at ``plant.aero.aero_configuration`` of the stage's
 servo angles) and, with rotor drag, ``plant.aero.rotor_drag_wrench`` at the stage's angles and speeds; with ``servo_reaction``, plus the servos' reaction torque
 ``plant.servo.servo_reaction_torque`` of the joint accelerations ``servo_acceleration`` (at the
-stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``.
+stage's angles, rates and held commands), the stage's joint rates and body rate; the rigid body ``model.rigid_body.state_derivative``, or
+with ``moving_mass`` the body with its moving parts ``model.mass.moving_state_derivative`` at the
+stage's joint angles, rates and accelerations (no servo reaction added: the parts' terms are it).
 After each RK4 step: quaternion normalised, ``servo_project``,
 ``motor_project``.
 
@@ -28,8 +30,9 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    (``plant.sensors.pose_measure``); the velocity estimate is the difference of the last two
    pose samples over the pose period (0 at the first);
 2. IMU, when ``k % imu_every == 0`` (sample ``j``): ``plant.sensors.imu_measure`` of the body
-   rate and the specific force (``specific_force`` of the plant derivative) with normals
-   ``6 + 12j ..`` of the IMU stream, biases from normals ``0..5`` at the start;
+   rate and the specific force (``specific_force`` of the plant derivative, at the inputs held
+   after step 3: the sample is first used at step ``k + 1``) with normals ``6 + 12j ..`` of the
+   IMU stream, biases from normals ``0..5`` at the start;
 2b. estimator, with sensors and ``config.estimator.enabled``: ``control.estimator.DelayEstimator``
    with the gyro of step 2, the accelerometer sample before step 2's and the pose of step 1
    when one was taken; its ``(p, q, v_W)`` replace ``(p_meas, q_meas, v_hat_W)`` below;
@@ -60,6 +63,7 @@ import numpy as np
 from ..control.controller import Controller, Reference
 from ..control.estimator import DelayEstimator
 from ..model.kinematics import rotor_wrench_unchecked as rotor_wrench
+from ..model.mass import check_parts, moving_state_derivative
 from ..model.rigid_body import state_derivative
 from ..model.rotations import quat_to_rot
 from ..plant.aero import (CONFIG_AXES, TABLE, aero_configuration, aero_params, aero_wrench, airspeed_B,
@@ -101,6 +105,8 @@ class LoopOptions:
     """ground_z (m), bound (m), max_speed (m/s), max_rate (rad/s)."""
     servo_reaction: bool = True
     """Apply the servos' reaction torque on the body (``simulate``'s default too)."""
+    moving_mass: bool = False
+    """The configuration-dependent mass distribution (``model.mass``; it supersedes ``servo_reaction``)."""
 
 
 def quiet_imu(p: ImuParams) -> ImuParams:
@@ -139,6 +145,8 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     N = vehicle.n_arms
     dt = opts.dt
     sa, sb, mp, ap = servo_params(vehicle, "alpha"), servo_params(vehicle, "beta"), motor_params(vehicle), aero_params(vehicle)
+    if opts.moving_mass:
+        check_parts(vehicle)
     ctl = Controller(vehicle, config)
     filt = wind_filter(wind if wind is not None else Wind(), dt)
     keys = {s: stream_key(seed, s) for s in (STREAM_IMU, STREAM_POSE, STREAM_WIND)}
@@ -186,6 +194,11 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
         if ap.rotor_drag or ap.rolling_moment:
             Fr, Mr = rotor_drag_wrench(vehicle, ta, tb, w, v_air, x[10:13], ap)
             F, M = F + Fr, M + Mr
+        if opts.moving_mass:
+            # the parts' own inertial terms are the servos' whole reaction (model.mass)
+            dx = moving_state_derivative(vehicle, x, F, M, ta, tb, dta, dtb, servo_acceleration(ta, tda, u[:N], sa),
+                                         servo_acceleration(tb, tdb, u[N:2 * N], sb))
+            return np.concatenate([dx, dta, ddta, dtb, ddtb, dw, di]), np.concatenate([F, M])
         if opts.servo_reaction:
             M = M + servo_reaction_torque(A.R_BA, ta, servo_acceleration(ta, tda, u[:N], sa),
                                           servo_acceleration(tb, tdb, u[N:2 * N], sb), sa.inertia, sb.inertia,
@@ -259,26 +272,20 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
                 p_m, q_m = pose_measure(src[:3], src[3:7], normals(keys[STREAM_POSE], 6 * j, 6), pose)
                 v_hat = np.zeros(3) if p_prev is None else (p_m - p_prev) / pose.dt
                 p_prev = p_m
+            imu_at = None
             if k % opts.imu_every == 0:
                 j = k // opts.imu_every
-                dz, _ = f(z, u)
-                f_B = specific_force(x, dz[:13], A.gravity)
-                bg_was, ba_was = bg, ba
-                gyro, accel, bg_next, ba_next = imu_measure(x[10:13], f_B, bg, ba,
-                                                           normals(keys[STREAM_IMU], 6 + 12 * j, 12), imu)
-                bg, ba = bg_next, ba_next
+                # the gyro now; the accelerometer after the controller (step 3b)
+                imu_at = (bg, ba, normals(keys[STREAM_IMU], 6 + 12 * j, 12))
+                gyro, _, bg, ba = imu_measure(x[10:13], np.zeros(3), *imu_at, imu)
             p_y, q_y, v_y = p_m, q_m, v_hat
             if est is not None:
                 p_y, q_y, v_y = est.update(k, gyro, accel_before, (p_m, q_m) if k % opts.pose_every == 0 else None)
             y = np.concatenate([p_y, q_y, quat_to_rot(q_y).T @ v_y, gyro])
-            meas = np.concatenate([p_y, q_y, gyro, accel, v_y])
             f_ctl = None if accel_before is None else accel_before - (est.b_a if est is not None else 0.0)
         else:
             y = x
-            dz, _ = f(z, u)
-            meas = np.concatenate([x[:7], x[10:13], specific_force(x, dz[:13], A.gravity),
-                                   quat_to_rot(x[3:7]) @ x[7:10]])
-            f_ctl, f_prev = f_prev, meas[10:13]
+            f_ctl = f_prev
         r = ref_rows[k]
         reference = Reference(r[0:3], r[9:13], *((r[3:6], r[6:9], r[13:16], r[16:19]) if ff else ()))
         if k % opts.ctl_every == 0:
@@ -291,14 +298,17 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
             if any_ideal:
                 # ideal parts take the command from its step on; the accelerometer of this step sees them
                 z = hold_ideal(z, u)
-                if opts.sensors and k % opts.imu_every == 0:
-                    dz, _ = f(z, u)
-                    accel = imu_measure(x[10:13], specific_force(x, dz[:13], A.gravity), bg_was, ba_was,
-                                        normals(keys[STREAM_IMU], 6 + 12 * (k // opts.imu_every), 12), imu)[1]
-                    meas[10:13] = accel
-                elif not opts.sensors:
-                    dz, _ = f(z, u)
-                    meas[10:13] = f_prev = specific_force(x, dz[:13], A.gravity)
+        # 3b. the specific force of the inputs now held (of the servo commands too, with moving_mass)
+        if opts.sensors:
+            if imu_at is not None:
+                dz, _ = f(z, u)
+                _, accel, _, _ = imu_measure(x[10:13], specific_force(x, dz[:13], A.gravity), *imu_at, imu)
+            meas = np.concatenate([p_y, q_y, gyro, accel, v_y])
+        else:
+            dz, _ = f(z, u)
+            meas = np.concatenate([x[:7], x[10:13], specific_force(x, dz[:13], A.gravity),
+                                   quat_to_rot(x[3:7]) @ x[7:10]])
+            f_prev = meas[10:13]
         if k % opts.log_every == 0:
             _, wr = f(z, u)
             row = k // opts.log_every

@@ -271,7 +271,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
              gyroscopic: bool = True, ground_z: float | None = None, bound: float = 100.0,
              max_speed: float = 100.0, max_rate: float = 100.0, parallel: bool | None = None,
-             servo_reaction: bool = True, faults=None) -> SimulationResult:
+             servo_reaction: bool = True, faults=None, moving_mass: bool = False) -> SimulationResult:
     """Fly one vehicle or a heterogeneous batch in closed loop; the whole plant compiled, RK4 at ``dt``.
 
     The loop is ``tiltcopter.engine.reference``'s (its docstring gives the order of a step):
@@ -354,6 +354,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         changes the tuned controller's largest attitude error in the paper's manoeuvre by 10-30 %
         (the gyroscopic torque -15 % at 55 deg, nearly all of it the tilt-rate part; the servos'
         reaction +28 % in the sweep's worst case).
+    moving_mass : the configuration-dependent mass distribution (``model.mass``): the parts the
+        joints turn (``Joint.part``) move the centre of mass and the inertia with the angles, with
+        the full coupled equations of the body and its driven parts; their inertial terms replace
+        the servos' reaction (``servo_reaction`` is then unused).  Off by default.
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite; ``ground_z=None``: no
         ground, so a vehicle falling inside ``bound`` at ``t_final`` is FINISHED: give a ground to see it.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
@@ -375,6 +379,11 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     N = vs[0].n_arms
     if any(v.n_arms != N for v in reps):
         raise InputError("every vehicle of a batch needs the same number of arms; split the batch by n_arms")
+    if moving_mass:
+        from ..model.mass import check_parts
+
+        for v in {id(v): v for v in vs}.values():
+            check_parts(v)
     B = len(vs)
     dt = _positive(dt, "dt", "s")
     from ..plant.motor import check_step, motor_params
@@ -513,8 +522,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                         gyroscopic=gyroscopic, sensors=use_sensors,
                         noise=noise, wind_filter=filt, tables=tables)
     TAB = tables.array()
-    if TAB.size > 1:
+    if TAB.size > k.TAB_PLUGS:
         TAB[0] = float(plugins.address("tables", C, rotor_slots(N)))
+    if moving_mass:
+        TAB[1] = float(plugins.address("mass", C, rotor_slots(N)))
     if any(f is not filt for f in filts):
         _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
@@ -554,7 +565,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     Xinit = to_chunks(X0, C)
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
-                    method, int(servo_reaction), 0], dtype=np.int64)
+                    method, int(servo_reaction), int(moving_mass), 0], dtype=np.int64)
     if method == k.PAPER:
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     par = (B >= 128) if parallel is None else bool(parallel)
