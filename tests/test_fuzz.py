@@ -419,6 +419,159 @@ def test_fuzz_public_api(call):
     COUNTS[f"api {name}: accepted"] += 1
 
 
+# ---- the lower-level public API (plant, control, model) with bad arguments ---------------
+def _lower_level_calls():
+    """Every checked public function of ``plant``, ``control`` and ``model`` with arguments it
+    accepts: ``name -> (function, {argument: value})``; the fuzz spoils one or two of them."""
+    from tiltcopter import control as C, model as M, plant as P
+    from tiltcopter.control.controller import ControllerState
+    N, z = V4.n_arms, np.zeros(4)
+    half = np.full(4, np.pi / 2)
+    w = np.full(4, 400.0)
+    x = np.r_[0, 0, 1, 0, 0, 0, 1, np.zeros(6)]
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    sp, mp = P.servo_params(V4, "alpha"), P.motor_params(V4)
+    imu, pose = P.imu_params(V4), P.pose_params(V4)
+    wf = P.wind_filter(P.Wind(turbulence="dryden", w20=5.0), 0.01)
+    table = P.hull_drag_table((0.3, 0.3, 0.1), np.linspace(-5, 5, 5))
+    ctrl = C.Controller(V4)
+    ref = C.Reference()
+    cs = ctrl.initial_state(x, ref)
+    alloc = C.make_allocator(V4)
+    J = V4.arrays.J
+    calls = {
+        "arm_rotation": (M.arm_rotation, dict(vehicle=V4)),
+        "rotor_rotation_in_arm": (M.rotor_rotation_in_arm, dict(alpha=half, beta=half)),
+        "rotor_rotation": (M.rotor_rotation, dict(vehicle=V4, alpha=half, beta=half)),
+        "rotor_position": (M.rotor_position, dict(vehicle=V4, alpha=half, beta=half)),
+        "thrust_direction": (M.thrust_direction, dict(vehicle=V4, alpha=half, beta=half)),
+        "rotor_forces": (M.rotor_forces, dict(vehicle=V4, alpha=half, beta=half, omega=w)),
+        "rotor_moments": (M.rotor_moments, dict(vehicle=V4, alpha=half, beta=half, omega=w, omega_dot=z,
+                                                omega_B=np.zeros(3), gyroscopic=True)),
+        "state_derivative": (M.state_derivative, dict(x=x, F_B=np.zeros(3), M_B=np.zeros(3), mass=1.0, J=J,
+                                                      J_inv=np.linalg.inv(J), gravity=9.81)),
+        "servo_params": (P.servo_params, dict(vehicle=V4, joint="beta")),
+        "servo_derivative": (P.servo_derivative, dict(theta=half, theta_dot=z, command=half, params=sp)),
+        "servo_project": (P.servo_project, dict(theta=half, theta_dot=z, command=half, params=sp)),
+        "servo_acceleration": (P.servo_acceleration, dict(theta=half, theta_dot=z, command=half, params=sp)),
+        "servo_reaction_torque": (P.servo_reaction_torque, dict(R_BA=V4.arrays.R_BA, alpha=half, alpha_ddot=z,
+                                                                beta_ddot=z, inertia_alpha=z, inertia_beta=z)),
+        "bandwidth_ratio": (P.bandwidth_ratio, dict(zeta=0.7)),
+        "motor_params": (P.motor_params, dict(vehicle=V4)),
+        "propeller_load": (P.propeller_load, dict(omega=w, b=1e-7)),
+        "friction_torque": (P.friction_torque, dict(omega=w, params=mp)),
+        "esc_voltage": (P.esc_voltage, dict(voltage=np.full(4, 5.0), params=mp, enabled=True)),
+        "quasi_static_current": (P.quasi_static_current, dict(omega=w, voltage=np.full(4, 5.0), params=mp)),
+        "motor_derivative": (P.motor_derivative, dict(omega=w, current=z, voltage=np.full(4, 5.0), load=z, params=mp)),
+        "speed_derivative": (P.speed_derivative, dict(omega=w, voltage=np.full(4, 5.0), load=z, params=mp)),
+        "reference_limits": (P.reference_limits, dict(omega_ref=w, params=mp)),
+        "speed_lag_derivative": (P.speed_lag_derivative, dict(omega=w, omega_ref=w, params=mp)),
+        "motor_project": (P.motor_project, dict(omega=w, current=z, voltage=z, omega_ref=w, params=mp)),
+        "steady_state_voltage": (P.steady_state_voltage, dict(omega=w, params=mp)),
+        "speed_time_constant": (P.speed_time_constant, dict(omega0=w, params=mp)),
+        "electrical_time_constant": (P.electrical_time_constant, dict(params=mp)),
+        "electrical_power": (P.electrical_power, dict(voltage=z, current=z)),
+        "supply_current": (P.supply_current, dict(voltage=z, current=z, params=mp)),
+        "check_step": (P.check_step, dict(params=mp, dt=1e-3)),
+        "speed_to_voltage": (P.speed_to_voltage, dict(omega_ref=w, omega_meas=w, params=mp)),
+        "aero_params": (P.aero_params, dict(vehicle=V4)),
+        "airspeed_B": (P.airspeed_B, dict(v_B=np.ones(3), q_WB=q, wind_W=np.zeros(3))),
+        "interpolate_table": (P.interpolate_table, dict(table=table, v_air_B=np.ones(3))),
+        "linear_drag": (P.linear_drag, dict(v_air_B=np.ones(3), D=0.4)),
+        "aero_wrench": (P.aero_wrench, dict(v_air_B=np.ones(3), params=P.aero_params(V4))),
+        "hull_drag_table": (P.hull_drag_table, dict(size=(0.3, 0.3, 0.1), nodes=np.linspace(-5, 5, 3))),
+        "dryden_low_altitude": (P.dryden_low_altitude, dict(altitude=10.0, w20=5.0)),
+        "wind_filter": (P.wind_filter, dict(wind=P.Wind(turbulence="dryden", w20=5.0), dt=0.01)),
+        "wind_initial_state": (P.wind_initial_state, dict(filt=wf, normals=np.zeros(5))),
+        "wind_step": (P.wind_step, dict(x=np.zeros(5), normals=np.zeros(5), filt=wf)),
+        "wind_velocity_W": (P.wind_velocity_W, dict(x=np.zeros(5), filt=wf, t=0.5)),
+        "vehicle_rng": (P.vehicle_rng, dict(seed=1, stream=0)),
+        "imu_params": (P.imu_params, dict(vehicle=V4)),
+        "specific_force": (P.specific_force, dict(x=x, x_dot=np.zeros(13), gravity=9.81)),
+        "bias_step": (P.bias_step, dict(bias=np.zeros(3), normals=np.zeros(3), random_walk=1e-3, tau=np.inf, dt=1e-3)),
+        "imu_initial_bias": (P.imu_initial_bias, dict(normals=np.zeros(6), params=imu)),
+        "imu_measure": (P.imu_measure, dict(omega_B=np.zeros(3), f_B=np.zeros(3), bias_g=np.zeros(3),
+                                            bias_a=np.zeros(3), normals=np.zeros(12), params=imu)),
+        "sample_imu": (P.sample_imu, dict(t=np.linspace(0, 0.01, 3), x=np.tile(x, (3, 1)), x_dot=np.zeros((3, 13)),
+                                          params=imu, rng=1, gravity=9.81)),
+        "pose_params": (P.pose_params, dict(vehicle=V4)),
+        "rotvec_to_quat": (P.rotvec_to_quat, dict(r=np.zeros(3))),
+        "pose_measure": (P.pose_measure, dict(p_W=np.zeros(3), q_WB=q, normals=np.zeros(6), params=pose)),
+        "sample_pose": (P.sample_pose, dict(t=np.linspace(0, 0.02, 3), x=np.tile(x, (3, 1)), params=pose, rng=1)),
+        "run_component": (P.run_component, dict(derivative=lambda x, u: -x, project=None, x0=np.ones(2),
+                                                inputs=np.zeros(2), t_final=0.01, dt=0.005)),
+        "simulate_servo": (P.simulate_servo, dict(params=sp, command=half, t_final=0.01, dt=0.005)),
+        "simulate_motor": (P.simulate_motor, dict(params=mp, inputs=np.full(4, 5.0), t_final=0.002, dt=1e-4)),
+        "ServoParams.make": (P.ServoParams.make, dict(kind=1, cutoff_hz=5.0, theta_min=0.0, theta_max=3.0)),
+        "make_allocator": (C.make_allocator, dict(vehicle=V4, period=0.004)),
+        "allocate": (alloc.allocate, dict(F_B=np.array([0, 0, 10.0]), M_B=np.zeros(3), alpha=half, beta=half)),
+        "initial_state": (C.initial_state, dict(e0=np.zeros(6))),
+        "pid_step": (C.pid_step, dict(state=np.zeros(18), e=np.zeros(6), dt=0.004, kp=np.ones(6), ki=np.ones(6),
+                                      kd=np.ones(6), tau=np.full(6, 0.01), i_max=np.full(6, np.inf))),
+        "attitude_error": (C.attitude_error, dict(q_WB=q, q_ref_WB=q)),
+        "Controller.errors": (ctrl.errors, dict(x=x, reference=ref)),
+        "Controller.initial_state": (ctrl.initial_state, dict(x=x, reference=ref, alpha=half, beta=half, omega=w)),
+        "Controller.wrench": (ctrl.wrench, dict(state=cs, x=x, reference=ref)),
+        "Controller.step": (ctrl.step, dict(state=cs, x=x, reference=ref, specific_force=np.zeros(3))),
+        "Controller.step (reference)": (lambda p_W, q_WB: ctrl.step(cs, x, C.Reference(p_W, q_WB)),
+                                        dict(p_W=np.zeros(3), q_WB=q)),
+        "ControllerState": (lambda pid: ctrl.step(ControllerState(pid, half, half, w), x, ref), dict(pid=np.zeros(18))),
+    }
+    assert len(calls) >= 60
+    return calls
+
+
+LOWER = _lower_level_calls()
+
+
+@st.composite
+def bad_array(draw):
+    """A damaged version of a good array: a NaN or inf put in, a wrong shape, a huge value, text."""
+    base = np.asarray(draw(st.sampled_from([np.zeros(3), np.full(4, np.pi / 2), np.zeros(6), np.zeros(13),
+                                            np.zeros((2, 4)), np.zeros(18), np.zeros(5)])), dtype=float)
+    how = draw(st.sampled_from(["nan", "inf", "huge", "reshape", "extra axis", "empty", "text", "object"]))
+    a = base.copy()
+    if how in ("nan", "inf", "huge") and a.size:
+        a.flat[draw(st.integers(0, a.size - 1))] = {"nan": np.nan, "inf": -np.inf, "huge": 1e300}[how]
+    elif how == "reshape":
+        a = np.zeros(draw(st.integers(0, 20)))
+    elif how == "extra axis":
+        a = a[None, None]
+    elif how == "empty":
+        a = np.zeros((0,) + a.shape)
+    elif how == "text":
+        return a.astype(str)
+    elif how == "object":
+        return [a.tolist(), [1.0]]
+    return a
+
+
+@seed(SEED)
+@settings(FUZZ, max_examples=260)
+@given(data=st.data())
+def test_fuzz_lower_level_api(data):
+    """Plant, control and model functions given one or two spoilt arguments end in an ``InputError``
+    that names one of them, or are accepted; never a foreign exception."""
+    name = data.draw(st.sampled_from(sorted(LOWER)), label="function")
+    f, good = LOWER[name]
+    spoilt = data.draw(st.lists(st.sampled_from(sorted(good)), min_size=1, max_size=2, unique=True), label="spoilt")
+    kwargs = dict(good)
+    for k in spoilt:
+        # a long but valid run time is no bad input, only a slow one: t_final is spoilt, not stretched
+        bad = ARG.filter(lambda t: not (isinstance(t, (int, float)) and t > 0.1)) if k == "t_final" else ARG
+        kwargs[k] = data.draw(st.one_of(bad, bad_array()), label=k)
+    with time_limit():
+        try:
+            f(**kwargs)
+        except InputError as e:
+            msg = str(e)
+            assert msg and "\n" not in msg
+            assert any(k in msg for k in spoilt), (name, spoilt, msg)
+            COUNTS[f"lower api {name}: refused cleanly"] += 1
+            return
+    COUNTS[f"lower api {name}: accepted"] += 1
+
+
 def test_fuzz_counts():
     """Runs last (definition order): at least 500 fuzzed cases, each with a clean outcome."""
     total = sum(COUNTS.values())

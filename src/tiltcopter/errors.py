@@ -30,7 +30,8 @@ class InputError(TiltcopterError, ValueError):
 
 
 class DescriptionError(InputError):
-    """A vehicle description was refused; the message names the source, field and reason."""
+    """A description (vehicle, controller set-up, wind, scenario) was refused; the message names the
+    source, field and reason."""
 
 
 class OutputError(InputError):

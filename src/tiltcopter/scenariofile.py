@@ -29,9 +29,10 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import InputError
+from .errors import DescriptionError, InputError
 from .files import extends_chain, read_toml
 from .plant.wind import Wind
+from .validation import RefusingModel
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "resolve", "dumps_toml", "sweep_points",
            "shipped_scenarios", "shipped_path", "run_scenario", "run_points", "MAX_FILE_BYTES", "MAX_POINTS"]
@@ -44,8 +45,12 @@ MAX_POINTS = 1000
 Vec3 = tuple[float, float, float]
 
 
-class _Model(BaseModel):
+class _Model(RefusingModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @classmethod
+    def _refusal(cls, e: ValidationError) -> DescriptionError:
+        return DescriptionError(_one_line(cls.__name__, e))
 
     @model_validator(mode="before")
     @classmethod
@@ -375,7 +380,7 @@ def scenario_from_dict(data: dict, *, origin: str = "scenario", base_dir: Path |
         p = Path(veh["file"])
         data = {**data, "vehicle": {**veh, "file": str(p if p.is_absolute() else (base_dir / p).absolute())}}
     try:
-        return Scenario.model_validate(data)
+        return Scenario.pydantic_validate(data)
     except ValidationError as e:
         raise InputError(_one_line(origin, e)) from None
 

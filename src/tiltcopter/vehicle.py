@@ -27,7 +27,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from .errors import DescriptionError, InputError
-from .validation import RefusingMeta
+from .validation import RefusingModel
 
 __all__ = [
     "Body", "Joint", "Rotor", "Arm", "Vehicle", "DescriptionError", "presets",
@@ -126,7 +126,7 @@ def _show(value: float, unit: str, degrees: bool) -> str:
     return f"{value:.6g} {unit}"
 
 
-class _Frozen(BaseModel, metaclass=RefusingMeta):
+class _Frozen(RefusingModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     @classmethod
@@ -483,7 +483,7 @@ class Vehicle(_Frozen):
             _check_angle_keys(data)
             data = _resolve_files(data, base)
             d = _expand_arms(_degrees_to_radians(data))
-            return cls.model_validate(d, context={"degrees": True})
+            return cls.pydantic_validate(d, context={"degrees": True})
         except ValidationError as e:
             raise DescriptionError(_one_line(origin, e, degrees=True)) from None
         except (TypeError, KeyError, ValueError) as e:
@@ -540,7 +540,7 @@ class Vehicle(_Frozen):
                     raise DescriptionError(f"replace: {key!r} names no field ({parts[-1]!r} unknown)")
                 t[parts[-1]] = value
         try:
-            new = Vehicle.model_validate(d)
+            new = Vehicle.pydantic_validate(d)
         except ValidationError as e:
             raise DescriptionError(_one_line(f"{self.name} (replace)", e)) from None
         touched = {key.split("__")[0] for key in changes}

@@ -39,6 +39,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.rotations import R_X, R_Y
 from .config import AllocationConfig, AllocationMethod
+from ..validation import FLAG, POSITIVE, ROTORS, VEC3, VEHICLE, Arg, checked
 
 __all__ = [
     "Allocation", "RotorGeometry", "PaperAllocator", "ExactAllocator", "ConstrainedAllocator",
@@ -300,6 +301,10 @@ def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) ->
 
 
 # ---- the allocators -------------------------------------------------------------------
+_ALLOCATE = dict(F_B=VEC3, M_B=VEC3, alpha=ROTORS, beta=ROTORS, omega=ROTORS(optional=True), active=FLAG(optional=True),
+                 up_B=VEC3(optional=True))
+
+
 class _Allocator:
     """Common interface and batching; subclasses implement ``_one``."""
 
@@ -323,6 +328,7 @@ class _Allocator:
         self.rotor_weights = w
         getattr(self, "_cache", {}).clear()      # solvers cached per rotor subset hold the old weights
 
+    @checked("self.geo", **_ALLOCATE)
     def allocate(self, F_B, M_B, alpha, beta, omega=None, *, active=None, up_B=None) -> Allocation:
         """Rotor inputs for the desired wrench; see the module docstring for the arguments."""
         g = self.geo
@@ -563,6 +569,7 @@ class ConstrainedAllocator(_Allocator):
         out += [np.where(active, g.thrust_min, 0.0), np.where(active, g.thrust_max, 0.0)]
         return out
 
+    @checked("self.geo", **_ALLOCATE)
     def allocate(self, F_B, M_B, alpha, beta, omega=None, *, active=None, up_B=None,
                  servo_rate: float | None = None, period: float | None = None) -> Allocation:
         """As the other allocators; ``servo_rate`` (rad/s) and ``period`` (s) override the config."""
@@ -662,6 +669,7 @@ class ConstrainedAllocator(_Allocator):
         P[3:, 3:] = (p / g.l_ref) * np.eye(3)
         return P
 
+@checked(vehicle=VEHICLE, config=Arg("type", types=(AllocationConfig,), optional=True), period=POSITIVE)
 def make_allocator(vehicle, config: AllocationConfig | None = None, *, period: float = 1.0 / 250.0):
     """The allocator that ``config.method`` names, built for ``vehicle``."""
     config = config if config is not None else AllocationConfig()

@@ -24,10 +24,10 @@ import math
 from enum import Enum
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from ..errors import InputError
-from ..validation import RefusingMeta
+from ..validation import RefusingModel
 
 __all__ = [
     "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "DisturbanceConfig", "ControllerConfig",
@@ -40,7 +40,7 @@ DEFAULT_SERVO_RATE = math.radians(60.0) / 0.1
 """rad/s: a typical hobby servo's no-load speed, 0.1 s per 60 deg (assumed; no preset gives one)."""
 
 
-class _Frozen(BaseModel, metaclass=RefusingMeta):
+class _Frozen(RefusingModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 

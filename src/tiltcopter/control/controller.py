@@ -58,6 +58,7 @@ import numpy as np
 from ..integrate import RotorInputs
 from ..model.kinematics import rotor_forces
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
+from ..validation import QUAT, ROTORS, VEC3, Arg, checked
 from .allocation import Allocation, make_allocator
 from .config import ControllerConfig
 from .pid import attitude_error, gain_arrays, initial_state, pid_step
@@ -109,6 +110,15 @@ class ControllerState:
     dob: np.ndarray | None = None
 
 
+_X = Arg(last=13, ndim=1, what="one rigid-body state")
+_V = VEC3(ndim=1, optional=True)
+_REF = Arg("type", types=(Reference,), fields=(("p_W", VEC3(ndim=1)), ("q_WB", QUAT(ndim=1)), ("v_W", _V),
+                                               ("a_W", _V), ("omega_B", _V), ("domega_B", _V)))
+_ONE = ROTORS(ndim=1, scalar=True)
+_CS = Arg("type", types=(ControllerState,), fields=(("pid", Arg(last=18, ndim=1)), ("alpha", _ONE), ("beta", _ONE),
+                                                     ("omega", _ONE), ("dob", Arg(last=12, ndim=1, optional=True))))
+
+
 class Controller:
     """Six PIDs and an allocator for one vehicle, built once; ``step`` is pure."""
 
@@ -121,12 +131,15 @@ class Controller:
         a = vehicle.aero
         self.drag = np.asarray(a.linear_drag, dtype=float) if a is not None else np.zeros(3)
 
+    @checked(x=_X, reference=_REF)
     def errors(self, x, reference: Reference) -> np.ndarray:
         """Position error (world, m) and attitude error (body, rad), stacked (6,)."""
         x = np.asarray(x, dtype=float)
         return np.concatenate([np.asarray(reference.p_W, dtype=float) - x[0:3],
                                attitude_error(x[3:7], reference.q_WB)])
 
+    @checked("self.vehicle", x=_X, reference=_REF, alpha=_ONE(optional=True), beta=_ONE(optional=True),
+             omega=_ONE(optional=True))
     def initial_state(self, x, reference: Reference, alpha=None, beta=None, omega=None) -> ControllerState:
         """Start from state ``x`` with the actuators at ``alpha``, ``beta``, ``omega`` (default: rest, stopped)."""
         A = self.vehicle.arrays
@@ -136,6 +149,7 @@ class Controller:
                                np.array(A.beta_fixed if beta is None else beta, dtype=float),
                                np.zeros(n) if omega is None else np.array(omega, dtype=float))
 
+    @checked("self.vehicle", state=_CS, x=_X, reference=_REF)
     def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The PIDs and feed-forward only: ``(F_B (3,) N, M_B (3,) N m, new PID state (18,))``;
@@ -205,6 +219,7 @@ class Controller:
         t = (J @ ((w - s[6:9]) / self.config.period) + np.cross(w, J @ w)) - s[9:12]
         return d_W, a_M * s[3:6] + (1.0 - a_M) * t
 
+    @checked("self.vehicle", state=_CS, x=_X, reference=_REF, specific_force=VEC3(ndim=1, optional=True))
     def step(self, state: ControllerState, x, reference: Reference, *, actuators=None, specific_force=None
              ) -> tuple[Allocation, ControllerState]:
         """One control step (module docstring); returns the allocation and the new state.

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.rotations import quat_mul, quat_to_rot
+from ..validation import INDEX, VEC3, checked
 from .config import EstimatorConfig
 
 __all__ = ["DelayEstimator", "rotvec_exp", "rotvec_log"]
@@ -83,6 +84,7 @@ class DelayEstimator:
         self.b_g = np.zeros(3)
         self.b_a = np.zeros(3)
 
+    @checked(k=INDEX, gyro=VEC3(ndim=1), accel=VEC3(ndim=1, optional=True))
     def update(self, k: int, gyro, accel, pose=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Step ``k``: the latest ``gyro`` (rad/s), the previous IMU sample's ``accel`` (m/s^2;
         unused at ``k = 0``) and, at a pose sample, ``pose = (p_m, q_m)`` (needed at ``k = 0``).

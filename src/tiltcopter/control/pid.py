@@ -25,10 +25,12 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.rotations import quat_mul
+from ..validation import POSITIVE, QUAT, Arg, checked
 
 __all__ = ["STATE_SIZE", "initial_state", "pid_step", "attitude_error", "gain_arrays"]
 
 STATE_SIZE = 18
+GAIN = Arg(last=6, broadcast=False)
 
 
 def gain_arrays(config) -> tuple[np.ndarray, ...]:
@@ -51,6 +53,7 @@ def integral_bound(ki: np.ndarray, limit: np.ndarray) -> np.ndarray:
         return np.where(ki > 0, limit / np.where(ki > 0, ki, 1.0), np.inf)
 
 
+@checked(e0=Arg(last=6, what="position 3, attitude 3"))
 def initial_state(e0) -> np.ndarray:
     """PID state ``(..., 18)`` for a first error ``e0`` ``(..., 6)``: zero integral and derivative."""
     e0 = np.asarray(e0, dtype=float)
@@ -61,6 +64,7 @@ def initial_state(e0) -> np.ndarray:
     return s
 
 
+@checked(state=Arg(last=18), e=Arg(last=6), dt=POSITIVE, kp=GAIN, ki=GAIN, kd=GAIN, tau=GAIN, i_max=GAIN(finite=False))
 def pid_step(state, e, dt: float, kp, ki, kd, tau, i_max) -> tuple[np.ndarray, np.ndarray]:
     """One step of the six PIDs (module docstring for the equations).
 
@@ -89,6 +93,7 @@ def pid_step(state, e, dt: float, kp, ki, kd, tau, i_max) -> tuple[np.ndarray, n
     return u, new
 
 
+@checked(q_WB=QUAT, q_ref_WB=QUAT)
 def attitude_error(q_WB, q_ref_WB) -> np.ndarray:
     """Body-frame attitude error, rad, shape ``(..., 3)``; free of Euler-angle singularities.
 

@@ -18,8 +18,12 @@ import numpy as np
 
 from ..errors import InputError
 from .rotations import R_X, R_Y
+from ..validation import ROTORS, VEC3, VEHICLE, Arg, checked
 
 HALF_PI = np.pi / 2
+# beyond the plausibility limit of a rotor's max_speed (1e5 rad/s) k w|w| would overflow
+OMEGA = ROTORS(lo=-1e5, hi=1e5)
+OMEGA_DOT = ROTORS(lo=-1e9, hi=1e9)
 
 
 def joint_angles(vehicle, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
@@ -30,6 +34,7 @@ def joint_angles(vehicle, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
     return alpha, beta
 
 
+@checked(vehicle=VEHICLE)
 def arm_rotation(vehicle) -> np.ndarray:
     """``R_B'i^B``: the arm placement, ``R_Z((i-1) 2 pi/N)`` for axisymmetric frames. (N, 3, 3)."""
     return vehicle.arrays.R_BA
@@ -45,17 +50,20 @@ def propeller_joint_rotation(beta) -> np.ndarray:
     return R_Y(np.asarray(beta) - np.pi)
 
 
+@checked(alpha=Arg(), beta=Arg())
 def rotor_rotation_in_arm(alpha, beta) -> np.ndarray:
     """``R_Pi^B'i = R_X(alpha - pi/2) R_Y(beta - pi)``, the matrix of Eq. (7)."""
     return arm_joint_rotation(alpha) @ propeller_joint_rotation(beta)
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS)
 def rotor_rotation(vehicle, alpha, beta) -> np.ndarray:
     """``R_Pi^B`` (Eq. 7): propeller frames in body axes, shape ``(..., N, 3, 3)``."""
     a, b = joint_angles(vehicle, alpha, beta)
     return arm_rotation(vehicle) @ rotor_rotation_in_arm(a, b)
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS)
 def rotor_position(vehicle, alpha, beta) -> np.ndarray:
     """``r_Pi^B`` (Eq. 8 for general ``L`` and ``l``): propeller centres in B, ``(..., N, 3)``.
 
@@ -70,6 +78,7 @@ def rotor_position(vehicle, alpha, beta) -> np.ndarray:
     return A.offset + np.einsum("nij,...nj->...ni", A.R_BA, in_arm)
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS)
 def thrust_direction(vehicle, alpha, beta) -> np.ndarray:
     """Unit thrust direction ``x_Pi`` in B, ``(..., N, 3)``; the vector of Eq. (12)."""
     return rotor_rotation(vehicle, alpha, beta)[..., :, 0]
@@ -88,11 +97,15 @@ def rotor_drag_torque(vehicle, omega, omega_dot=0.0) -> np.ndarray:
     return A.b * w * np.abs(w) + A.spin_inertia * np.asarray(omega_dot, dtype=float)
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS, omega=OMEGA)
 def rotor_forces(vehicle, alpha, beta, omega) -> np.ndarray:
     """``F_i`` (Eq. 12) in body axes, ``(..., N, 3)``."""
     return thrust_direction(vehicle, alpha, beta) * rotor_thrust(vehicle, omega)[..., None]
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS, omega=OMEGA, omega_dot=OMEGA_DOT,
+         omega_B=VEC3(optional=True), alpha_dot=ROTORS(optional=True), beta_dot=ROTORS(optional=True),
+         gyroscopic=Arg("bool"))
 def rotor_moments(vehicle, alpha, beta, omega, omega_dot=0.0, *, omega_B=None,
                   alpha_dot=None, beta_dot=None, gyroscopic=False) -> np.ndarray:
     """``M_Fi + M_Mi`` (Eqs. 14-17) per rotor in body axes, ``(..., N, 3)``.

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .rotations import quat_to_rot
+from ..validation import POSITIVE, STATE, VEC3, Arg, checked
 
 STATE_SIZE = 13
 P, Q, V, W = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13)
@@ -36,6 +37,8 @@ def make_state(p_W=(0, 0, 0), q_WB=(0, 0, 0, 1), v_B=(0, 0, 0), omega_B=(0, 0, 0
     return x
 
 
+@checked(x=STATE, F_B=VEC3, M_B=VEC3, mass=Arg(lo=1e-300, broadcast=False), J=Arg(shape=(3, 3), broadcast=False),
+         J_inv=Arg(shape=(3, 3), broadcast=False), gravity=Arg(broadcast=False))
 def state_derivative(x, F_B, M_B, mass, J, J_inv, gravity) -> np.ndarray:
     """``dx/dt`` under body-axis force ``F_B`` (N) and moment ``M_B`` (N m) besides gravity.
 
@@ -48,7 +51,7 @@ def state_derivative(x, F_B, M_B, mass, J, J_inv, gravity) -> np.ndarray:
     v = x[..., V]
     w = x[..., W]
     R = quat_to_rot(q)
-    dx = np.empty(np.broadcast_shapes(x.shape, np.shape(F_B)[:-1] + (STATE_SIZE,)))
+    dx = np.empty(np.broadcast_shapes(x.shape, np.shape(F_B)[:-1] + (STATE_SIZE,), np.shape(M_B)[:-1] + (STATE_SIZE,)))
     dx[..., P] = np.einsum("...ij,...j->...i", R, v)
     qx, qy, qz, qw = np.moveaxis(q, -1, 0)
     wx, wy, wz = np.moveaxis(w, -1, 0)

@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import atomic_path, read_text
 from ..model.rotations import quat_to_rot
+from ..validation import QUAT, ROTORS, VEC3, VEHICLE, Arg, checked
 
 __all__ = [
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
@@ -119,6 +120,7 @@ def _read(name: str) -> str:
 
 
 @lru_cache(maxsize=16)
+@checked(name=Arg("type", types=(str,)))
 def load_aero_table(name: str) -> AeroTable:
     """Read a table file (a shipped name in ``tiltcopter/data``, or a path); see the module doc for the format.
 
@@ -168,6 +170,7 @@ def load_aero_table(name: str) -> AeroTable:
                      config_grids=tuple(grids[3:]))
 
 
+@checked(vehicle=VEHICLE)
 def aero_params(vehicle) -> AeroParams:
     a = vehicle.aero
     if a is None:
@@ -177,6 +180,7 @@ def aero_params(vehicle) -> AeroParams:
     return AeroParams(LINEAR, np.asarray(a.linear_drag, dtype=float), None)
 
 
+@checked(v_B=VEC3, q_WB=QUAT, wind_W=VEC3(scalar=True))
 def airspeed_B(v_B, q_WB, wind_W=0.0) -> np.ndarray:
     """Body-axis airspeed ``v_B - R_WB^T wind_W``, m/s, ``(..., 3)``."""
     R = quat_to_rot(np.asarray(q_WB, dtype=float))
@@ -190,6 +194,7 @@ def _axis(g, x):
     return j, t
 
 
+@checked(table=Arg("type", types=(AeroTable,)), v_air_B=VEC3, config=Arg(optional=True, broadcast=False))
 def interpolate_table(table: AeroTable, v_air_B, config=None) -> np.ndarray:
     """Multilinear interpolation with clamping, ``(..., 6)``: ``F_B`` (N) and ``M_B`` (N m).
 
@@ -222,6 +227,7 @@ def interpolate_table(table: AeroTable, v_air_B, config=None) -> np.ndarray:
     return out
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS)
 def aero_configuration(vehicle, alpha, beta) -> np.ndarray:
     """``(dx, dy)``: body-x and body-y components of the rotors' mean thrust direction, ``(..., 2)``."""
     from ..model.kinematics import thrust_direction
@@ -230,11 +236,13 @@ def aero_configuration(vehicle, alpha, beta) -> np.ndarray:
     return d[..., :2]
 
 
+@checked(v_air_B=VEC3, D=VEC3(scalar=True, lo=0.0))
 def linear_drag(v_air_B, D) -> np.ndarray:
     """``-D * v_air_B``, N, ``(..., 3)``."""
     return -np.asarray(D, dtype=float) * np.asarray(v_air_B, dtype=float)
 
 
+@checked(v_air_B=VEC3, params=Arg("type", types=(AeroParams,)), config=Arg(optional=True, broadcast=False))
 def aero_wrench(v_air_B, params: AeroParams, config=None) -> tuple[np.ndarray, np.ndarray]:
     """``(F_B, M_B)`` at the centre of gravity, N and N m, each ``(..., 3)``; ``config`` as
     :func:`interpolate_table` (for a table with configuration axes)."""
@@ -247,6 +255,8 @@ def aero_wrench(v_air_B, params: AeroParams, config=None) -> tuple[np.ndarray, n
     return np.zeros_like(x), np.zeros_like(x)
 
 
+@checked(size=Arg(last=3, lo=0.0, broadcast=False), nodes=Arg(broadcast=False), drag_coefficient=Arg("number", lo=0.0),
+         air_density=Arg("number", lo=0.0))
 def hull_drag_table(size, nodes, *, drag_coefficient=1.05, air_density=1.225) -> AeroTable:
     """Quadratic drag of a box hull, tabulated: ``F_i = -rho C_d A_i u_i |u_i| / 2``, no torque.
 

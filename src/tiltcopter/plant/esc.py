@@ -18,10 +18,13 @@ from __future__ import annotations
 import numpy as np
 
 from .motor import MotorParams, reference_limits, steady_state_voltage
+from ..validation import FLAG, ROTORS, Arg, checked
 
 __all__ = ["speed_to_voltage"]
 
 
+@checked("params", omega_ref=ROTORS, omega_meas=ROTORS, params=Arg("type", types=(MotorParams,)), enabled=FLAG,
+         gain=ROTORS(optional=True))
 def speed_to_voltage(omega_ref, omega_meas, params: MotorParams, enabled=True, *, gain=None) -> np.ndarray:
     """Voltage commands, V, shape ``(..., N)``, from speed references and measured speeds (rad/s).
 

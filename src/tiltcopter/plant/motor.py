@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..validation import FLAG, POSITIVE, ROTORS, VEHICLE, Arg, checked
 
 __all__ = [
     "MotorParams", "motor_params", "IDEAL", "DC", "LAG", "propeller_load", "friction_torque",
@@ -110,6 +111,10 @@ class MotorParams:
         return np.where(self.bidirectional, -self.max_speed, 0.0)
 
 
+MOTOR = Arg("type", types=(MotorParams,))
+
+
+@checked(vehicle=VEHICLE)
 def motor_params(vehicle) -> MotorParams:
     """Pack every rotor's motor, ``(N,)`` arrays; a rotor without ``motor`` is ideal."""
     from ..vehicle import DCMotor, SpeedLag
@@ -148,30 +153,35 @@ def motor_params(vehicle) -> MotorParams:
     return MotorParams(**out)
 
 
+@checked(omega=Arg(), b=Arg(lo=0.0))
 def propeller_load(omega, b) -> np.ndarray:
     """Propeller drag torque on the motor ``b w|w|``, N m (paper Eq. 17 without inertia)."""
     w = np.asarray(omega, dtype=float)
     return b * w * np.abs(w)
 
 
+@checked("params", omega=ROTORS, params=MOTOR)
 def friction_torque(omega, params: MotorParams) -> np.ndarray:
     """``tau_c tanh(w / w_s) + c_v w``, N m."""
     w = np.asarray(omega, dtype=float)
     return params.tau_c * np.tanh(w / params.w_s) + params.c_v * w
 
 
+@checked("params", voltage=ROTORS, params=MOTOR, enabled=FLAG)
 def esc_voltage(voltage, params: MotorParams, enabled=True) -> np.ndarray:
     """The voltage the ESC applies: ``clip(voltage, V_min, V_s)``, 0 when off, V."""
     v = np.minimum(np.maximum(np.asarray(voltage, dtype=float), params.V_min), params.V_s)
     return np.where(enabled, v, 0.0)
 
 
+@checked("params", omega=ROTORS, voltage=ROTORS, params=MOTOR, enabled=FLAG)
 def quasi_static_current(omega, voltage, params: MotorParams, enabled=True) -> np.ndarray:
     """``i = (V - K_e w) / R`` (``V`` already applied by the ESC), 0 when off, A."""
     i = (np.asarray(voltage, dtype=float) - params.K_e * np.asarray(omega, dtype=float)) / params.R
     return np.where(enabled, i, 0.0)
 
 
+@checked("params", omega=ROTORS, current=ROTORS, voltage=ROTORS, load=ROTORS, params=MOTOR, enabled=FLAG)
 def motor_derivative(omega, current, voltage, load, params: MotorParams, enabled=True
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Full DC motor: ``(dw/dt, di/dt)`` in rad/s^2 and A/s, shapes ``(..., N)``.
@@ -186,17 +196,20 @@ def motor_derivative(omega, current, voltage, load, params: MotorParams, enabled
     return dw, di
 
 
+@checked("params", omega=ROTORS, voltage=ROTORS, load=ROTORS, params=MOTOR, enabled=FLAG)
 def speed_derivative(omega, voltage, load, params: MotorParams, enabled=True) -> np.ndarray:
     """Quasi-static DC motor: ``dw/dt``, rad/s^2, ``(..., N)``; see the module doc."""
     i = quasi_static_current(omega, voltage, params, enabled)
     return (params.K_t * i - friction_torque(omega, params) - load) / params.J
 
 
+@checked("params", omega_ref=ROTORS, params=MOTOR)
 def reference_limits(omega_ref, params: MotorParams) -> np.ndarray:
     """Clip a speed reference to ``[omega_min, max_speed]``, rad/s."""
     return np.minimum(np.maximum(np.asarray(omega_ref, dtype=float), params.omega_min), params.max_speed)
 
 
+@checked("params", omega=ROTORS, omega_ref=ROTORS, params=MOTOR, enabled=FLAG)
 def speed_lag_derivative(omega, omega_ref, params: MotorParams, enabled=True) -> np.ndarray:
     """First-order speed lag: ``dw/dt = (w_c - w) / tau``, rad/s^2, ``(..., N)``."""
     w = np.asarray(omega, dtype=float)
@@ -205,6 +218,7 @@ def speed_lag_derivative(omega, omega_ref, params: MotorParams, enabled=True) ->
     return (wc - w) / tau
 
 
+@checked("params", omega=ROTORS, current=ROTORS, voltage=ROTORS, omega_ref=ROTORS, params=MOTOR, enabled=FLAG)
 def motor_project(omega, current, voltage, omega_ref, params: MotorParams, enabled=True
                   ) -> tuple[np.ndarray, np.ndarray]:
     """After a step: the recorded current and the speed of ideal motors; ``(omega, current)``.
@@ -222,6 +236,7 @@ def motor_project(omega, current, voltage, omega_ref, params: MotorParams, enabl
     return w, i
 
 
+@checked("params", omega=ROTORS, params=MOTOR)
 def steady_state_voltage(omega, params: MotorParams) -> np.ndarray:
     """Voltage that holds speed ``w`` against friction and propeller load, V (not clipped).
 
@@ -231,6 +246,7 @@ def steady_state_voltage(omega, params: MotorParams) -> np.ndarray:
     return params.K_e * w + params.R * (friction_torque(w, params) + propeller_load(w, params.b)) / params.K_t
 
 
+@checked("params", omega0=ROTORS, params=MOTOR)
 def speed_time_constant(omega0, params: MotorParams) -> np.ndarray:
     """Small-signal speed time constant of the quasi-static DC motor at ``w0``, s (formula in the module doc)."""
     w0 = np.asarray(omega0, dtype=float)
@@ -239,21 +255,25 @@ def speed_time_constant(omega0, params: MotorParams) -> np.ndarray:
     return p.J / (p.K_t * p.K_e / p.R + p.c_v + coulomb_slope + 2.0 * p.b * np.abs(w0))
 
 
+@checked(params=MOTOR)
 def electrical_time_constant(params: MotorParams) -> np.ndarray:
     """``L / R``, s."""
     return params.L / params.R
 
 
+@checked(voltage=Arg(), current=Arg())
 def electrical_power(voltage, current) -> np.ndarray:
     """``V i``, W (negative when the motor regenerates)."""
     return np.asarray(voltage, dtype=float) * np.asarray(current, dtype=float)
 
 
+@checked("params", voltage=ROTORS, current=ROTORS, params=MOTOR)
 def supply_current(voltage, current, params: MotorParams) -> np.ndarray:
     """Current drawn from the supply through a lossless ESC, ``V i / V_s``, A."""
     return electrical_power(voltage, current) / params.V_s
 
 
+@checked(params=MOTOR, dt=POSITIVE)
 def check_step(params: MotorParams, dt: float) -> None:
     """Refuse a step at which RK4 on a dynamic current would be unstable (ValueError)."""
     bad = (params.kind == DC) & params.dynamic & (dt * params.R / params.L >= RK4_STABILITY)

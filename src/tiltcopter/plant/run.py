@@ -12,12 +12,19 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import ResourceError
 from ..integrate import rk4_step, step_count
 from .motor import (DC, IDEAL, LAG, MotorParams, check_step, esc_voltage, motor_derivative, motor_project,
                     propeller_load, speed_derivative, speed_lag_derivative)
 from .servo import ServoParams, servo_derivative, servo_project
+from ..validation import CALLABLE, POSITIVE, ROTORS, Arg, checked
 
-__all__ = ["run_component", "ComponentRun", "simulate_servo", "ServoRun", "simulate_motor", "MotorRun"]
+__all__ = ["run_component", "ComponentRun", "simulate_servo", "ServoRun", "simulate_motor", "MotorRun",
+           "MAX_COMPONENT_STEPS"]
+
+MAX_COMPONENT_STEPS = 100_000
+"""Most steps of one component run: they step in Python (tens to hundreds of microseconds a
+step); longer flights belong to the compiled engine (``tiltcopter.simulate``)."""
 
 
 @dataclass(frozen=True)
@@ -30,6 +37,7 @@ class ComponentRun:
     """(K, ...) the input held over each step."""
 
 
+@checked(derivative=CALLABLE, project=CALLABLE(optional=True), x0=Arg(), inputs=Arg(or_callable=True, broadcast=False), t_final=POSITIVE, dt=POSITIVE)
 def run_component(derivative: Callable, project: Callable | None, x0, inputs, t_final: float, dt: float
                   ) -> ComponentRun:
     """Integrate ``dx/dt = derivative(x, u)`` from ``x0`` with RK4 at step ``dt`` (s).
@@ -38,6 +46,9 @@ def run_component(derivative: Callable, project: Callable | None, x0, inputs, t_
     step and held over it.  ``project(x, u) -> x`` (optional) runs after every step.
     """
     n = step_count(t_final, dt)
+    if n > MAX_COMPONENT_STEPS:
+        raise ResourceError(f"t_final={t_final:g} s at dt={dt:g} s is {n} steps; a component run takes at most "
+                            f"{MAX_COMPONENT_STEPS} (use a larger dt or tiltcopter.simulate)")
     x = np.asarray(x0, dtype=float)
     ts = np.arange(n + 1) * dt
     xs = np.empty((n + 1,) + x.shape)
@@ -65,6 +76,8 @@ class ServoRun:
     """(K, ..., N) rad, held over each step."""
 
 
+@checked("params", params=Arg("type", types=(ServoParams,)), command=ROTORS(or_callable=True), t_final=POSITIVE, dt=POSITIVE,
+         theta0=ROTORS(optional=True), theta_dot0=ROTORS)
 def simulate_servo(params: ServoParams, command, t_final: float, dt: float, theta0=None, theta_dot0=0.0) -> ServoRun:
     """Servos alone under ``command`` (array ``(..., N)`` rad, or callable ``t -> command``).
 
@@ -98,6 +111,8 @@ class MotorRun:
     """(K, ..., N) input held over each step: applied voltage (V) for DC motors, speed reference (rad/s) otherwise."""
 
 
+@checked("params", params=Arg("type", types=(MotorParams,)), inputs=ROTORS(or_callable=True), t_final=POSITIVE, dt=POSITIVE,
+         omega0=ROTORS, current0=ROTORS)
 def simulate_motor(params: MotorParams, inputs, t_final: float, dt: float, omega0=0.0, current0=0.0,
                    enabled=True) -> MotorRun:
     """Motors alone, each loaded by its propeller ``b w|w|``.

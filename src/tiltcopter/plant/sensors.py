@@ -37,8 +37,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..memory import check_memory
 from ..model.rigid_body import Q, V, W
 from ..model.rotations import quat_mul, quat_to_rot
+from ..validation import INDEX, POSITIVE, QUAT, RNG, STATE, VEC3, VEHICLE, Arg, checked
 
 __all__ = [
     "STREAM_IMU", "STREAM_POSE", "STREAM_WIND", "vehicle_rng", "vehicle_rngs", "draw_normals",
@@ -50,6 +52,7 @@ __all__ = [
 STREAM_IMU, STREAM_POSE, STREAM_WIND = 0, 1, 2
 
 
+@checked(seed=INDEX, stream=INDEX)
 def vehicle_rng(seed: int, stream: int) -> np.random.Generator:
     """The random stream ``stream`` of the vehicle seeded ``seed`` (non-negative ints)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -93,12 +96,17 @@ class ImuParams:
                    imu.accel_bias_correlation_time or inf, imu.accel_turn_on_bias)
 
 
+IMU = Arg("type", types=(ImuParams,))
+
+
+@checked(vehicle=VEHICLE)
 def imu_params(vehicle) -> ImuParams:
     if vehicle.sensors is None or vehicle.sensors.imu is None:
         raise InputError(f"vehicle {vehicle.name!r} has no IMU: add a [sensors.imu] table")
     return ImuParams.of(vehicle.sensors.imu)
 
 
+@checked(x=STATE, x_dot=STATE, gravity=Arg("number"))
 def specific_force(x, x_dot, gravity) -> np.ndarray:
     """``f_B = dv_B/dt + omega_B x v_B - R_WB^T (0, 0, -g)``, m/s^2, ``(..., 3)``, from the
     rigid-body state ``x`` and its derivative ``x_dot`` (both ``(..., 13)``)."""
@@ -108,6 +116,7 @@ def specific_force(x, x_dot, gravity) -> np.ndarray:
     return x_dot[..., V] + np.cross(x[..., W], x[..., V]) + gravity * R[..., 2, :]
 
 
+@checked(bias=Arg(), normals=Arg(), random_walk=Arg(lo=0.0), tau=Arg(finite=False, lo=0.0), dt=POSITIVE)
 def bias_step(bias, normals, random_walk, tau, dt) -> np.ndarray:
     """One bias update (formula in the module doc), same shape as ``bias``."""
     tau = np.asarray(tau, dtype=float)
@@ -118,12 +127,14 @@ def bias_step(bias, normals, random_walk, tau, dt) -> np.ndarray:
     return phi * np.asarray(bias, dtype=float) + s * np.asarray(normals, dtype=float)
 
 
+@checked(normals=Arg(last=6), params=IMU)
 def imu_initial_bias(normals, params: ImuParams) -> tuple[np.ndarray, np.ndarray]:
     """``(b_g,0, b_a,0)`` each ``(..., 3)`` from 6 normals ``(..., 6)``."""
     n = np.asarray(normals, dtype=float)
     return params.gyro_turn_on_bias * n[..., 0:3], params.accel_turn_on_bias * n[..., 3:6]
 
 
+@checked(omega_B=VEC3, f_B=VEC3, bias_g=VEC3, bias_a=VEC3, normals=Arg(last=12), params=IMU)
 def imu_measure(omega_B, f_B, bias_g, bias_a, normals, params: ImuParams):
     """One IMU sample and the next biases: ``(gyro (rad/s), accel (m/s^2), bias_g', bias_a')``.
 
@@ -137,6 +148,20 @@ def imu_measure(omega_B, f_B, bias_g, bias_a, normals, params: ImuParams):
     bg = bias_step(bias_g, n[..., 6:9], p.gyro_random_walk, p.gyro_tau, p.dt)
     ba = bias_step(bias_a, n[..., 9:12], p.accel_random_walk, p.accel_tau, p.dt)
     return gyro, accel, bg, ba
+
+
+def _check_track(t, rate_hz, x, *more) -> None:
+    """A recorded trajectory: times ``(T,)`` increasing, states ``(T, 13)`` or ``(T, B, 13)``."""
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) <= 0):
+        raise InputError(f"t must be increasing sample times (T,) in s, got shape {t.shape}")
+    if x.ndim not in (2, 3) or x.shape[0] != t.size:
+        raise InputError(f"x must be (T, 13) or (T, B, 13) with T = {t.size} samples of t, got shape {x.shape}")
+    for m in more:
+        if np.shape(m) != x.shape:
+            raise InputError(f"x_dot must have the shape of x {x.shape}, got {np.shape(m)}")
+    check_memory(8.0 * 16 * x[0].size / 13 * ((t[-1] - t[0]) * rate_hz + 1), "the sensor samples",
+                 "sample a shorter stretch of the trajectory")
 
 
 def _sample_times(t, rate_hz):
@@ -159,7 +184,7 @@ def _as_rngs(rng, n_batch):
     else:
         rngs = list(rng)
     if len(rngs) != n_batch:
-        raise InputError(f"give one seed or Generator per vehicle: {n_batch} vehicles, {len(rngs)} streams")
+        raise InputError(f"rng: give one seed or Generator per vehicle: {n_batch} vehicles, {len(rngs)} streams")
     return rngs
 
 
@@ -177,6 +202,7 @@ class ImuSamples:
     """(K, ..., 3) m/s^2."""
 
 
+@checked(t=Arg(broadcast=False), x=STATE, x_dot=STATE, params=IMU, rng=RNG, gravity=Arg("number"))
 def sample_imu(t, x, x_dot, params: ImuParams, rng, gravity: float) -> ImuSamples:
     """IMU samples along a recorded trajectory (zero-order hold of the plant samples).
 
@@ -184,6 +210,7 @@ def sample_imu(t, x, x_dot, params: ImuParams, rng, gravity: float) -> ImuSample
     ``rng``: a seed or Generator (one vehicle) or a sequence of them (one per vehicle);
     seeds use the stream ``STREAM_IMU``.
     """
+    _check_track(t, 1.0 / params.dt, x, x_dot)
     x = np.asarray(x, dtype=float)
     single = x.ndim == 2
     xb = x[:, None] if single else x
@@ -219,6 +246,10 @@ class PoseParams:
     """rad."""
 
 
+POSE = Arg("type", types=(PoseParams,))
+
+
+@checked(vehicle=VEHICLE)
 def pose_params(vehicle) -> PoseParams:
     if vehicle.sensors is None or vehicle.sensors.pose is None:
         raise InputError(f"vehicle {vehicle.name!r} has no pose sensor: add a [sensors.pose] table")
@@ -226,6 +257,7 @@ def pose_params(vehicle) -> PoseParams:
     return PoseParams(1.0 / p.rate_hz, p.latency, p.position_noise, p.attitude_noise)
 
 
+@checked(r=VEC3)
 def rotvec_to_quat(r) -> np.ndarray:
     """Quaternion (x, y, z, w) of the rotation vector ``r`` (rad, ``(..., 3)``)."""
     r = np.asarray(r, dtype=float)
@@ -234,6 +266,7 @@ def rotvec_to_quat(r) -> np.ndarray:
     return np.concatenate([s * r, np.cos(th / 2.0)], axis=-1)
 
 
+@checked(p_W=VEC3, q_WB=QUAT, normals=Arg(last=6), params=POSE)
 def pose_measure(p_W, q_WB, normals, params: PoseParams) -> tuple[np.ndarray, np.ndarray]:
     """One pose sample ``(p_meas (..., 3) m, q_meas (..., 4))`` from 6 normals ``(..., 6)``."""
     n = np.asarray(normals, dtype=float)
@@ -252,9 +285,11 @@ class PoseSamples:
     """(K, ..., 4)."""
 
 
+@checked(t=Arg(broadcast=False), x=STATE, params=POSE, rng=RNG)
 def sample_pose(t, x, params: PoseParams, rng) -> PoseSamples:
     """Pose samples along a recorded trajectory ``x`` (T, 13) or (T, B, 13); ``rng`` as in :func:`sample_imu`
     (seeds use ``STREAM_POSE``)."""
+    _check_track(t, 1.0 / params.dt, x)
     x = np.asarray(x, dtype=float)
     single = x.ndim == 2
     xb = x[:, None] if single else x

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..validation import ROTORS, VEHICLE, Arg, checked
 
 __all__ = [
     "ServoParams", "servo_params", "servo_derivative", "servo_project", "servo_acceleration",
@@ -47,6 +48,7 @@ __all__ = [
 IDEAL, FIRST_ORDER, SECOND_ORDER = 0, 1, 2
 
 
+@checked(zeta=Arg(lo=1e-300))
 def bandwidth_ratio(zeta):
     """``w_-3dB / w_n`` of ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)``; 1 at ``zeta = 1/sqrt 2``."""
     z2 = np.asarray(zeta, dtype=float) ** 2
@@ -75,6 +77,8 @@ class ServoParams:
     """Moving part about the joint axis, kg m^2."""
 
     @classmethod
+    @checked(kind=Arg(lo=0, hi=2), cutoff_hz=Arg(), theta_min=Arg(), theta_max=Arg(), zeta=Arg(), rate_limit=Arg(finite=False),
+             inertia=Arg(lo=0.0))
     def make(cls, kind, cutoff_hz, theta_min, theta_max, *, zeta=math.sqrt(0.5), rate_limit=np.inf,
              inertia=0.0) -> ServoParams:
         """Build from plain values (broadcast together); ``cutoff_hz`` is the -3 dB frequency, Hz."""
@@ -96,6 +100,10 @@ class ServoParams:
         return cls(kind.copy(), w, w / bandwidth_ratio(z), z.copy(), r.copy(), lo.copy(), hi.copy(), inertia.copy())
 
 
+SERVO = Arg("type", types=(ServoParams,))
+
+
+@checked(vehicle=VEHICLE, joint=Arg("choice", types=("alpha", "beta")))
 def servo_params(vehicle, joint: str) -> ServoParams:
     """Pack the servos of one joint of every arm (``joint`` is ``"alpha"`` or ``"beta"``), ``(N,)``.
 
@@ -122,6 +130,7 @@ def _clip(x, lo, hi):
     return np.minimum(np.maximum(x, lo), hi)
 
 
+@checked("params", theta=ROTORS, theta_dot=ROTORS, command=ROTORS, params=SERVO)
 def servo_derivative(theta, theta_dot, command, params: ServoParams) -> tuple[np.ndarray, np.ndarray]:
     """``(dtheta/dt, dtheta_dot/dt)``, rad/s and rad/s^2, shapes ``(..., N)``; equations in the module doc."""
     theta = np.asarray(theta, dtype=float)
@@ -138,6 +147,7 @@ def servo_derivative(theta, theta_dot, command, params: ServoParams) -> tuple[np
     return dtheta, dtheta_dot
 
 
+@checked("params", theta=ROTORS, theta_dot=ROTORS, command=ROTORS, params=SERVO)
 def servo_project(theta, theta_dot, command, params: ServoParams) -> tuple[np.ndarray, np.ndarray]:
     """Enforce the limits after a step; returns the new ``(theta, theta_dot)``, shapes ``(..., N)``."""
     p = params
@@ -152,6 +162,7 @@ def servo_project(theta, theta_dot, command, params: ServoParams) -> tuple[np.nd
     return th, td
 
 
+@checked("params", theta=ROTORS, theta_dot=ROTORS, command=ROTORS, params=SERVO)
 def servo_acceleration(theta, theta_dot, command, params: ServoParams) -> np.ndarray:
     """Joint acceleration ``theta_ddot``, rad/s^2, ``(..., N)``, for the reaction torque.
 
@@ -168,6 +179,9 @@ def servo_acceleration(theta, theta_dot, command, params: ServoParams) -> np.nda
     return np.where(p.kind == FIRST_ORDER, a1, np.where(p.kind == SECOND_ORDER, a2, 0.0))
 
 
+@checked("R_BA", R_BA=Arg(last=3, broadcast=False), alpha=ROTORS(whole=True), alpha_ddot=ROTORS, beta_ddot=ROTORS,
+         inertia_alpha=ROTORS(lo=0.0), inertia_beta=ROTORS(lo=0.0), alpha_dot=ROTORS(optional=True),
+         beta_dot=ROTORS(optional=True), omega_B=Arg(last=3, optional=True))
 def servo_reaction_torque(R_BA, alpha, alpha_ddot, beta_ddot, inertia_alpha, inertia_beta, *,
                           alpha_dot=None, beta_dot=None, omega_B=None) -> np.ndarray:
     """Torque of the servos' reaction on the body, body axes, N m, shape ``(..., 3)``.

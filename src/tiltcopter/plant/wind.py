@@ -37,11 +37,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from ..errors import InputError
-from ..validation import RefusingMeta
+from ..validation import RefusingModel
+from ..validation import POSITIVE, Arg, checked
 
 __all__ = [
     "Wind", "WindFilter", "dryden_low_altitude", "wind_filter", "wind_initial_state", "wind_step",
@@ -55,7 +56,7 @@ W20_LEVELS = {"light": 15.0 * KNOT, "moderate": 30.0 * KNOT, "severe": 45.0 * KN
 """m/s: MIL-F-8785C's low-altitude turbulence intensities, W20 = 15 / 30 / 45 kt (Sec. 3.7.3, Fig. 11)."""
 
 
-class Wind(BaseModel, metaclass=RefusingMeta):
+class Wind(RefusingModel):
     """Wind description (frozen): a mean and optional Dryden turbulence."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
@@ -93,6 +94,7 @@ class Wind(BaseModel, metaclass=RefusingMeta):
     """s: the mean wind grows linearly from 0 at ``t = 0`` to ``mean_W`` at ``ramp_time`` (0: there from the start)."""
 
 
+@checked(altitude=Arg("number"), w20=Arg("number", lo=0.0))
 def dryden_low_altitude(altitude, w20) -> tuple[np.ndarray, np.ndarray]:
     """``(sigma_uvw (3,) m/s, L_uvw (3,) m)`` of MIL-F-8785C below 1000 ft (formulas in the module doc)."""
     h = min(max(altitude / FT, 10.0), 1000.0)
@@ -124,6 +126,9 @@ class WindFilter:
     """s: the mean's ramp (``Wind.ramp_time``)."""
 
 
+FILTER = Arg("type", types=(WindFilter,))
+
+
 def _blocks(T: float, sigma: float, order: int):
     if order == 1:
         A, B, C = np.array([[-1.0 / T]]), np.array([[1.0]]), np.array([[1.0]])
@@ -147,6 +152,7 @@ def _discretise(A, B, dt):
     return Phi, np.linalg.cholesky(Q)
 
 
+@checked(wind=Arg("type", types=(Wind,)), dt=POSITIVE)
 def wind_filter(wind: Wind, dt: float) -> WindFilter:
     """Build the discrete filter of ``wind`` for step ``dt`` (s)."""
     if not (dt > 0 and math.isfinite(dt)):
@@ -169,17 +175,20 @@ def wind_filter(wind: Wind, dt: float) -> WindFilter:
     return WindFilter(Phi, Gamma, C, P0, R, mean, float(dt), float(wind.ramp_time))
 
 
+@checked(filt=FILTER, normals=Arg(last=WIND_STATE_SIZE))
 def wind_initial_state(filt: WindFilter, normals) -> np.ndarray:
     """Stationary initial state ``P0 n``, ``(..., 5)``, from normals ``(..., 5)``."""
     return np.einsum("ij,...j->...i", filt.P0, np.asarray(normals, dtype=float))
 
 
+@checked(x=Arg(last=WIND_STATE_SIZE), normals=Arg(last=WIND_STATE_SIZE), filt=FILTER)
 def wind_step(x, normals, filt: WindFilter) -> np.ndarray:
     """``Phi x + Gamma n``: the turbulence state one step ``filt.dt`` later, ``(..., 5)``."""
     x = np.asarray(x, dtype=float)
     return np.einsum("ij,...j->...i", filt.Phi, x) + np.einsum("ij,...j->...i", filt.Gamma, np.asarray(normals, dtype=float))
 
 
+@checked(x=Arg(last=WIND_STATE_SIZE), filt=FILTER, t=Arg("number", optional=True))
 def wind_velocity_W(x, filt: WindFilter, t: float | None = None) -> np.ndarray:
     """``r mean_W + R_WA C x``, m/s, ``(..., 3)``, at time ``t`` (s): ``r = min(t / ramp_time, 1)``
     with a ramp, else (or without ``t``) 1."""
