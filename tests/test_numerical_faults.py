@@ -83,3 +83,41 @@ def test_a_step_too_large_for_a_dynamic_motor_current_is_refused_not_flown():
         tc.simulate(v, 0.1, x0=x0)
     res = tc.simulate(v, 0.1, x0=x0, dt=2.5e-4)
     assert res.exit_status(0) == (ExitStatus.FINISHED, 0.1) and np.isfinite(res.state[0]).all()
+
+
+def _spin_down(t, y):
+    """Rotors vertical and commanded to stop: the vehicle falls."""
+    return np.tile(np.r_[np.full(8, np.pi / 2), np.zeros(4)], (len(y), 1))
+
+
+def test_simulate_alone_does_not_report_a_fall_as_finished():
+    x0 = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
+    fall = tc.simulate(V, 3.0, x0=x0, controller=_spin_down, control_rate=250, sensors=False)
+    assert fall.status[0] == ExitStatus.HIT_GROUND
+    # it cannot reach the ground (1 m below the start) sooner than in free fall from rest
+    assert np.sqrt(2 * 1.0 / V.gravity) <= fall.exit_time[0] < 3.0
+    logged = np.isfinite(fall.state[0, :, 2])
+    assert np.all(fall.state[0, logged, 2] >= -1.0)
+    # the documented way out of the ground: the same fall, flown to the end
+    through = tc.simulate(V, 3.0, x0=x0, controller=_spin_down, control_rate=250, sensors=False, ground_z=None)
+    assert through.status[0] == ExitStatus.FINISHED and through.state[0, -1, 2] < -5.0
+    # the ground lies below the lowest start: the same fall from 10 m up stops after the same time
+    high = tc.simulate(V, 3.0, x0=np.r_[0.0, 0.0, 10.0, x0[3:]], controller=_spin_down, control_rate=250,
+                       sensors=False)
+    assert high.status[0] == ExitStatus.HIT_GROUND and high.exit_time[0] == fall.exit_time[0]
+
+
+def test_the_default_ground_leaves_a_flight_above_it_bit_identical():
+    x0 = np.r_[HOVER, np.zeros(6)]
+    ref = np.r_[0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0]          # a descent of 0.5 m: stays above the ground
+    a = tc.simulate(V, 1.0, x0=x0, reference=ref, seeds=[3])
+    b = tc.simulate(V, 1.0, x0=x0, reference=ref, seeds=[3], ground_z=None)
+    assert a.status[0] == b.status[0] == ExitStatus.FINISHED
+    for name in ("state", "servo", "motor", "commands", "measurement", "reference", "wrench"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+
+
+def test_a_ground_that_is_not_a_height_is_refused():
+    for bad in ("floor", True, np.inf):
+        with pytest.raises(InputError, match="ground_z.*below_start"):
+            tc.simulate(V, 0.1, ground_z=bad)

@@ -19,7 +19,11 @@ from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identit
 from .random import normals_of_nb, stream_keys
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows", "check_memory",
-           "available_memory"]
+           "available_memory", "GROUND_BELOW_START"]
+
+
+GROUND_BELOW_START = 1.0
+"""m: ``simulate``'s default ground lies this far below the lowest start."""
 
 
 class ExitStatus(IntEnum):
@@ -268,7 +272,7 @@ def reference_rows(reference, reference_times, B: int, x0: np.ndarray) -> tuple[
 def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=None, reference_times=None,
              controller: Callable | None = None, control_rate: float | None = None, gains=None,
              sensors: bool | None = None, noise: bool = True, seeds=None, wind=None, log_rate: float = 100.0,
-             gyroscopic: bool = True, ground_z: float | None = None, bound: float = 100.0,
+             gyroscopic: bool = True, ground_z: float | str | None = "below_start", bound: float = 100.0,
              max_speed: float = 100.0, max_rate: float = 100.0, parallel: bool | None = None,
              servo_reaction: bool = True) -> SimulationResult:
     """Fly one vehicle or a heterogeneous batch in closed loop; the whole plant compiled, RK4 at ``dt``.
@@ -336,8 +340,12 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         changes the tuned controller's largest attitude error in the paper's manoeuvre by 10-30 %
         (the gyroscopic torque -15 % at 55 deg, nearly all of it the tilt-rate part; the servos'
         reaction +28 % in the sweep's worst case).
-    ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite; ``ground_z=None``: no
-        ground, so a vehicle falling inside ``bound`` at ``t_final`` is FINISHED: give a ground to see it.
+    ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite.  ``ground_z`` is the
+        height of a ground plane: a vehicle whose ``p_W z`` falls below it stops as HIT_GROUND.  The
+        default ``"below_start"`` puts it ``GROUND_BELOW_START`` (1 m) below the lowest start
+        (``x0``), the floor sweeps and runs fly over, so a fall is never reported as FINISHED;
+        ``None`` removes it (a vehicle still falling inside ``bound`` at ``t_final`` is then
+        FINISHED).  A flight that stays above the ground is bit-identical with or without it.
     parallel : run chunks of vehicles on all threads; default for batches of 128 or more.
     """
     from ..control.config import AllocationMethod
@@ -365,8 +373,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     bound, max_speed, max_rate = (_positive(x, n, u) for x, n, u in ((bound, "bound", "m"),
                                                                       (max_speed, "max_speed", "m/s"),
                                                                       (max_rate, "max_rate", "rad/s")))
-    if ground_z is not None and not (isinstance(ground_z, (int, float, np.floating)) and math.isfinite(ground_z)):
-        raise InputError(f"ground_z must be a finite height in m or None (no ground), got {ground_z!r}")
+    if ground_z is not None and not (isinstance(ground_z, str) and ground_z == "below_start") and not (
+            isinstance(ground_z, (int, float, np.floating)) and not isinstance(ground_z, bool) and math.isfinite(ground_z)):
+        raise InputError(f"ground_z must be a finite height in m, 'below_start' (the default: {GROUND_BELOW_START:g} m "
+                         f"below the lowest start) or None (no ground), got {ground_z!r}")
     try:
         t_final = float(t_final)
     except (TypeError, ValueError):
@@ -512,6 +522,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     status = np.zeros((nc, C), dtype=np.int64)
     t_exit = np.full((nc, C), np.nan)
     Xinit = to_chunks(X0, C)
+    if isinstance(ground_z, str):
+        ground_z = float(X0[:, 2].min()) - GROUND_BELOW_START
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
                     method, int(servo_reaction)], dtype=np.int64)
