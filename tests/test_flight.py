@@ -98,7 +98,8 @@ def test_traditional_cannot_hold_the_attitude_and_does_not_pass(rolled):
     tunnels, out = rolled
     geo = tunnel_geometry(TR, tunnels[2])
     assert not geo["hover_feasible"] and "no hover" in geo["message"]
-    assert not out.passed[2] and out.status(2)[0] in (ExitStatus.LEFT_BOUNDS, ExitStatus.CONTACT)
+    # it falls out of the tunnel: onto simulate's default ground, or out of bounds, or into a wall
+    assert not out.passed[2] and out.status(2)[0] in (ExitStatus.HIT_GROUND, ExitStatus.LEFT_BOUNDS, ExitStatus.CONTACT)
     # flown level, as it can, its section (0.311 m across a 45 deg tunnel) hits the 0.2 m tunnel
     level = RolledTunnel(0.5, 0.2, attitude="level").centred_for(TR)
     assert tunnel_geometry(TR, level)["height"] > 0.3

@@ -57,3 +57,46 @@ def test_sweep_records_as_parquet_beside_the_json(tmp_path):
     for k in ("roll_deg", "max_position_error_m", "max_attitude_error_rad", "stable", "setup"):
         assert r["data"][k] == [rec[k] for rec in recs]
     assert r["units"]["max_position_error_m"] == "m" and r["units"]["roll_deg"] == "deg"
+
+
+def _fall():
+    """A batch of two: one hovers to the end, one is spun down and hits the ground: its samples after
+    the exit are missing."""
+    import tiltcopter as tc
+    from tiltcopter.engine import ExitStatus
+    v = tc.Vehicle.from_preset("double-tilt")
+    w = np.sqrt(v.weight / 4 / v.arrays.k[0])
+
+    def ctl(t, y):
+        u = np.tile(np.r_[np.full(8, np.pi / 2), np.full(4, w)], (len(y), 1))
+        u[1, 8:] = 0.0
+        return u
+    res = tc.simulate([v, v], 1.5, controller=ctl, control_rate=250, sensors=False)
+    assert list(res.status) == [ExitStatus.FINISHED, ExitStatus.HIT_GROUND]
+    return res
+
+
+def test_missing_samples_are_empty_csv_fields_and_parquet_nulls(tmp_path):
+    import pandas as pd
+    import polars as pl
+    from tiltcopter.tables import write_csv, write_timeseries
+
+    res = _fall()
+    write_csv(tmp_path / "ts.csv", res)
+    write_timeseries(tmp_path / "ts.parquet", res)
+    text = (tmp_path / "ts.csv").read_text()
+    assert "nan" not in text.lower() and ",," in text
+    a = pd.read_csv(tmp_path / "ts.csv")
+    a.columns = [c.split(" [")[0] for c in a.columns]
+    b = pd.read_parquet(tmp_path / "ts.parquet")
+    assert list(a.columns) == list(b.columns) and a.shape == b.shape
+    assert (a.isna().to_numpy() == b.isna().to_numpy()).all()
+    # exactly the falling vehicle's samples from its exit on are missing (the time and index columns never)
+    late = (b["vehicle"] == 1) & (b["t"] >= res.exit_time[1] - 1e-12)
+    assert late.sum() > 0
+    state = [c for c in b.columns if c not in ("vehicle", "t")]
+    assert b.loc[late, state].isna().all().all() and not b.loc[~late, ["p_x", "p_z", "q_w"]].isna().any().any()
+    np.testing.assert_allclose(a.to_numpy(float), b.to_numpy(float), rtol=1e-8, atol=1e-12, equal_nan=True)
+    # polars reads both as nulls, the same count
+    pc, pp = pl.read_csv(tmp_path / "ts.csv"), pl.read_parquet(tmp_path / "ts.parquet")
+    assert sum(pc.null_count().row(0)) == sum(pp.null_count().row(0)) == int(b.isna().to_numpy().sum())

@@ -128,18 +128,12 @@ def _finish(out, files) -> None:
 def _write_timeseries(out, res, fmt: str, csv: bool) -> list[str]:
     """A run's time series: ``timeseries.parquet`` (units in its schema, ``tables``) and, with
     ``csv``, the same columns as ``timeseries.csv`` (units in the header); the names written."""
-    import numpy as np
-
-    from .files import atomic_path
-    from .tables import write_timeseries
+    from .tables import write_csv, write_timeseries
 
     write_timeseries(out / "timeseries.parquet", res)
     if not csv:
         return ["timeseries.parquet"]
-    table, cols = res.to_table(), res.columns()
-    header = ",".join(f"{k} [{u}]" for k, u in cols.items())
-    with atomic_path(out / "timeseries.csv") as tmp:
-        np.savetxt(tmp, np.column_stack([table[k] for k in cols]), delimiter=",", header=header, comments="", fmt=fmt)
+    write_csv(out / "timeseries.csv", res, fmt)          # a missing sample is an empty field, a null in Parquet
     return ["timeseries.parquet", "timeseries.csv"]
 
 

@@ -4,6 +4,10 @@ pandas, polars or any Arrow reader without tiltcopter installed.
 Every column carries its unit in the field's metadata (``b"unit"``), and the file's schema
 metadata holds them all as JSON under ``b"tiltcopter.units"`` (with ``b"tiltcopter.version"``).
 Files are written atomically (``files.atomic_path``).
+
+A missing value (a sample after a vehicle stopped, logged as NaN) is a null in Parquet and an
+empty field in the CSV (``write_csv``), the convention of pandas, polars and Arrow readers:
+both read back as the same missing cells (NaN in pandas, null in polars).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import numpy as np
 
 from .files import atomic_path
 
-__all__ = ["write_timeseries", "write_records"]
+__all__ = ["write_timeseries", "write_records", "write_csv"]
 
 
 def _write(path, columns: dict, units: dict) -> Path:
@@ -26,7 +30,7 @@ def _write(path, columns: dict, units: dict) -> Path:
 
     fields, arrays = [], []
     for name, values in columns.items():
-        arr = pa.array(values)
+        arr = pa.array(values, from_pandas=True)            # NaN -> null: missing, as in the CSV
         fields.append(pa.field(name, arr.type, metadata={"unit": units.get(name, "")}))
         arrays.append(arr)
     meta = {"tiltcopter.units": json.dumps(units), "tiltcopter.version": __version__}
@@ -70,3 +74,17 @@ def write_records(path, records) -> Path:
             units[k] = ""
     columns = {k: [r.get(k) for r in rows] for k in names}
     return _write(path, columns, units)
+
+
+def write_csv(path, result, fmt: str = "%.9g") -> Path:
+    """``result.to_table()`` as CSV: a header of ``name [unit]``, one row per vehicle and sample,
+    numbers in ``fmt``; a missing value (NaN) is an empty field."""
+    table = result.to_table()
+    units = dict(result.columns())
+    data = np.column_stack([np.asarray(table[k], dtype=float) for k in units])
+    cells = np.char.mod(fmt, data)
+    cells[np.isnan(data)] = ""
+    lines = [",".join(f"{k} [{u}]" for k, u in units.items())] + [",".join(row) for row in cells.tolist()]
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text("\n".join(lines) + "\n")
+    return Path(path)
