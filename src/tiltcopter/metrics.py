@@ -7,7 +7,8 @@ import numpy as np
 from .model.rotations import quat_mul, quat_to_euler
 from .scenario import Reference
 
-__all__ = ["attitude_error_angle", "tracking_errors", "phase_metrics", "unit_of", "json_record", "RECORD_UNITS"]
+__all__ = ["attitude_error_angle", "tracking_errors", "phase_metrics", "unit_of", "json_record", "RECORD_UNITS", "NESTED",
+           "CONTACT_UNITS", "point_unit"]
 
 
 def _wrap(a):
@@ -97,13 +98,52 @@ _PHASE_UNITS = {"settling_time_position": "s", "settling_time_attitude": "s", "p
                 "mean_total_thrust": "N", "peak_total_thrust": "N", "energy": "J"}
 _TEXT = ("setup", "allocator", "status", "vehicle")
 RECORD_UNITS = {"roll_deg": "deg", "exit_time_s": "s", "max_position_error_m": "m", "max_attitude_error_rad": "rad",
-                "stable": "bool"}
+                "stable": "bool", "time_s": "s", "least_clearance_m": "m", "final_error_m": "m", "passed": "bool"}
 """The schema of a sweep record's keys (``sweep.roll_sweep``), with ``unit_of`` for the per-phase ones:
 ``rms_<phase>_<e>`` and ``max_<phase>_<e>`` are m for e in x, y, z, position and rad for roll,
 pitch, yaw, attitude, alpha, beta; ``<phase>_settling_time_position|attitude`` s,
 ``<phase>_peak_rotor_speed`` rad/s, ``<phase>_min_alpha|beta`` rad, ``<phase>_peak_alpha|beta_rate``
-rad/s, ``<phase>_mean|peak_total_thrust`` N, ``<phase>_energy`` J; ``setup``, ``allocator`` and
-``status`` are text.  ``null_reasons`` maps each key whose value is ``null`` to why."""
+rad/s, ``<phase>_mean|peak_total_thrust`` N, ``<phase>_energy`` J; ``setup``, ``allocator``,
+``status`` and ``vehicle`` are text.  A scenario-file flight (``flight``) adds ``time_s`` (when it
+stopped), ``least_clearance_m``, ``final_error_m`` and ``passed``.  The keys holding objects are
+``NESTED``'s: ``units``, ``null_reasons``, ``contact`` (``CONTACT_UNITS``) and a scenario sweep's
+``point`` (``point_unit``).  ``tables.write_records`` flattens them to dotted columns
+(``contact.time_s``, ``point.reference.roll_deg``), which ``unit_of`` knows too."""
+
+NESTED = {
+    "units": "the unit of each numeric key of the record (this schema's, ``unit_of``)",
+    "null_reasons": "why each key whose value is null has none",
+    "contact": "null, or the flight's first contact with an obstacle (keys and units: CONTACT_UNITS)",
+    "point": "a scenario sweep's point: the value of each axis, keyed by the scenario field it sets, in that "
+             "field's unit (point_unit)",
+}
+"""The record keys whose values are objects, and what they hold."""
+
+CONTACT_UNITS = {"time_s": "s", "part": "text", "obstacle": "text"}
+"""``contact``: when (s), which part of the vehicle (``hull`` or a rotor) and which obstacle (its name)."""
+
+_SUFFIX_UNITS = {"_deg": "deg", "_rad": "rad", "_m": "m", "_s": "s", "_hz": "Hz", "_mps": "m/s", "_kg": "kg"}
+_TEXT_FIELDS = ("setup", "allocator", "preset", "file", "kind", "attitude", "turbulence", "name", "method", "current")
+
+
+def point_unit(path: str) -> str:
+    """The unit of a scenario sweep axis, from the scenario field it names (``reference.roll_deg``
+    deg, ``controller.setup`` text, ``vehicle.overrides.body.mass`` kg); ``KeyError`` for a field
+    whose unit its name does not give."""
+    from .vehicle import LIMITS
+
+    leaf = path.rsplit(".", 1)[-1]
+    for suffix, unit in _SUFFIX_UNITS.items():
+        if leaf.endswith(suffix):
+            return unit
+    if leaf in _TEXT_FIELDS:
+        return "text"
+    if leaf == "seed":
+        return "1"
+    units = {u for (_, f), (_, _, u) in LIMITS.items() if f == leaf}
+    if len(units) == 1:
+        return units.pop()
+    raise KeyError(f"{path!r}: a sweep axis whose unit the schema does not know")
 
 
 def unit_of(key: str) -> str:
@@ -112,6 +152,13 @@ def unit_of(key: str) -> str:
         return RECORD_UNITS[key]
     if key in _TEXT:
         return "text"
+    if key in NESTED:
+        return "object"
+    head, dot, rest = key.partition(".")
+    if dot and head == "contact" and rest in CONTACT_UNITS:
+        return CONTACT_UNITS[rest]
+    if dot and head == "point":
+        return point_unit(rest)
     head, _, rest = key.partition("_")
     if head in ("rms", "max") and "_" in rest:
         e = rest.split("_", 1)[1]
