@@ -308,7 +308,10 @@ def check_arguments(fn: str, values: dict, specs: dict, rotors: int | None = Non
             if not isinstance(x, (bool, np.bool_)):
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected True or False")
         elif spec.kind == "flag":
-            a = np.asarray(x) if not isinstance(x, bool) else None
+            try:
+                a = np.asarray(x) if not isinstance(x, bool) else None
+            except (TypeError, ValueError):
+                a = np.asarray(0.0)
             if a is not None and a.dtype.kind != "b":
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected True/False (or an array of them)")
     if len(leads) > 1 and not _broadcasts(leads):

@@ -82,6 +82,7 @@ def pid_step(state, e, dt: float, kp, ki, kd, tau, i_max) -> tuple[np.ndarray, n
     """
     s = np.asarray(state, dtype=float)
     e = np.asarray(e, dtype=float)
+    kp, ki, kd, tau, i_max = (np.asarray(g, dtype=float) for g in (kp, ki, kd, tau, i_max))
     integral = np.clip(s[..., 0:6] + e * dt, -i_max, i_max)
     a = tau / (tau + dt)
     deriv = a * s[..., 12:18] + (1.0 - a) * (e - s[..., 6:12]) / dt

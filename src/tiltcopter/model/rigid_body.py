@@ -37,10 +37,13 @@ def make_state(p_W=(0, 0, 0), q_WB=(0, 0, 0, 1), v_B=(0, 0, 0), omega_B=(0, 0, 0
     return x
 
 
-@checked(x=STATE, F_B=VEC3, M_B=VEC3, mass=Arg(lo=1e-300, broadcast=False), J=Arg(shape=(3, 3), broadcast=False),
-         J_inv=Arg(shape=(3, 3), broadcast=False), gravity=Arg(broadcast=False))
+@checked(x=STATE, F_B=VEC3, M_B=VEC3, mass=POSITIVE, J=Arg(shape=(3, 3), broadcast=False),
+         J_inv=Arg(shape=(3, 3), broadcast=False), gravity=Arg("number"))
 def state_derivative(x, F_B, M_B, mass, J, J_inv, gravity) -> np.ndarray:
     """``dx/dt`` under body-axis force ``F_B`` (N) and moment ``M_B`` (N m) besides gravity.
+
+    ``x`` (..., 13); ``F_B``, ``M_B`` (..., 3); ``mass`` (kg) and ``gravity`` (m/s^2) numbers;
+    ``J``, ``J_inv`` (3, 3) kg m^2 and its inverse.
 
     Eq. (9): ``m dv_B/dt = R_WB^T m g_W + F_B - omega_B x (m v_B)``;
     Eq. (10): ``J domega_B/dt = M_B - omega_B x (J omega_B)``;

@@ -184,7 +184,8 @@ def aero_params(vehicle) -> AeroParams:
 def airspeed_B(v_B, q_WB, wind_W=0.0) -> np.ndarray:
     """Body-axis airspeed ``v_B - R_WB^T wind_W``, m/s, ``(..., 3)``."""
     R = quat_to_rot(np.asarray(q_WB, dtype=float))
-    return np.asarray(v_B, dtype=float) - np.einsum("...ji,...j->...i", R, np.broadcast_to(wind_W, np.shape(v_B)))
+    wind = np.broadcast_to(wind_W, np.broadcast_shapes(np.shape(v_B), np.shape(wind_W)))
+    return np.asarray(v_B, dtype=float) - np.einsum("...ji,...j->...i", R, wind)
 
 
 def _axis(g, x):
@@ -255,7 +256,7 @@ def aero_wrench(v_air_B, params: AeroParams, config=None) -> tuple[np.ndarray, n
     return np.zeros_like(x), np.zeros_like(x)
 
 
-@checked(size=Arg(last=3, lo=0.0, broadcast=False), nodes=Arg(broadcast=False), drag_coefficient=Arg("number", lo=0.0),
+@checked(size=Arg(shape=(3,), lo=0.0, broadcast=False), nodes=Arg(ndim=1, broadcast=False), drag_coefficient=Arg("number", lo=0.0),
          air_density=Arg("number", lo=0.0))
 def hull_drag_table(size, nodes, *, drag_coefficient=1.05, air_density=1.225) -> AeroTable:
     """Quadratic drag of a box hull, tabulated: ``F_i = -rho C_d A_i u_i |u_i| / 2``, no torque.

@@ -179,7 +179,7 @@ def servo_acceleration(theta, theta_dot, command, params: ServoParams) -> np.nda
     return np.where(p.kind == FIRST_ORDER, a1, np.where(p.kind == SECOND_ORDER, a2, 0.0))
 
 
-@checked("R_BA", R_BA=Arg(last=3, broadcast=False), alpha=ROTORS(whole=True), alpha_ddot=ROTORS, beta_ddot=ROTORS,
+@checked("R_BA", R_BA=Arg(last=3, ndim=3, broadcast=False), alpha=ROTORS(whole=True), alpha_ddot=ROTORS, beta_ddot=ROTORS,
          inertia_alpha=ROTORS(lo=0.0), inertia_beta=ROTORS(lo=0.0), alpha_dot=ROTORS(optional=True),
          beta_dot=ROTORS(optional=True), omega_B=Arg(last=3, optional=True))
 def servo_reaction_torque(R_BA, alpha, alpha_ddot, beta_ddot, inertia_alpha, inertia_beta, *,
