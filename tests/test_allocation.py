@@ -279,7 +279,7 @@ def test_unreachable_wrench_is_least_squares_for_traditional():
 def test_bad_input_is_refused_with_a_message():
     alloc = EXACT["double-tilt"]
     rest = np.full(4, np.pi / 2)
-    with pytest.raises(ValueError, match="F_B and M_B must end"):
+    with pytest.raises(ValueError, match="F_B must end in an axis of 3"):
         alloc.allocate(np.zeros(2), np.zeros(3), rest, rest)
     with pytest.raises(ValueError, match="alpha must end in an axis of 4"):
         alloc.allocate(np.zeros(3), np.zeros(3), np.zeros(3), rest)

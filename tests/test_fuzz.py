@@ -486,6 +486,11 @@ def _lower_level_calls():
         "wind_step": (P.wind_step, dict(x=np.zeros(5), normals=np.zeros(5), filt=wf)),
         "wind_velocity_W": (P.wind_velocity_W, dict(x=np.zeros(5), filt=wf, t=0.5)),
         "vehicle_rng": (P.vehicle_rng, dict(seed=1, stream=0)),
+        "vehicle_rngs": (P.vehicle_rngs, dict(seeds=[1, 2], stream=0)),
+        "draw_normals": (P.draw_normals, dict(rngs=P.vehicle_rngs([1, 2], 0), shape=(3,))),
+        "write_aero_table": (lambda path, table, comment: P.write_aero_table(
+            AERO_OUT / path if isinstance(path, str) else path, table, comment),
+                             dict(path="t.csv", table=table, comment="fuzz")),
         "imu_params": (P.imu_params, dict(vehicle=V4)),
         "specific_force": (P.specific_force, dict(x=x, x_dot=np.zeros(13), gravity=9.81)),
         "bias_step": (P.bias_step, dict(bias=np.zeros(3), normals=np.zeros(3), random_walk=1e-3, tau=np.inf, dt=1e-3)),
@@ -521,6 +526,7 @@ def _lower_level_calls():
     return calls
 
 
+AERO_OUT = __import__("pathlib").Path(__import__("tempfile").mkdtemp(prefix="tiltcopter-fuzz-"))
 LOWER = _lower_level_calls()
 
 

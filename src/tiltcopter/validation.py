@@ -102,7 +102,9 @@ class Arg:
 
     ``kind``: ``"array"`` (real numbers, a scalar or an array), ``"number"`` (one real number),
     ``"int"`` (one integer), ``"type"`` (an instance of ``types``), ``"vehicle"`` (a
-    ``tiltcopter.Vehicle``), ``"choice"`` (one of the strings ``types``), ``"rng"`` (a seed >= 0 or a numpy Generator, or a list of them), ``"callable"``, ``"bool"`` (True or False), ``"flag"`` (a bool or an array of them).  For arrays
+    ``tiltcopter.Vehicle``), ``"choice"`` (one of the strings ``types``), ``"rng"`` (a seed >= 0 or a numpy Generator, or a list of them), ``"seeds"`` (a list of seeds),
+    ``"generators"`` (a list of numpy Generators), ``"shape"`` (an array shape, its memory
+    estimated), ``"callable"``, ``"bool"`` (True or False), ``"flag"`` (a bool or an array of them).  For arrays
     ``last`` is the length of the last axis (``"N"``: one per rotor, where a length 1 or a scalar
     also broadcasts), ``finite`` whether inf is refused (NaN always is), ``lo``/``hi`` the
     inclusive range of every entry; ``optional`` lets ``None`` through."""
@@ -187,14 +189,14 @@ def _array(fn: str, name: str, x, spec: Arg, n: int | None) -> tuple[int, ...]:
         want = n if spec.last == "N" else spec.last
         if spec.last == "N":
             if spec.whole and want is not None and shape[-1:] != (want,):
-                raise InputError(f"{fn}: {name} has shape {shape}; expected (..., {want}), one per rotor")
+                raise InputError(f"{fn}: {name} must end in an axis of {want} (one per rotor), got shape {shape}")
             if shape and want is not None and shape[-1] not in (1, want):
-                raise InputError(f"{fn}: {name} has shape {shape}; it must end in an axis of {want} (one per rotor)")
+                raise InputError(f"{fn}: {name} must end in an axis of {want} (one per rotor), got shape {shape}")
             lead = shape[:-1]
         elif not (spec.scalar and not shape):
             if shape[-1:] != (want,):
-                raise InputError(f"{fn}: {name} has shape {shape}; it must end in an axis of {want}"
-                                 f"{f' ({spec.what})' if spec.what else ''}")
+                raise InputError(f"{fn}: {name} must end in an axis of {want}"
+                                 f"{f' ({spec.what})' if spec.what else ''}, got shape {shape}")
             lead = shape[:-1]
         else:
             lead = ()
@@ -301,6 +303,23 @@ def check_arguments(fn: str, values: dict, specs: dict, rotors: int | None = Non
                                                                or r < 0):
                     raise InputError(f"{fn}: {name} = {_show(x)}; expected a seed (an integer >= 0) or a "
                                      "numpy Generator, or a list of them (one per vehicle)")
+        elif spec.kind == "seeds":
+            ok = isinstance(x, (list, tuple, np.ndarray)) and all(
+                not isinstance(r, (bool, np.bool_)) and isinstance(r, (int, np.integer)) and r >= 0 for r in x)
+            if not ok:
+                raise InputError(f"{fn}: {name} = {_show(x)}; expected a list of seeds (integers >= 0), one per vehicle")
+        elif spec.kind == "generators":
+            if not (isinstance(x, (list, tuple)) and all(isinstance(r, np.random.Generator) for r in x)):
+                raise InputError(f"{fn}: {name} = {_show(x)}; expected a list of numpy Generators, one per vehicle")
+        elif spec.kind == "shape":
+            ok = isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x >= 0
+            if not ok and isinstance(x, tuple):
+                ok = all(isinstance(d, (int, np.integer)) and not isinstance(d, bool) and d >= 0 for d in x)
+            if not ok:
+                raise InputError(f"{fn}: {name} = {_show(x)}; expected an array shape (integers >= 0)")
+            from .memory import check_memory
+            check_memory(8.0 * math.prod(x if isinstance(x, tuple) else (x,)) * max(1, len(values.get("rngs") or ())),
+                         f"{fn}: {name} = {x}", "ask for fewer numbers")
         elif spec.kind == "callable":
             if not callable(x):
                 raise InputError(f"{fn}: {name} is a {type(x).__name__}; expected a function")
@@ -335,6 +354,7 @@ def checked(rotors: str | None = None, **specs: Arg):
             raise TypeError(f"checked: {f.__qualname__} has no argument {sorted(unknown)}")
         where, _, attr = (rotors or "").partition(".")
         label = f.__qualname__
+        method = bool(names) and names[0] == "self"      # named by the instance's class, not the base's
         order = {k: specs[k] for k in sorted(specs, key=lambda k: k != where)}   # the rotor count's source first
 
         @wraps(f)
@@ -348,7 +368,8 @@ def checked(rotors: str | None = None, **specs: Arg):
             if where:
                 src = values.get(where)
                 n = _rotor_count(getattr(src, attr, None) if attr else src)
-            check_arguments(label, values, order, n)
+            who = f"{type(values['self']).__name__}.{f.__name__}" if method else label
+            check_arguments(who, values, order, n)
             return f(*args, **kwargs)
 
         call.unchecked = f

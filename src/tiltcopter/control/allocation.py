@@ -301,7 +301,8 @@ def recover_rotor(geo: RotorGeometry, i: int, f, alpha0: float, beta0: float) ->
 
 
 # ---- the allocators -------------------------------------------------------------------
-_ALLOCATE = dict(F_B=VEC3, M_B=VEC3, alpha=ROTORS, beta=ROTORS, omega=ROTORS(optional=True), active=FLAG(optional=True),
+# an infinite wrench is a request to saturate: the constrained allocator serves it, the others refuse it
+_ALLOCATE = dict(F_B=VEC3(finite=False), M_B=VEC3(finite=False), alpha=ROTORS, beta=ROTORS, omega=ROTORS(optional=True), active=FLAG(optional=True),
                  up_B=VEC3(optional=True))
 
 

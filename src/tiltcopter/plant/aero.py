@@ -26,6 +26,7 @@ Interpolation, per axis with nodes ``g_0 < ... < g_{n-1}``: ``x_c = clip(x, g_0,
 from __future__ import annotations
 
 import math
+from os import PathLike
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -33,7 +34,7 @@ from importlib import resources
 import numpy as np
 
 from ..errors import InputError
-from ..files import atomic_path, read_text
+from ..files import atomic_path, check_output_file, read_text
 from ..model.rotations import quat_to_rot
 from ..validation import QUAT, ROTORS, VEC3, VEHICLE, Arg, checked
 
@@ -312,8 +313,10 @@ def rotor_hull_drag_table(vehicle, nodes, config_nodes, *, rotor_drag: float, ho
     return AeroTable(g.copy(), g.copy(), g.copy(), values, config_names=CONFIG_AXES, config_grids=(c.copy(), c.copy()))
 
 
+@checked(path=Arg("type", types=(str, PathLike)), table=Arg("type", types=(AeroTable,)), comment=Arg("type", types=(str,)))
 def write_aero_table(path, table: AeroTable, comment: str) -> None:
     """Write ``table`` in the CSV format of the module doc, with ``comment`` lines first."""
+    check_output_file(path, "aero table")
     lines = [f"# {ln}" for ln in comment.splitlines()] + [",".join(AXES + table.config_names + WRENCH)]
     grids = table.grids
     for index in np.ndindex(*(g.size for g in grids)):

@@ -60,11 +60,13 @@ def vehicle_rng(seed: int, stream: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(stream),))))
 
 
+@checked(seeds=Arg("seeds"), stream=INDEX)
 def vehicle_rngs(seeds, stream: int) -> list[np.random.Generator]:
     """One stream per vehicle of a batch, from a sequence of seeds."""
     return [vehicle_rng(s, stream) for s in seeds]
 
 
+@checked(rngs=Arg("generators"), shape=Arg("shape"))
 def draw_normals(rngs, shape) -> np.ndarray:
     """Standard normals ``(B, *shape)``: vehicle ``b``'s block drawn from ``rngs[b]`` alone."""
     return np.stack([g.standard_normal(shape) for g in rngs])
