@@ -8,7 +8,8 @@ of several repeats, microseconds per call:
   controller, the plant's own helpers), which skips the checks: only the caller test remains;
 * ``outside``: called from user code, arguments checked.
 
-The ratios are ``inside / bare`` and ``outside / bare`` measured in this one run.
+The ratios are ``inside / bare`` and ``outside / bare`` measured in this one run, each time the
+best of 15 interleaved rounds.
 """
 
 from __future__ import annotations
@@ -40,12 +41,20 @@ def cases():
         ("state_derivative", M.state_derivative, (x, F, np.zeros(3), 1.0, J, Ji, 9.81)),
         ("rotor_forces", M.rotor_forces, (v, half, half, w)),
         ("rotor_moments", M.rotor_moments, (v, half, half, w)),
+        ("allocate", C.make_allocator(v).allocate, (F, np.zeros(3), half, half)),
         ("Controller.step", ctrl.step, (cs, x, ref)),
     ]
 
 
-def per_call(stmt: str, ns: dict, number: int) -> float:
-    return min(timeit.repeat(stmt, globals=ns, number=number, repeat=7)) / number * 1e6
+def best_of(variants: dict, args, number: int, rounds: int = 15) -> dict:
+    """Microseconds per call of each variant, the best of ``rounds`` rounds run interleaved (so a
+    busy machine slows all of them alike)."""
+    best = {k: float("inf") for k in variants}
+    for _ in range(rounds):
+        for k, (f, ns_name) in variants.items():
+            t = timeit.timeit("f(*args)", globals={"__name__": ns_name, "f": f, "args": args}, number=number)
+            best[k] = min(best[k], t / number * 1e6)
+    return best
 
 
 def main() -> None:
@@ -53,12 +62,11 @@ def main() -> None:
           f"{'outside/bare':>13s}")
     for name, f, args in cases():
         bare = f.unchecked.__get__(f.__self__) if inspect.ismethod(f) else f.unchecked
-        number = 200 if name == "Controller.step" else 5000
-        inside_ns = {"__name__": "tiltcopter._bench", "f": f, "args": args}
-        t_bare = per_call("f(*args)", {"f": bare, "args": args}, number)
-        t_in = per_call("f(*args)", inside_ns, number)
-        t_out = per_call("f(*args)", {"__name__": "__main__", "f": f, "args": args}, number)
-        print(f"{name:20s} {t_bare:9.2f} {t_in:10.2f} {t_out:11.2f} {t_in / t_bare:12.3f} {t_out / t_bare:13.3f}")
+        number = 20 if name in ("Controller.step", "allocate") else 2000
+        t = best_of({"bare": (bare, "__main__"), "inside": (f, "tiltcopter._bench"), "outside": (f, "__main__")},
+                    args, number)
+        print(f"{name:20s} {t['bare']:9.2f} {t['inside']:10.2f} {t['outside']:11.2f} {t['inside'] / t['bare']:12.3f} "
+              f"{t['outside'] / t['bare']:13.3f}")
 
 
 if __name__ == "__main__":

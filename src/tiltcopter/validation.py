@@ -287,6 +287,8 @@ def check_arguments(fn: str, values: dict, specs: dict, rotors: int | None = Non
             if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected an integer")
             if not spec.lo <= x <= spec.hi:
+                if spec.lo == 0 and spec.hi == math.inf:
+                    raise InputError(f"{fn}: {name} = {x}; expected a non-negative integer")
                 raise InputError(f"{fn}: {name} = {x} lies outside [{spec.lo:g}, {spec.hi:g}]")
         elif spec.kind == "vehicle":
             from .vehicle import Vehicle
@@ -304,7 +306,7 @@ def check_arguments(fn: str, values: dict, specs: dict, rotors: int | None = Non
                     raise InputError(f"{fn}: {name} = {_show(x)}; expected a seed (an integer >= 0) or a "
                                      "numpy Generator, or a list of them (one per vehicle)")
         elif spec.kind == "seeds":
-            ok = isinstance(x, (list, tuple, np.ndarray)) and all(
+            ok = isinstance(x, (list, tuple, range, np.ndarray)) and all(
                 not isinstance(r, (bool, np.bool_)) and isinstance(r, (int, np.integer)) and r >= 0 for r in x)
             if not ok:
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected a list of seeds (integers >= 0), one per vehicle")
