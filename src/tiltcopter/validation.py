@@ -311,7 +311,7 @@ def check_arguments(fn: str, values: dict, specs: dict, rotors: int | None = Non
             if not ok:
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected a list of seeds (integers >= 0), one per vehicle")
         elif spec.kind == "generators":
-            if not (isinstance(x, (list, tuple)) and all(isinstance(r, np.random.Generator) for r in x)):
+            if not (isinstance(x, (list, tuple)) and x and all(isinstance(r, np.random.Generator) for r in x)):
                 raise InputError(f"{fn}: {name} = {_show(x)}; expected a list of numpy Generators, one per vehicle")
         elif spec.kind == "shape":
             ok = isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x >= 0
