@@ -425,7 +425,7 @@ def _lower_level_calls():
     accepts: ``name -> (function, {argument: value})``; the fuzz spoils one or two of them."""
     from tiltcopter import control as C, model as M, plant as P
     from tiltcopter.control.controller import ControllerState
-    N, z = V4.n_arms, np.zeros(4)
+    z = np.zeros(4)
     half = np.full(4, np.pi / 2)
     w = np.full(4, 400.0)
     x = np.r_[0, 0, 1, 0, 0, 0, 1, np.zeros(6)]
