@@ -316,7 +316,7 @@ def rotor_hull_drag_table(vehicle, nodes, config_nodes, *, rotor_drag: float, ho
 @checked(path=Arg("type", types=(str, PathLike)), table=Arg("type", types=(AeroTable,)), comment=Arg("type", types=(str,)))
 def write_aero_table(path, table: AeroTable, comment: str) -> None:
     """Write ``table`` in the CSV format of the module doc, with ``comment`` lines first."""
-    check_output_file(path, "aero table")
+    check_output_file(path, "write_aero_table: path")
     lines = [f"# {ln}" for ln in comment.splitlines()] + [",".join(AXES + table.config_names + WRENCH)]
     grids = table.grids
     for index in np.ndindex(*(g.size for g in grids)):
