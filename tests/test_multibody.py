@@ -16,6 +16,7 @@ import pytest
 from multibody import ArmTree, Part, body_acceleration, mass_properties
 from tiltcopter import Vehicle
 from tiltcopter.engine import kernels as k
+from tiltcopter.engine import plugins
 from tiltcopter.engine.batch import pack_parameters, rotor_slots, tag_of, to_chunks, widen
 from tiltcopter.model.kinematics import rotor_wrench
 from tiltcopter.model.rigid_body import state_derivative
@@ -182,7 +183,8 @@ def compiled_acceleration(vehicles, xs, ms, moving_mass=False):
     if moving_mass:      # as run_chunk sets it
         mode = (mode | k.MODE_MASS) & ~k.MODE_REACT
     K, WR = np.zeros_like(Z), np.zeros(6 * C)
-    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, C)), np.zeros(6 * NM * C), mode, np.zeros(1))
+    TAB = plugins.table_head(C, NM, mass=moving_mass)
+    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, C)), np.zeros(6 * NM * C), mode, TAB)
     Kv = K.reshape(-1, C)
     out = []
     for j in range(B):

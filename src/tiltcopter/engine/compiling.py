@@ -202,7 +202,7 @@ _WARMING: list = []      # non-empty while warm() runs: it compiles everything i
 def warm(chunks=(1, 8)) -> float:
     """Compile (or load from the cache) every kernel the public API uses, for each chunk width in
     ``chunks``: the built-in controller with both allocators, sensors on and off, wind, an
-    aerodynamic table, a Python controller on one thread and on several.  Returns the seconds it
+    aerodynamic table, the moving mass distribution, a Python controller on one thread and on several.  Returns the seconds it
     took.  The widths after the first compile in parallel processes (one each).  Concurrent calls
     on one machine (workers of a cluster) take turns on a file lock in the cache folder, so that
     one compiles and the others load."""
@@ -248,6 +248,7 @@ def _warm_width(C: int) -> None:
     simulate(vs, 0.01, reference=ref, sensors=False, wind=Wind(mean_W=(1.0, 0.0, 0.0), turbulence="dryden", w20=5.0))
     simulate(vs, 0.01, reference=ref, gains=paper)
     simulate([table] * C, 0.01, reference=ref)
+    simulate(vs, 0.01, reference=ref, moving_mass=True)
     simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
     # on threads, a Python controller's commands are held by py_command (two chunks at least)
     simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)

@@ -188,7 +188,8 @@ def _plug(typingctx, addr, na, a1, a2, a3, a4, a5, a6):
     """Call the plug-in kernel at address ``addr`` (``engine.plugins``: a feature off the default
     path, compiled on first use) with the arm count and six arrays, each as its data pointer and
     length.  The loop's own compile then leaves the feature out: its code is not typed, lowered
-    or optimised again inside every kernel that reaches it."""
+    or optimised again inside every kernel that reaches it.  Address 0 (the plug-in not compiled)
+    calls nothing: the Python side (``simulate``) fills in every plug-in a flight's mode needs."""
     arrs = (a1, a2, a3, a4, a5, a6)
     if not (isinstance(addr, types.Integer) and isinstance(na, types.Integer)
             and all(isinstance(a, types.Array) for a in arrs)):
@@ -202,7 +203,9 @@ def _plug(typingctx, addr, na, a1, a2, a3, a4, a5, a6):
         for ty, val in zip(signature.args[2:], args[2:]):
             ary = make_array(ty)(context, builder, val)
             call += [builder.bitcast(ary.data, i8p), ary.nitems]
-        builder.call(fn, call)
+        # no plug-in (address 0): nothing, where a call would end the process
+        with builder.if_then(builder.icmp_unsigned("!=", args[0], ir.Constant(i64, 0))):
+            builder.call(fn, call)
         return context.get_dummy_value()
     return types.none(addr, na, *arrs), codegen
 

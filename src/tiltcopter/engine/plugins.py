@@ -19,7 +19,7 @@ from numba import types
 
 from . import kernels as k
 
-__all__ = ["address", "compiled"]
+__all__ = ["address", "compiled", "table_head"]
 
 _SIG = types.void(types.int64, *([types.voidptr, types.int64] * k.PLUG_ARRAYS))
 _DONE: dict = {}
@@ -74,3 +74,14 @@ def address(name: str, C: int, NM: int) -> int:
 def compiled() -> int:
     """How many plug-ins this process holds (each compiled or loaded once)."""
     return len(_DONE)
+
+
+def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False) -> np.ndarray:
+    """``TAB``'s head (``kernels.TAB_PLUGS`` addresses) for a call of the kernels outside
+    ``simulate`` (tests, benchmarks): the plug-ins asked for compiled, the others 0."""
+    head = np.zeros(k.TAB_PLUGS)
+    if tables:
+        head[0] = float(address("tables", C, NM))
+    if mass:
+        head[1] = float(address("mass", C, NM))
+    return head

@@ -40,6 +40,7 @@ Interpolation, per axis with nodes ``g_0 < ... < g_{n-1}``: ``x_c = clip(x, g_0,
 from __future__ import annotations
 
 import math
+from os import PathLike
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -47,8 +48,9 @@ from importlib import resources
 import numpy as np
 
 from ..errors import InputError
-from ..files import atomic_path, read_text
+from ..files import atomic_path, check_output_file, read_text
 from ..model.rotations import quat_to_rot
+from ..validation import QUAT, ROTORS, VEC3, VEHICLE, Arg, checked
 
 __all__ = [
     "AeroTable", "AeroParams", "aero_params", "load_aero_table", "interpolate_table", "linear_drag",
@@ -140,6 +142,7 @@ def _read(name: str) -> str:
 
 
 @lru_cache(maxsize=16)
+@checked(name=Arg("type", types=(str,)))
 def load_aero_table(name: str) -> AeroTable:
     """Read a table file (a shipped name in ``tiltcopter/data``, or a path); see the module doc for the format.
 
@@ -189,6 +192,7 @@ def load_aero_table(name: str) -> AeroTable:
                      config_grids=tuple(grids[3:]))
 
 
+@checked(vehicle=VEHICLE)
 def aero_params(vehicle) -> AeroParams:
     a = vehicle.aero
     if a is None:
@@ -232,10 +236,12 @@ def rotor_drag_wrench(vehicle, alpha, beta, omega, v_air_B, omega_B, params: Aer
     return F.sum(axis=-2), M.sum(axis=-2)
 
 
+@checked(v_B=VEC3, q_WB=QUAT, wind_W=VEC3(scalar=True))
 def airspeed_B(v_B, q_WB, wind_W=0.0) -> np.ndarray:
     """Body-axis airspeed ``v_B - R_WB^T wind_W``, m/s, ``(..., 3)``."""
     R = quat_to_rot(np.asarray(q_WB, dtype=float))
-    return np.asarray(v_B, dtype=float) - np.einsum("...ji,...j->...i", R, np.broadcast_to(wind_W, np.shape(v_B)))
+    wind = np.broadcast_to(wind_W, np.broadcast_shapes(np.shape(v_B), np.shape(wind_W)))
+    return np.asarray(v_B, dtype=float) - np.einsum("...ji,...j->...i", R, wind)
 
 
 def _axis(g, x):
@@ -245,6 +251,7 @@ def _axis(g, x):
     return j, t
 
 
+@checked(table=Arg("type", types=(AeroTable,)), v_air_B=VEC3, config=Arg(optional=True, broadcast=False))
 def interpolate_table(table: AeroTable, v_air_B, config=None) -> np.ndarray:
     """Multilinear interpolation with clamping, ``(..., 6)``: ``F_B`` (N) and ``M_B`` (N m).
 
@@ -277,6 +284,7 @@ def interpolate_table(table: AeroTable, v_air_B, config=None) -> np.ndarray:
     return out
 
 
+@checked("vehicle", vehicle=VEHICLE, alpha=ROTORS, beta=ROTORS)
 def aero_configuration(vehicle, alpha, beta) -> np.ndarray:
     """``(dx, dy)``: body-x and body-y components of the rotors' mean thrust direction, ``(..., 2)``."""
     from ..model.kinematics import thrust_direction
@@ -285,11 +293,14 @@ def aero_configuration(vehicle, alpha, beta) -> np.ndarray:
     return d[..., :2]
 
 
+@checked(v_air_B=VEC3, D=VEC3(scalar=True, lo=0.0))
 def linear_drag(v_air_B, D) -> np.ndarray:
     """``-D * v_air_B``, N, ``(..., 3)``."""
     return -np.asarray(D, dtype=float) * np.asarray(v_air_B, dtype=float)
 
 
+@checked(v_air_B=VEC3, params=Arg("type", types=(AeroParams,)), config=Arg(optional=True, broadcast=False),
+         omega_B=Arg(optional=True))
 def aero_wrench(v_air_B, params: AeroParams, config=None, omega_B=None) -> tuple[np.ndarray, np.ndarray]:
     """The hull's ``(F_B, M_B)`` about the centre of mass, N and N m, each ``(..., 3)``, without
     the rotors' drag (:func:`rotor_drag_wrench`); ``config`` as :func:`interpolate_table` (for
@@ -308,6 +319,8 @@ def aero_wrench(v_air_B, params: AeroParams, config=None, omega_B=None) -> tuple
     return np.zeros_like(x), np.zeros_like(x)
 
 
+@checked(size=Arg(shape=(3,), lo=0.0, broadcast=False), nodes=Arg(ndim=1, broadcast=False), drag_coefficient=Arg("number", lo=0.0),
+         air_density=Arg("number", lo=0.0))
 def hull_drag_table(size, nodes, *, drag_coefficient=1.05, air_density=1.225) -> AeroTable:
     """Quadratic drag of a box hull, tabulated: ``F_i = -rho C_d A_i u_i |u_i| / 2``, no torque.
 
@@ -362,8 +375,10 @@ def rotor_hull_drag_table(vehicle, nodes, config_nodes, *, rotor_drag: float, ho
     return AeroTable(g.copy(), g.copy(), g.copy(), values, config_names=CONFIG_AXES, config_grids=(c.copy(), c.copy()))
 
 
+@checked(path=Arg("type", types=(str, PathLike)), table=Arg("type", types=(AeroTable,)), comment=Arg("type", types=(str,)))
 def write_aero_table(path, table: AeroTable, comment: str) -> None:
     """Write ``table`` in the CSV format of the module doc, with ``comment`` lines first."""
+    check_output_file(path, "write_aero_table: path")
     lines = [f"# {ln}" for ln in comment.splitlines()] + [",".join(AXES + table.config_names + WRENCH)]
     grids = table.grids
     for index in np.ndindex(*(g.size for g in grids)):
