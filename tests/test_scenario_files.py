@@ -211,3 +211,22 @@ def test_readme_scenario_example_is_a_valid_scenario():
     assert points[1][1].seed == 1 and points[5][1].reference.waypoints[1].rpy_deg == (30.0, 0.0, 0.0)  # last axis fastest
     assert sf.build_vehicle(sc).mass == 1.2
     assert sf.waypoint_scenario(sc, sf.build_vehicle(sc)).duration == pytest.approx(12.0)
+
+
+def test_the_main_command_writes_a_scenario_file_that_repeats_it_bit_for_bit(tmp_path):
+    """``tiltcopter run`` (the paper's manoeuvre on its options) writes ``scenario.toml`` beside its
+    other files; ``tiltcopter run FOLDER/scenario.toml`` flies the same time series, every bit."""
+    import pandas as pd
+
+    from tiltcopter.cli import main
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["run", "--roll-deg", "30", "--seed", "3", "--out", str(a)]) == 0
+    assert (a / "scenario.toml").is_file()
+    sc = sf.load_scenario(a / "scenario.toml")
+    assert sc.reference.roll_deg == 30.0 and sc.seed == 3 and sc.vehicle.inline is not None
+    assert main(["run", str(a / "scenario.toml"), "--out", str(b)]) == 0
+    ta, tb = pd.read_parquet(a / "timeseries.parquet"), pd.read_parquet(b / "timeseries.parquet")
+    assert list(ta.columns) == list(tb.columns)
+    assert np.array_equal(ta.to_numpy(), tb.to_numpy(), equal_nan=True)
+    assert "scenario.toml" in json.loads((a / "complete.json").read_text())["files"]

@@ -629,12 +629,34 @@ def _cmd_run(args) -> int:
     return _cmd_run_manoeuvre(args)
 
 
+def _manoeuvre_scenario_toml(args, wind) -> str | None:
+    """The paper's manoeuvre as ``tiltcopter run`` flies it, as a resolved scenario file (the
+    vehicle inline): ``tiltcopter run FOLDER/scenario.toml`` flies it again, bit for bit.  None for
+    the wind set-up, whose disturbance observer a scenario file does not describe."""
+    from pathlib import Path
+
+    from .scenariofile import resolve, scenario_from_dict, scenario_toml
+
+    if args.setup == "wind":
+        return None
+    data = {"name": "paper manoeuvre", "seed": args.seed,
+            "vehicle": {"file": str(Path(args.toml).resolve())} if args.toml else {"preset": args.preset},
+            "controller": {"setup": args.setup, "allocator": args.allocator},
+            "reference": {"kind": "paper", "roll_deg": args.roll_deg},
+            "sensors": {"enabled": True, "noise": not args.no_noise},
+            "plant": {"servo_reaction": args.servo_reaction, "gyroscopic": args.gyroscopic,
+                      "moving_mass": args.moving_mass}}
+    if wind is not None:
+        data["wind"] = wind.model_dump(mode="json")
+    return scenario_toml(resolve(scenario_from_dict(data)))
+
+
 def _cmd_run_manoeuvre(args) -> int:
     import numpy as np
     from pathlib import Path
 
     from . import figures
-    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, release_run_folder, write_json
+    from .files import atomic_path, claim_run_folder, json_safe, mark_complete, release_run_folder, write_json, write_text
     from .metrics import json_record, unit_of
     from .replay import replay_data, write_replay
     from .scenario import PaperManoeuvre
@@ -669,6 +691,9 @@ def _cmd_run_manoeuvre(args) -> int:
         scenario["null_reasons"] = nulls
     with prog.step("writing the run folder"):
         write_json(out / "scenario.json", scenario)
+        as_file = _manoeuvre_scenario_toml(args, wind)
+        if as_file is not None:
+            write_text(out / "scenario.toml", as_file)
         metrics = json_record(rec)
         metrics["units"] = {k: unit_of(k) for k, val in rec.items() if not isinstance(val, (str, bool))}
         write_json(out / "metrics.json", metrics)
@@ -684,7 +709,8 @@ def _cmd_run_manoeuvre(args) -> int:
                                                       res.servo[0, ok, 2 * N:3 * N], ref.p_W[:len(st)],
                                                       omega=res.motor[0, ok, :N]),
                      title=f"{v.name}: roll {args.roll_deg:g} deg, {setup.name}")
-        files = ["scenario.json", "metrics.json", *series, *(f.name for f in figs), "replay.html"]
+        files = ["scenario.json", *(["scenario.toml"] if as_file is not None else []), "metrics.json", *series,
+                 *(f.name for f in figs), "replay.html"]
         mark_complete(out, files)
     print(f"{v.name}, roll {args.roll_deg:g} deg, {setup.name}: {rec['status']}, stable={rec['stable']}")
     print(f"max position error {_mm(rec['max_position_error_m'])} mm, "

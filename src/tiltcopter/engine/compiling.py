@@ -319,10 +319,17 @@ def leaf_kernels(C: int, N: int) -> list:
     return [(d, tuple(numba.typeof(a) for a in args)) for d, args in calls]
 
 
-def _helper(C: int, N: int) -> None:
-    """The helper process: chunk width ``C``'s leaf kernels from the last, then the other width's set."""
+def _helper(C: int, N: int, wait_s: float = 120.0) -> None:
+    """The helper process: chunk width ``C``'s leaf kernels from the last, then, once the flight
+    that started it has flown (its ready marker; the loop's own compile is the main process's
+    alone, and two cores are not shared with a third job), the other width's set."""
+    from .batch import rotor_slots
+
     for disp, sig in reversed(leaf_kernels(C, N)):
         disp.compile(sig)
+    t0 = time.perf_counter()
+    while not os.path.exists(_marker(C, rotor_slots(N))) and time.perf_counter() - t0 < wait_s:
+        time.sleep(0.2)
     _WARMING.append(True)
     _warm_width(8 if C == 1 else 1)
 
