@@ -135,11 +135,18 @@ SWEEP = ["sweep", "--setups", "paper", "--step-deg", "1", "--max-deg", "60", "--
 TOTAL = 121
 
 
+def _default_sigint():
+    """The child takes SIGINT as a user's Ctrl-C even when this process was started in the
+    background of a script, where SIGINT is ignored and a child would inherit that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(out: Path, sig: int, at_least: int = 5):
     """Start the sweep as a real process, let it finish ``at_least`` chunks, then send ``sig``."""
     parts = out.with_name(out.name + ".parts")
     p = subprocess.Popen([sys.executable, "-m", "tiltcopter", *SWEEP, "--out", str(out)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=_env())
+                         stderr=subprocess.PIPE, text=True, env=_env(),
+                         preexec_fn=_default_sigint)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and p.poll() is None:
         if parts.is_dir() and len(list(parts.glob("chunk-*.json"))) >= at_least:

@@ -57,7 +57,9 @@ def whole(scenario, tmp_path_factory):
 def _interrupt(scenario, out: Path, sig: int, at_least: int = 3):
     parts = out / sf.PARTS
     p = subprocess.Popen([sys.executable, "-m", "tiltcopter", "sweep", str(scenario), "--out", str(out),
-                          "--chunk-size", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+                          "--chunk-size", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+                         # Ctrl-C's default in the child, even where this process runs in a script's background
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and p.poll() is None:
         if parts.is_dir() and len(list(parts.glob("chunk-*.json"))) >= at_least:

@@ -300,7 +300,7 @@ def linear_drag(v_air_B, D) -> np.ndarray:
 
 
 @checked(v_air_B=VEC3, params=Arg("type", types=(AeroParams,)), config=Arg(optional=True, broadcast=False),
-         omega_B=Arg(optional=True))
+         omega_B=VEC3(optional=True))
 def aero_wrench(v_air_B, params: AeroParams, config=None, omega_B=None) -> tuple[np.ndarray, np.ndarray]:
     """The hull's ``(F_B, M_B)`` about the centre of mass, N and N m, each ``(..., 3)``, without
     the rotors' drag (:func:`rotor_drag_wrench`); ``config`` as :func:`interpolate_table` (for
