@@ -271,3 +271,22 @@ def json_safe(obj: Any, _path: str = "", _nulls: dict | None = None) -> tuple[An
     if isinstance(obj, (list, tuple)):
         return [json_safe(v, f"{_path}.{i}" if _path else str(i), nulls)[0] for i, v in enumerate(obj)], nulls
     return obj, nulls
+
+
+def lock_parts_folder(out: Path, parts: Path):
+    """Create a resumable sweep's folder of finished chunks ``parts`` (inside run folder ``out``)
+    and hold its lock, so that two sweeps never write one folder: the open lock file (closing it
+    releases the lock), or an ``OutputError`` naming the folder."""
+    import fcntl
+
+    try:
+        parts.mkdir(exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
+    lock = open(parts / "lock", "a")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
+    return lock

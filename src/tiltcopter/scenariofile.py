@@ -810,11 +810,9 @@ def sweep_to_folder(sc: Scenario, base: str | Path, origin: str = "scenario", *,
     ``claimed(folder)`` as soon as a new folder is claimed (to give it back on an early failure).
     Returns ``(folder, records, chunks read back, chunks flown)``.
     """
-    import fcntl
     import shutil
 
-    from .errors import OutputError
-    from .files import claim_run_folder, mark_complete, write_json, write_text
+    from .files import claim_run_folder, lock_parts_folder, mark_complete, write_json, write_text
     from .tables import write_records
 
     if not (isinstance(chunk_size, int) and not isinstance(chunk_size, bool) and chunk_size >= 1):
@@ -829,16 +827,8 @@ def sweep_to_folder(sc: Scenario, base: str | Path, origin: str = "scenario", *,
         if claimed is not None:
             claimed(out, taken)
     parts = out / PARTS
+    lock = lock_parts_folder(out, parts)
     try:
-        parts.mkdir(exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
-    lock = open(parts / "lock", "a")
-    try:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
         write_text(out / "scenario.toml", text)
         if not (parts / "manifest.json").exists():
             write_json(parts / "manifest.json", manifest)

@@ -299,11 +299,10 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
     fly on the cluster and each is written as it comes back.  Returns ``(records, chunks read
     back, chunks flown)``; ``progress(done, total)`` is called after each chunk.
     """
-    import fcntl
     import shutil
 
     from .errors import OutputError
-    from .files import check_output_file, dumps, write_json
+    from .files import check_output_file, dumps, lock_parts_folder, write_json
     from .metrics import json_record
 
     out = check_output_file(out)
@@ -317,16 +316,8 @@ def roll_sweep_to_file(out, vehicle, rolls_deg: Sequence[float], setups: Sequenc
                 "setups": [vars(s) for s in setups], "noise": bool(noise), "seed": int(seed), "chunk_size": chunk_size,
                 "wind": None if wind is None else wind.model_dump(mode="json")}
     parts = _parts_folder(out)
+    lock = lock_parts_folder(out, parts)
     try:
-        parts.mkdir(exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"--out {out}: cannot create {parts} for the finished chunks ({e.strerror})") from None
-    lock = open(parts / "lock", "a")
-    try:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputError(f"--out {out}: another sweep is writing it now (its chunks are in {parts})") from None
         mf = parts / "manifest.json"
         if mf.exists():
             try:
