@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tiltcopter import Vehicle, simulate
-from tiltcopter.engine import kernels as k
+from tiltcopter.engine import kernels as k, plugins
 from tiltcopter.engine.batch import pack_parameters, rotor_slots, tag_of, to_chunks, widen
 from tiltcopter.errors import InputError
 from tiltcopter.model.kinematics import rotor_position, thrust_direction
@@ -32,7 +32,8 @@ def compiled_wrench(vehicle, x, alpha, beta, omega, wind_W):
     tag, NM = tag_of(1, N), rotor_slots(N)
     mode = k.chunk_mode(tag, P[0], False, False, 1e-3)
     K, WR = np.zeros_like(Z), np.zeros(6)
-    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, 1)), np.zeros(6 * NM), mode, np.zeros(k.TAB_PLUGS))
+    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, 1)), np.zeros(6 * NM), mode,
+                 plugins.table_head(1, NM, aero=True))
     return WR[:3].copy(), WR[3:].copy(), K[13 + 4 * NM:13 + 4 * NM + N].copy()
 
 

@@ -181,7 +181,8 @@ class TablePack:
 
     def array(self) -> np.ndarray:
         """Every table packed, float64, after the places of the plug-ins' addresses
-        (``kernels.TAB_PLUGS``: the tables', the moving mass's; ``simulate`` writes them), 0 here."""
+        (``kernels.TAB_PLUGS``: the tables', the moving mass's, the aerodynamic moments'; ``simulate``
+        writes them), 0 here."""
         return np.concatenate(self._parts)
 
 

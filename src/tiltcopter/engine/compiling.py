@@ -202,7 +202,7 @@ _WARMING: list = []      # non-empty while warm() runs: it compiles everything i
 def warm(chunks=(1, 8)) -> float:
     """Compile (or load from the cache) every kernel the public API uses, for each chunk width in
     ``chunks``: the built-in controller with both allocators, sensors on and off, wind, an
-    aerodynamic table, the moving mass distribution, a Python controller on one thread and on several.  Returns the seconds it
+    aerodynamic table, the aerodynamic moments, the moving mass distribution, a Python controller on one thread and on several.  Returns the seconds it
     took.  The widths after the first compile in parallel processes (one each).  Concurrent calls
     on one machine (workers of a cluster) take turns on a file lock in the cache folder, so that
     one compiles and the others load."""
@@ -249,6 +249,7 @@ def _warm_width(C: int) -> None:
     simulate(vs, 0.01, reference=ref, gains=paper)
     simulate([table] * C, 0.01, reference=ref)
     simulate(vs, 0.01, reference=ref, moving_mass=True)
+    simulate([Vehicle.from_preset("double-tilt-aero")] * C, 0.01, reference=ref)
     simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
     # on threads, a Python controller's commands are held by py_command (two chunks at least)
     simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
@@ -311,7 +312,7 @@ def leaf_kernels(C: int, N: int) -> list:
     calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
              (k.wind_set, (tag, P, U, XW, x)),
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
-             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
+             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR)),
              (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
              (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
              (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),

@@ -313,7 +313,7 @@ NR = 123
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
 PLUG_PAPER = 11     # opt: the address of the paper allocator's plug-in (engine.plugins)
-TAB_PLUGS = 2       # TAB's head: the addresses of the tables' and the moving mass's plug-ins
+TAB_PLUGS = 3       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / TWO_PI
@@ -589,7 +589,7 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o, aero_on):
+def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
     other models left out.  The servo angles' sines and cosines by angle addition
@@ -725,26 +725,6 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o, a
         Mx -= tc * gx + (oy * Hz - oz * Hy)
         My -= tc * gy + (oz * Hx - ox * Hz)
         Mz -= tc * gz + (ox * Hy - oy * Hx)
-    if aero_on:
-        # rotor drag -lambda_1 |w| v_perp at the hub and rolling moment -mu_1 |w| v_perp, v_perp
-        # the in-plane part of the hub's airspeed v_B + omega x r - R^T wind_W (plant.aero.rotor_drag_wrench)
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
-        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
-        ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-        vx = (Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + (oy * rz - oz * ry)
-        vy = (Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + (oz * rx - ox * rz)
-        vz = (Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + (ox * ry - oy * rx)
-        vn = vx * Dx + vy * Dy + vz * Dz
-        px, py, pz = vx - vn * Dx, vy - vn * Dy, vz - vn * Dz
-        cd = -P[V_RDRAG * C + b] * abs(w)
-        cr = -P[V_RROLL * C + b] * abs(w)
-        dFx, dFy, dFz = cd * px, cd * py, cd * pz
-        Fx += dFx
-        Fy += dFy
-        Fz += dFz
-        Mx += (ry * dFz - rz * dFy) + cr * px
-        My += (rz * dFx - rx * dFz) + cr * py
-        Mz += (rx * dFy - ry * dFx) + cr * pz
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
@@ -763,6 +743,75 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o, a
         WR[3 * C + b] += Mx
         WR[4 * C + b] += My
         WR[5 * C + b] += Mz
+
+
+@nb.njit(**_LEAF)
+def aero_add(tag, Z, P, U, WR):
+    """The aerodynamic moments' terms of ``derivative`` (``MODE_AERO``; a plug-in, ``TAB[2]``),
+    added to the wrench ``WR`` after the rotors': each rotor's drag ``-lambda_1 |w| v_perp`` at its
+    hub and rolling moment ``-mu_1 |w| v_perp``, ``v_perp`` the part of the hub's airspeed
+    ``v_B + omega x r - R^T wind_W`` in the rotor's plane (``plant.aero.rotor_drag_wrench``), then
+    the hull drag's share of its centre of pressure ``r_cp``: the drag of ``omega x r_cp`` and the
+    moment ``r_cp x F`` of the whole hull drag (``derivative`` adds the drag of ``v_B - R^T wind_W``)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    for i in range(NA):
+        for b in range(C):
+            j = i * C + b
+
+            def p(f):
+                return P[(NV + f * N) * C + j]
+            sa, ca = sincos(Z[13 * C + j])
+            sb, cb = sincos(Z[(13 + 2 * N) * C + j])
+            # the thrust direction and the hub's position as ``_rotor`` finds them
+            r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+            r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
+            r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
+            gx, gy, gz = _fma(ca, r01, sa * r02), _fma(ca, r11, sa * r12), _fma(ca, r21, sa * r22)
+            hx, hy, hz = _fma(sa, r01, -(ca * r02)), _fma(sa, r11, -(ca * r12)), _fma(sa, r21, -(ca * r22))
+            Dx, Dy, Dz = _fma(sb, gx, -(cb * r00)), _fma(sb, gy, -(cb * r10)), _fma(sb, gz, -(cb * r20))
+            l0, l2 = p(R_LP), p(R_LP + 2)
+            ax = p(R_L) - _fma(cb, l0, sb * l2)
+            m1 = p(R_L + 1) + p(R_LP + 1)
+            m2 = p(R_L + 2) + _fma(sb, l0, -(cb * l2))
+            rx = p(R_OFF) + _fma(ax, r00, _fma(m2, gx, m1 * hx))
+            ry = p(R_OFF + 1) + _fma(ax, r10, _fma(m2, gy, m1 * hy))
+            rz = p(R_OFF + 2) + _fma(ax, r20, _fma(m2, gz, m1 * hz))
+            w = Z[(13 + 4 * N) * C + j]
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
+            ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
+            ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+            vx = (Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + (oy * rz - oz * ry)
+            vy = (Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + (oz * rx - ox * rz)
+            vz = (Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + (ox * ry - oy * rx)
+            vn = vx * Dx + vy * Dy + vz * Dz
+            px, py, pz = vx - vn * Dx, vy - vn * Dy, vz - vn * Dz
+            cd = -P[V_RDRAG * C + b] * abs(w)
+            cr = -P[V_RROLL * C + b] * abs(w)
+            dFx, dFy, dFz = cd * px, cd * py, cd * pz
+            WR[b] += dFx
+            WR[C + b] += dFy
+            WR[2 * C + b] += dFz
+            WR[3 * C + b] += (ry * dFz - rz * dFy) + cr * px
+            WR[4 * C + b] += (rz * dFx - rx * dFz) + cr * py
+            WR[5 * C + b] += (rx * dFy - ry * dFx) + cr * pz
+    for b in range(C):
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
+        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
+        wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
+        cx, cy, cz = P[V_CP * C + b], P[(V_CP + 1) * C + b], P[(V_CP + 2) * C + b]
+        ex, ey, ez = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+        d0, d1, d2 = -P[V_PDRAG * C + b], -P[(V_PDRAG + 1) * C + b], -P[(V_PDRAG + 2) * C + b]
+        fx = d0 * ((Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + ex)
+        fy = d1 * ((Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + ey)
+        fz = d2 * ((Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + ez)
+        WR[b] += d0 * ex
+        WR[C + b] += d1 * ey
+        WR[2 * C + b] += d2 * ez
+        WR[3 * C + b] += cy * fz - cz * fy
+        WR[4 * C + b] += cz * fx - cx * fz
+        WR[5 * C + b] += cx * fy - cy * fx
 
 
 @nb.njit(forceinline=True, **_OPT)
@@ -943,7 +992,6 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     NA = tag[2]
     gyro_on = (mode & MODE_GYRO) != 0
     react_on = (mode & MODE_REACT) != 0
-    aero_on = (mode & MODE_AERO) != 0
     # Coulomb friction (tanh) in its own loop, only when a motor has it: a call in the rotor
     # loop would keep that loop from vectorising (FR must not be a view of WR, or it does not either)
     for j in range(NA * C):
@@ -961,18 +1009,21 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     if mode & MODE_LEAN:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o, aero_on)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, True, Z0, o)
     else:
         for i in range(NA):
             for b in range(C):
-                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o, aero_on)
+                _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, False, Z0, o)
     if C == 1:
         for f in range(NWR):
             s = 0.0
             for i in range(NA):
                 s += FW[f * N + i]
             WR[f] = s
-    # aerodynamic tables, in a loop of their own (the loop below vectorises)
+    # the aerodynamic moments and tables, each a plug-in (the loops above and below vectorise,
+    # and in them a branch for either cost every flight a quarter of a chunk's step)
+    if mode & MODE_AERO:
+        _plug(int(TAB[2]), NA, Z, P, U, WR, WR, WR)                 # aero_add
     if mode & MODE_TABLES:
         _plug(int(TAB[0]), NA, Z, P, U, TAB, WR, FR[N * C:])        # tables_add
     for b in range(C):
@@ -980,26 +1031,12 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         vx, vy, vz = Z[7 * C + b], Z[8 * C + b], Z[9 * C + b]
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(qx, qy, qz, qw)
-        # the plant's linear drag of the airspeed v_B - R^T wind_W (+ omega x r_cp at its centre of
-        # pressure r_cp, whose moment r_cp x F it adds)
+        # the plant's linear drag of the airspeed v_B - R^T wind_W (at a centre of pressure off the
+        # centre of mass, ``aero_add`` adds the rest)
         ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
-        ax, ay, az = vx - (R00 * ux + R10 * uy + R20 * uz), vy - (R01 * ux + R11 * uy + R21 * uz), \
-            vz - (R02 * ux + R12 * uy + R22 * uz)
-        if aero_on:
-            cx, cy, cz = P[V_CP * C + b], P[(V_CP + 1) * C + b], P[(V_CP + 2) * C + b]
-            ax += wy * cz - wz * cy
-            ay += wz * cx - wx * cz
-            az += wx * cy - wy * cx
-        fx = -P[V_PDRAG * C + b] * ax
-        fy = -P[(V_PDRAG + 1) * C + b] * ay
-        fz = -P[(V_PDRAG + 2) * C + b] * az
-        WR[b] += fx
-        WR[C + b] += fy
-        WR[2 * C + b] += fz
-        if aero_on:
-            WR[3 * C + b] += cy * fz - cz * fy
-            WR[4 * C + b] += cz * fx - cx * fz
-            WR[5 * C + b] += cx * fy - cy * fx
+        WR[b] += -P[V_PDRAG * C + b] * (vx - (R00 * ux + R10 * uy + R20 * uz))
+        WR[C + b] += -P[(V_PDRAG + 1) * C + b] * (vy - (R01 * ux + R11 * uy + R21 * uz))
+        WR[2 * C + b] += -P[(V_PDRAG + 2) * C + b] * (vz - (R02 * ux + R12 * uy + R22 * uz))
         K[b] = _fma(R00, vx, _fma(R01, vy, R02 * vz))
         K[C + b] = _fma(R10, vx, _fma(R11, vy, R12 * vz))
         K[2 * C + b] = _fma(R20, vx, _fma(R21, vy, R22 * vz))
@@ -1256,7 +1293,7 @@ def sw_fields(N):
 @nb.njit(forceinline=True, cache=True)
 def cw_fields(N, C):
     """Fields of ``control_update``'s scratch ``CW`` (its comment gives the layout)."""
-    return 6 + 5 * N + 8 * C + sw_fields(N)
+    return 6 + 5 * N + 6 * C + sw_fields(N)
 
 
 @nb.njit(**_LEAF)
@@ -1637,10 +1674,15 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 
 
 @nb.njit(**_LEAF)
-def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
+def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
-    ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run.  Every
+    ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run, and so are the
+    chunk's wrenches ``W6`` (6 C), rotor-drag matrices ``DA`` (6 C) and allocation flags ``FAST``
+    (C) and ``SAT`` (N C, per rotor: one flag per vehicle written by every rotor would be carried
+    across one vehicle's loop over rotors and keep it scalar): arrays of their own, not slices of one, so that LLVM knows the loops
+    across a chunk's vehicles free of overlaps (a loop of a few iterations that would need a run-time
+    overlap check stays scalar: the fast allocation across 8 vehicles cost 7 times more).  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
@@ -1649,29 +1691,48 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     N = len(tag[1])
     NA = tag[2]
     # CW: one vehicle's wrench (6), its servo angles and its allocated angles and thrusts (N each),
-    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C), the chunk's flags of a fast
-    # allocation outside the limits (C), the limits' scratch (sw_fields(N)); sliced in each kernel, as
-    # a helper compiled without reference counting must not return arrays to one that counts them
-    W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
+    # the chunk's wrenches for the paper allocator (6 C), the limits' scratch (sw_fields(N)); sliced
+    # in each kernel, as a helper compiled without reference counting must not return arrays to one
+    # that counts them
+    w6, am, bm = CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
     oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
-    SW = CW[6 + 5 * N + 8 * C:6 + 5 * N + 8 * C + sw_fields(N)]
-    # the rotors' force at the plant's servo angles and motor speeds (``model.kinematics.rotor_forces``
-    # summed), for the disturbance observer; W6 is its scratch until the vehicle's wrench is written
-    for j in range(3):
+    SW = CW[6 + 5 * N + 6 * C:6 + 5 * N + 6 * C + sw_fields(N)]
+    # at the plant's servo angles and motor speeds, for a chunk with a disturbance observer or
+    # rotor drag only (two sines and cosines a rotor): the rotors' force (``model.kinematics.rotor_forces``
+    # summed; W6 is its scratch until the vehicle's wrench is written) and the matrix
+    # sum_i lambda_1 |w_i| (1 - n_i n_i^T) of the rotors' in-plane drag, whose product with the
+    # velocity the drag feed-forward adds (a loop over rotors in the loop below would keep that
+    # loop from vectorising across a chunk)
+    used = False
+    for b in range(C):
+        used |= (P[V_DOB * C + b] > 0.5) | (P[V_RDRAG * C + b] != 0.0)
+    for j in range(6):
         for b in range(C):
             W6[j * C + b] = 0.0
-    for i in range(NA):
-        Zi, Pi = _at(Z, i * C), _at(P, i * C)  # the rotor's slot (``_rotor``)
-        for b in range(C):
-            def pr(f):
-                return Pi[(NV + f * N) * C + b]
-            sa, ca = sincos(Zi[(13) * C + b])
-            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
-            w = Zi[(13 + 4 * N) * C + b]
-            T = pr(R_K) * w * abs(w)
-            W6[b] += T * (sb * (ca * pr(R_RBA + 1) + sa * pr(R_RBA + 2)) - cb * pr(R_RBA))
-            W6[C + b] += T * (sb * (ca * pr(R_RBA + 4) + sa * pr(R_RBA + 5)) - cb * pr(R_RBA + 3))
-            W6[2 * C + b] += T * (sb * (ca * pr(R_RBA + 7) + sa * pr(R_RBA + 8)) - cb * pr(R_RBA + 6))
+            DA[j * C + b] = 0.0
+    if used:
+        for i in range(NA):
+            Zi, Pi = _at(Z, i * C), _at(P, i * C)  # the rotor's slot (``_rotor``)
+            for b in range(C):
+                def pr(f):
+                    return Pi[(NV + f * N) * C + b]
+                sa, ca = sincos(Zi[(13) * C + b])
+                sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
+                w = Zi[(13 + 4 * N) * C + b]
+                T = pr(R_K) * w * abs(w)
+                nx = sb * (ca * pr(R_RBA + 1) + sa * pr(R_RBA + 2)) - cb * pr(R_RBA)
+                ny = sb * (ca * pr(R_RBA + 4) + sa * pr(R_RBA + 5)) - cb * pr(R_RBA + 3)
+                nz = sb * (ca * pr(R_RBA + 7) + sa * pr(R_RBA + 8)) - cb * pr(R_RBA + 6)
+                W6[b] += T * nx
+                W6[C + b] += T * ny
+                W6[2 * C + b] += T * nz
+                aw = P[V_RDRAG * C + b] * abs(w)
+                DA[b] += aw * (1.0 - nx * nx)
+                DA[C + b] += aw * (1.0 - ny * ny)
+                DA[2 * C + b] += aw * (1.0 - nz * nz)
+                DA[3 * C + b] -= aw * (nx * ny)
+                DA[4 * C + b] -= aw * (nx * nz)
+                DA[5 * C + b] -= aw * (ny * nz)
     if k == 0:
         for j in range(6):
             for b in range(C):
@@ -1725,23 +1786,10 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                                  R02 * vr0 + R12 * vr1 + R22 * vr2, l0, l1, l2)
         dff = P[V_DFF * C + b] > 0.5
         # the drag fed forward: D g and every rotor's in-plane drag lambda_1 |w| (g - (g . n) n) at the
-        # plant's servo angles and motor speeds (Controller.drag_feedforward)
-        lam = P[V_RDRAG * C + b]
-        ff0, ff1, ff2 = P[V_DRAG * C + b] * g0, P[(V_DRAG + 1) * C + b] * g1, P[(V_DRAG + 2) * C + b] * g2
-        if lam != 0.0:
-            for i in range(NA):
-                def pn(f):
-                    return P[(NV + f * N) * C + i * C + b]
-                sa, ca = sincos(Z[13 * C + i * C + b])
-                sb, cb = sincos(Z[(13 + 2 * N) * C + i * C + b])
-                nx = sb * (ca * pn(R_RBA + 1) + sa * pn(R_RBA + 2)) - cb * pn(R_RBA)
-                ny = sb * (ca * pn(R_RBA + 4) + sa * pn(R_RBA + 5)) - cb * pn(R_RBA + 3)
-                nz = sb * (ca * pn(R_RBA + 7) + sa * pn(R_RBA + 8)) - cb * pn(R_RBA + 6)
-                aw = lam * abs(Z[(13 + 4 * N) * C + i * C + b])
-                gn = g0 * nx + g1 * ny + g2 * nz
-                ff0 += aw * (g0 - gn * nx)
-                ff1 += aw * (g1 - gn * ny)
-                ff2 += aw * (g2 - gn * nz)
+        # plant's servo angles and motor speeds (Controller.drag_feedforward), DA g
+        ff0 = P[V_DRAG * C + b] * g0 + (DA[b] * g0 + DA[3 * C + b] * g1 + DA[4 * C + b] * g2)
+        ff1 = P[(V_DRAG + 1) * C + b] * g1 + (DA[3 * C + b] * g0 + DA[C + b] * g1 + DA[5 * C + b] * g2)
+        ff2 = P[(V_DRAG + 2) * C + b] * g2 + (DA[4 * C + b] * g0 + DA[5 * C + b] * g1 + DA[2 * C + b] * g2)
         # disturbance observer (control.controller): the accelerometer (less the estimator's bias)
         # against the rotors' force and the drag fed forward, the body rate's change against the
         # last update's torque
@@ -1793,14 +1841,14 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
     if method == PAPER:
+        for j in range(6 * C):
+            CW[6 + 5 * N + j] = W6[j]
         return      # paper_update allocates (it cannot run without reference counting)
     # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
     # loop across rotors and vehicles (``_recover_both``), any other by ``allocate_exact``: decided
     # per vehicle, so that its allocation does not depend on the other vehicles of its chunk
-    FAST = CW[6 + 5 * N + 6 * C:6 + 5 * N + 7 * C]
-    SAT = CW[6 + 5 * N + 7 * C:6 + 5 * N + 8 * C]
-    for b in range(C):
-        SAT[b] = 0.0
+    for j in range(NA * C):
+        SAT[j] = 0.0
     n_fast = 0
     for b in range(C):
         ok = 1.0
@@ -1829,13 +1877,15 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 # outside the travel or the cap, or switched off: the vehicle takes ``allocate_exact``'s limits
                 out = ((a < p(R_AMIN) - ANGLE_TOL) | (a > p(R_AMAX) + ANGLE_TOL) | (bb < p(R_BMIN) - ANGLE_TOL)
                        | (bb > p(R_BMAX) + ANGLE_TOL) | (T > p(R_TMAX) * (1.0 + 1e-12)) | (p(R_WCOL) == 0.0))
-                SAT[b] = 1.0 if out else SAT[b]
+                _st(SAT, i0 + b, 1.0 if out else 0.0)
                 run = (status[b] == RUNNING) & (FAST[b] > 0.5)
                 _st(U, i0 + b, a if run else Ui[b])
                 _st(U, i0 + (N) * C + b, bb if run else Ui[(N) * C + b])
                 _st(U, i0 + (2 * N) * C + b, omega if run else Ui[(2 * N) * C + b])
     n_sat = 0
     for b in range(C):
+        for i in range(1, NA):
+            SAT[b] = max(SAT[b], SAT[i * C + b])
         n_sat += 1 if SAT[b] > 0.5 else 0
     if n_fast < C or n_sat > 0:
         for b in range(C):
@@ -1876,12 +1926,10 @@ def paper_update(tag, Z, P, U, status, CW):
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
-    # CW: one vehicle's wrench (6), its servo angles and its allocated angles and thrusts (N each),
-    # the chunk's wrenches (6 C), the chunk's fast-allocation flags (C); sliced in each kernel, as
-    # a helper compiled without reference counting must not return arrays to one that counts them
+    # CW: as ``control_update``'s, the chunk's wrenches after the vehicle's scratch
     W6, w6, am, bm = CW[6 + 5 * N:6 + 5 * N + 6 * C], CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
     oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
-    SW = CW[6 + 5 * N + 8 * C:6 + 5 * N + 8 * C + sw_fields(N)]
+    SW = CW[6 + 5 * N + 6 * C:6 + 5 * N + 6 * C + sw_fields(N)]
     for b in range(C):
         if status[b] != RUNNING:
             continue
@@ -2241,6 +2289,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     FR = np.zeros(fr_fields(N, C))
     FW = np.zeros(NWR * N * C)
     CW = np.empty(cw_fields(N, C))
+    W6, DA, FAST, SAT = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C)
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
@@ -2261,7 +2310,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
-            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
+            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
+                           W6, DA, FAST, SAT)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
         derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)

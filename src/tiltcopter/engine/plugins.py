@@ -3,7 +3,8 @@
 The loop (``kernels.run_chunk``) reaches them through ``kernels._plug``, an indirect call to an
 address, so that its own compile, the first flight's, types, lowers and optimises none of their
 code (the paper's allocator and the aerodynamic tables were a fifth of it; the moving mass
-distribution would add a third again).  Each is a C-callable
+distribution would add a third again), and its vectorised loops carry no branch for them (the
+aerodynamic moments' cost every flight a quarter of a chunk's step).  Each is a C-callable
 wrapper of a kernel, one per chunk width and rotor slots, cached on disk like the kernels: it
 compiles once per machine, in a few seconds, the first time a flight uses the feature.
 
@@ -56,11 +57,21 @@ def _mass(C: int, NM: int):
     return plug
 
 
-_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass}
+def _aero(C: int, NM: int):
+    tag0, slots = (0,) * C, (0,) * NM
+
+    @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
+    def plug(NA, z, nz, p, n_p, u, nu, wr, nwr, _x, _nx, _y, _ny):
+        k.aero_add((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
+                   nb.carray(u, nu, np.float64), nb.carray(wr, nwr, np.float64))
+    return plug
+
+
+_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass, "aero": _aero}
 
 
 def address(name: str, C: int, NM: int) -> int:
-    """The address of plug-in ``name`` ("paper", "tables", "mass") for chunk width ``C`` and ``NM`` rotor
+    """The address of plug-in ``name`` ("paper", "tables", "mass", "aero") for chunk width ``C`` and ``NM`` rotor
     slots, compiled (or loaded from the cache) on first use, with the compile notice."""
     key = (name, C, NM)
     if key not in _DONE:
@@ -76,7 +87,7 @@ def compiled() -> int:
     return len(_DONE)
 
 
-def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False) -> np.ndarray:
+def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False, aero: bool = False) -> np.ndarray:
     """``TAB``'s head (``kernels.TAB_PLUGS`` addresses) for a call of the kernels outside
     ``simulate`` (tests, benchmarks): the plug-ins asked for compiled, the others 0."""
     head = np.zeros(k.TAB_PLUGS)
@@ -84,4 +95,6 @@ def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False) -> 
         head[0] = float(address("tables", C, NM))
     if mass:
         head[1] = float(address("mass", C, NM))
+    if aero:
+        head[2] = float(address("aero", C, NM))
     return head

@@ -536,6 +536,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         TAB[0] = float(plugins.address("tables", C, rotor_slots(N)))
     if moving_mass:
         TAB[1] = float(plugins.address("mass", C, rotor_slots(N)))
+    if np.any(P[:, k.V_RDRAG * C:(k.V_CP + 3) * C] != 0.0):     # chunk_mode's MODE_AERO
+        TAB[2] = float(plugins.address("aero", C, rotor_slots(N)))
     if any(f is not filt for f in filts):
         _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
