@@ -2207,24 +2207,26 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     N = len(tag[1])
     NA = tag[2]
     ground, bound, vmax, wmax = limits[0], limits[1], limits[2], limits[3]
-    # first a branch-free pass (it vectorises): is any vehicle outside?
+    # first branch-free passes (they vectorise): is any field of the chunk not finite, is any
+    # running vehicle outside?  (A loop over a vehicle's fields inside the loop across vehicles
+    # kept that one scalar; a vehicle that stopped not finite sends the chunk to the exact pass.)
+    nf = 0
+    for j in range(13 * C):
+        nf += 0 if abs(Z[j]) < math.inf else 1
+    for r in range(6):
+        for j in range(NA * C):
+            nf += 0 if abs(Z[(13 + r * N) * C + j]) < math.inf else 1
     bad = 0
     alive = 0
     for b in range(C):
-        nf = 0
-        for r in range(13):
-            nf += 0 if abs(Z[r * C + b]) < math.inf else 1
-        for r in range(6):
-            for i in range(NA):
-                nf += 0 if abs(Z[(13 + r * N) * C + i * C + b]) < math.inf else 1
         dist = max(abs(Z[b] - X0[b]), abs(Z[C + b] - X0[C + b]), abs(Z[2 * C + b] - X0[2 * C + b]))
         v2 = Z[7 * C + b] ** 2 + Z[8 * C + b] ** 2 + Z[9 * C + b] ** 2
         w2 = Z[10 * C + b] ** 2 + Z[11 * C + b] ** 2 + Z[12 * C + b] ** 2
-        out = (nf > 0) | (v2 > vmax * vmax) | (w2 > wmax * wmax) | (Z[2 * C + b] < ground) | (dist > bound)
+        out = (v2 > vmax * vmax) | (w2 > wmax * wmax) | (Z[2 * C + b] < ground) | (dist > bound)
         running = status[b] == RUNNING
         bad += 1 if (out and running) else 0
         alive += 1 if running else 0
-    if bad == 0:
+    if bad == 0 and nf == 0:
         return alive
     alive = 0
     for b in range(C):
