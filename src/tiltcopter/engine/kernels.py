@@ -1641,8 +1641,13 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
 @nb.njit(forceinline=True, **_OPT)
 def _lead_coeffs(u0, u1, u2):
     """``(s, c)`` of ``_lead_apply`` for the rotation vector ``u``: ``sin th / th`` and
-    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is)."""
+    ``2 sin^2(th / 2) / th^2``, finite at ``th = 0`` (where the rotation leaves ``f`` as it is);
+    below 1 rad by their series in ``th^2`` (truncation below 1e-17; a vehicle's branch taken
+    alike alone and in a chunk, whose loop computes both sides: one vehicle skips two sines)."""
     y = u0 * u0 + u1 * u1 + u2 * u2
+    if y <= 1.0:
+        sh = 1.0 + 0.25 * y * sin_tail_nb(0.25 * y)      # sin(th / 2) / (th / 2)
+        return 1.0 + y * sin_tail_nb(y), 0.5 * sh * sh
     th = math.sqrt(y)
     ths = 1.0 if th == 0.0 else th
     sh, _ = sincos(0.5 * ths)
