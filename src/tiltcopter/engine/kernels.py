@@ -589,6 +589,32 @@ def chunk_mode(tag, P, gyro_on, react_on, dt):
 
 
 @nb.njit(forceinline=True, **_LEAF)
+def _geometry(Pq, j, N, C, sa, ca, sb, cb):
+    """A rotor's geometry at its servo angles' sines and cosines, from its parameters at
+    ``Pq[(NV + f N) C + j]`` (``_rotor``'s view and vehicle, or the whole ``P`` and slot ``j``):
+    ``R_BA``'s first column ``e0``, ``g = ca e1 + sa e2``, ``h = sa e1 - ca e2`` (the servo
+    reaction's beta axis), the thrust direction ``R_BA (-cb, ca sb, sa sb) = sb g - cb e0`` and the
+    hub's position ``off + R_BA a = off + ax e0 + m2 g + m1 h``: Eqs. 7-9 regrouped, a third fewer
+    operations."""
+    def p(f):
+        return Pq[(NV + f * N) * C + j]
+    r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+    r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
+    r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
+    gx, gy, gz = _fma(ca, r01, sa * r02), _fma(ca, r11, sa * r12), _fma(ca, r21, sa * r22)
+    hx, hy, hz = _fma(sa, r01, -(ca * r02)), _fma(sa, r11, -(ca * r12)), _fma(sa, r21, -(ca * r22))
+    Dx, Dy, Dz = _fma(sb, gx, -(cb * r00)), _fma(sb, gy, -(cb * r10)), _fma(sb, gz, -(cb * r20))
+    l0, l2 = p(R_LP), p(R_LP + 2)
+    ax = p(R_L) - _fma(cb, l0, sb * l2)
+    m1 = p(R_L + 1) + p(R_LP + 1)
+    m2 = p(R_L + 2) + _fma(sb, l0, -(cb * l2))
+    rx = p(R_OFF) + _fma(ax, r00, _fma(m2, gx, m1 * hx))
+    ry = p(R_OFF + 1) + _fma(ax, r10, _fma(m2, gy, m1 * hy))
+    rz = p(R_OFF + 2) + _fma(ax, r20, _fma(m2, gz, m1 * hz))
+    return r00, r10, r20, gx, gy, gz, hx, hy, hz, Dx, Dy, Dz, rx, ry, rz
+
+
+@nb.njit(forceinline=True, **_LEAF)
 def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     """One rotor's servo, motor and wrench terms of ``derivative``; ``lean`` (a constant): every
     servo first order and every motor a DC motor with quasi-static current, the terms of the
@@ -675,22 +701,7 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     sb0, cb0 = FRo[(2 * N) * C + b], FRo[(3 * N) * C + b]
     sa, ca = _fma(sa0, cda, ca0 * sda), _fma(ca0, cda, -(sa0 * sda))
     sb, cb = _fma(sb0, cdb, cb0 * sdb), _fma(cb0, cdb, -(sb0 * sdb))
-    # R_BA's columns e0, e1, e2: thrust direction R_BA (-cb, ca sb, sa sb) = sb g - cb e0 and
-    # position off + R_BA a = off + ax e0 + m2 g + m1 h with g = ca e1 + sa e2, h = sa e1 - ca e2
-    # (the servo reaction's beta axis is h too): Eqs. 7-9 regrouped, a third fewer operations
-    r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
-    r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
-    r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
-    gx, gy, gz = _fma(ca, r01, sa * r02), _fma(ca, r11, sa * r12), _fma(ca, r21, sa * r22)
-    hx, hy, hz = _fma(sa, r01, -(ca * r02)), _fma(sa, r11, -(ca * r12)), _fma(sa, r21, -(ca * r22))
-    Dx, Dy, Dz = _fma(sb, gx, -(cb * r00)), _fma(sb, gy, -(cb * r10)), _fma(sb, gz, -(cb * r20))
-    l0, l2 = p(R_LP), p(R_LP + 2)
-    ax = p(R_L) - _fma(cb, l0, sb * l2)
-    m1 = p(R_L + 1) + p(R_LP + 1)
-    m2 = p(R_L + 2) + _fma(sb, l0, -(cb * l2))
-    rx = p(R_OFF) + _fma(ax, r00, _fma(m2, gx, m1 * hx))
-    ry = p(R_OFF + 1) + _fma(ax, r10, _fma(m2, gy, m1 * hy))
-    rz = p(R_OFF + 2) + _fma(ax, r20, _fma(m2, gz, m1 * hz))
+    r00, r10, r20, gx, gy, gz, hx, hy, hz, Dx, Dy, Dz, rx, ry, rz = _geometry(Pi, b, N, C, sa, ca, sb, cb)
     ww = w * abs(w)
     T = p(R_K) * ww
     Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
@@ -759,25 +770,9 @@ def aero_add(tag, Z, P, U, WR):
     for i in range(NA):
         for b in range(C):
             j = i * C + b
-
-            def p(f):
-                return P[(NV + f * N) * C + j]
             sa, ca = sincos(Z[13 * C + j])
             sb, cb = sincos(Z[(13 + 2 * N) * C + j])
-            # the thrust direction and the hub's position as ``_rotor`` finds them
-            r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
-            r01, r11, r21 = p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7)
-            r02, r12, r22 = p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8)
-            gx, gy, gz = _fma(ca, r01, sa * r02), _fma(ca, r11, sa * r12), _fma(ca, r21, sa * r22)
-            hx, hy, hz = _fma(sa, r01, -(ca * r02)), _fma(sa, r11, -(ca * r12)), _fma(sa, r21, -(ca * r22))
-            Dx, Dy, Dz = _fma(sb, gx, -(cb * r00)), _fma(sb, gy, -(cb * r10)), _fma(sb, gz, -(cb * r20))
-            l0, l2 = p(R_LP), p(R_LP + 2)
-            ax = p(R_L) - _fma(cb, l0, sb * l2)
-            m1 = p(R_L + 1) + p(R_LP + 1)
-            m2 = p(R_L + 2) + _fma(sb, l0, -(cb * l2))
-            rx = p(R_OFF) + _fma(ax, r00, _fma(m2, gx, m1 * hx))
-            ry = p(R_OFF + 1) + _fma(ax, r10, _fma(m2, gy, m1 * hy))
-            rz = p(R_OFF + 2) + _fma(ax, r20, _fma(m2, gz, m1 * hz))
+            _, _, _, _, _, _, _, _, _, Dx, Dy, Dz, rx, ry, rz = _geometry(P, j, N, C, sa, ca, sb, cb)
             w = Z[(13 + 4 * N) * C + j]
             R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
             ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
