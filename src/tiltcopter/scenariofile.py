@@ -27,12 +27,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from .errors import DescriptionError, InputError
 from .files import extends_chain, read_toml
 from .plant.wind import Wind
-from .validation import RefusingModel
+from .validation import DescriptionModel
+from .validation import short_repr as _short
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "resolve", "dumps_toml", "sweep_points",
            "shipped_scenarios", "shipped_path", "run_scenario", "run_points", "sweep_to_folder", "MAX_FILE_BYTES",
@@ -46,31 +47,14 @@ MAX_POINTS = 1000
 Vec3 = tuple[float, float, float]
 
 
-class _Model(RefusingModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
-
+class _Model(DescriptionModel):
     @classmethod
     def _refusal(cls, e: ValidationError) -> DescriptionError:
         return DescriptionError(_one_line(cls.__name__, e))
 
-    @model_validator(mode="before")
     @classmethod
-    def _numbers_are_numbers(cls, data):
-        """A number field takes numbers only: pydantic's lax mode would read ``"2.0"`` or ``true``
-        as 2 or 1, a wrong type passed off as a value."""
-        if isinstance(data, dict):
-            for name, v in data.items():
-                field = cls.model_fields.get(name) if isinstance(name, str) else None
-                if field is not None and ("float" in str(field.annotation) or field.annotation is int) \
-                        and _wrong_scalar(v):
-                    raise ValueError(f"{name}: expected a number, got {_short(v)}")
-        return data
-
-
-def _wrong_scalar(v) -> bool:
-    if isinstance(v, (list, tuple)):
-        return any(_wrong_scalar(e) for e in v)
-    return isinstance(v, (str, bytes, bool))
+    def _numeric(cls, annotation) -> bool:
+        return "float" in str(annotation) or annotation is int
 
 
 class VehicleSpec(_Model):
@@ -312,11 +296,6 @@ def shipped_path(name: str) -> Path:
     if name not in shipped_scenarios():
         raise InputError(f"unknown shipped scenario {name!r}; choose one of {', '.join(shipped_scenarios())}")
     return Path(str(resources.files("tiltcopter.scenarios").joinpath(f"{name}.toml")))
-
-
-def _short(v: Any, n: int = 40) -> str:
-    r = repr(v)
-    return r if len(r) <= n else r[: n - 3] + "..."
 
 
 def deep_merge(base: dict, over: dict) -> dict:

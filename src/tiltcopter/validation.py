@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from functools import wraps
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 from .errors import DescriptionError, InputError
 
@@ -92,6 +92,41 @@ class RefusingModel(BaseModel, metaclass=RefusingMeta):
             return super().model_validate_strings(obj, **kwargs)
         except ValidationError as e:
             raise _refused(cls, e) from None
+
+
+def short_repr(v, n: int = 40) -> str:
+    """``repr(v)``, cut to ``n`` characters for a one-line error."""
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def _wrong_scalar(v) -> bool:
+    if isinstance(v, (list, tuple)):
+        return any(_wrong_scalar(e) for e in v)
+    return isinstance(v, (str, bytes, bool))
+
+
+class DescriptionModel(RefusingModel):
+    """Base of the models of description files (vehicle and scenario files): frozen, unknown
+    keys and infinities refused, and a number field takes numbers only (pydantic's lax mode would
+    read ``"2.0"`` or ``true`` as 2 or 1, a wrong type passed off as a value).  ``_numeric``
+    says which annotations are number fields."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @classmethod
+    def _numeric(cls, annotation) -> bool:
+        return "float" in str(annotation)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numbers_are_numbers(cls, data):
+        if isinstance(data, dict):
+            for name, v in data.items():
+                field = cls.model_fields.get(name) if isinstance(name, str) else None
+                if field is not None and cls._numeric(field.annotation) and _wrong_scalar(v):
+                    raise ValueError(f"{name}: expected a number, got {short_repr(v)}")
+        return data
 
 
 # ---- checked functions ------------------------------------------------------------------

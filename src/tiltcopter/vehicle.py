@@ -24,10 +24,11 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from .errors import DescriptionError, InputError
-from .validation import RefusingModel
+from .validation import DescriptionModel
+from .validation import short_repr as _short
 
 __all__ = [
     "Body", "Joint", "Rotor", "Arm", "Vehicle", "DescriptionError", "presets",
@@ -120,37 +121,21 @@ def _numbers(v):
         yield v
 
 
-def _wrong_scalar(v) -> bool:
-    if isinstance(v, (list, tuple)):
-        return any(_wrong_scalar(e) for e in v)
-    return isinstance(v, (str, bytes, bool))
-
-
 def _show(value: float, unit: str, degrees: bool) -> str:
     if unit == "rad" and degrees:
         return f"{math.degrees(value):.6g} deg"
     return f"{value:.6g} {unit}"
 
 
-class _Frozen(RefusingModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
-
+class _Frozen(DescriptionModel):
     @classmethod
     def _refusal(cls, e: ValidationError) -> DescriptionError:
         return DescriptionError(_one_line(cls.__name__, e))
 
-    @model_validator(mode="before")
     @classmethod
-    def _numbers_are_numbers(cls, data):
-        """A number field takes numbers only: pydantic's lax mode would read ``"2.0"`` or ``true``
-        as a mass of 2 or 1 kg, a wrong type passed off as a value."""
-        if isinstance(data, dict):
-            for name, v in data.items():
-                field = cls.model_fields.get(name) if isinstance(name, str) else None
-                ann = "" if field is None else str(field.annotation)
-                if ("float" in ann or "Literal[1" in ann) and _wrong_scalar(v):
-                    raise ValueError(f"{name}: expected a number, got {_short(v)}")
-        return data
+    def _numeric(cls, annotation) -> bool:
+        ann = str(annotation)
+        return "float" in ann or "Literal[1" in ann
 
     @field_validator("*", mode="after")
     @classmethod
@@ -803,11 +788,6 @@ def _check_angle_keys(data: dict[str, Any]) -> None:
                 if key in table:
                     raise ValueError(f"{loc}.{key}: a file gives angles in degrees; write {key}_deg = "
                                      f"{_short(table[key])} in degrees")
-
-
-def _short(v: Any, n: int = 40) -> str:
-    r = repr(v)
-    return r if len(r) <= n else r[: n - 3] + "..."
 
 
 def _resolve_files(data: dict[str, Any], base: Path) -> dict[str, Any]:
