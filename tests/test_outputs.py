@@ -2,7 +2,6 @@
 any computing, strict JSON with units, and sweeps that resume after SIGINT or SIGKILL of a real process."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -12,13 +11,14 @@ from pathlib import Path
 import pytest
 
 import tiltcopter.sweep as sweep_mod
+from processes import env as _env
+from processes import interrupt
 from tiltcopter.cli import main
 import tiltcopter.errors as tc_errors
 from tiltcopter.errors import OutputError
 from tiltcopter.files import COMPLETE, atomic_path, claim_run_folder, write_text
 from tiltcopter.metrics import json_record, unit_of
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
 def test_atomic_write_leaves_old_file_whole_on_failure(tmp_path):
@@ -50,10 +50,6 @@ def test_a_run_that_fails_before_writing_gives_its_folder_back(tmp_path, monkeyp
     monkeypatch.setattr(sweep_mod, "roll_sweep", fails)
     assert main(["run", "--out", str(tmp_path / "r")]) == 2
     assert "the flight was refused" in capsys.readouterr().err and not (tmp_path / "r").exists()
-
-
-def _env():
-    return {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
 def test_two_runs_into_one_folder_get_a_folder_each(tmp_path):
@@ -135,27 +131,8 @@ SWEEP = ["sweep", "--setups", "paper", "--step-deg", "1", "--max-deg", "60", "--
 TOTAL = 121
 
 
-def _default_sigint():
-    """The child takes SIGINT as a user's Ctrl-C even when this process was started in the
-    background of a script, where SIGINT is ignored and a child would inherit that."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _interrupt(out: Path, sig: int, at_least: int = 5):
-    """Start the sweep as a real process, let it finish ``at_least`` chunks, then send ``sig``."""
-    parts = out.with_name(out.name + ".parts")
-    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", *SWEEP, "--out", str(out)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=_env(),
-                         preexec_fn=_default_sigint)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and p.poll() is None:
-        if parts.is_dir() and len(list(parts.glob("chunk-*.json"))) >= at_least:
-            break
-        time.sleep(0.005)
-    assert p.poll() is None, "the sweep ended before it could be interrupted"
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=120)
-    return p.returncode, err, sorted(parts.glob("chunk-*.json"))
+    return interrupt([*SWEEP, "--out", str(out)], out.with_name(out.name + ".parts"), sig, at_least)
 
 
 @pytest.fixture(scope="module")

@@ -4,21 +4,17 @@ duplicates no point; the records equal those of an uninterrupted sweep."""
 
 import fcntl
 import json
-import os
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 
 import tiltcopter.scenariofile as sf
+from processes import interrupt
 from tiltcopter.cli import main
 from tiltcopter.files import COMPLETE
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
 ROLLS = [float(r) for r in range(-30, 31, 5)]
 SCENARIO = """
 name = "resume"
@@ -36,10 +32,6 @@ kind = "paper"
 """
 
 
-def _env():
-    return {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
-
-
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
     f = tmp_path_factory.mktemp("scenario") / "resume.toml"
@@ -55,20 +47,7 @@ def whole(scenario, tmp_path_factory):
 
 
 def _interrupt(scenario, out: Path, sig: int, at_least: int = 3):
-    parts = out / sf.PARTS
-    p = subprocess.Popen([sys.executable, "-m", "tiltcopter", "sweep", str(scenario), "--out", str(out),
-                          "--chunk-size", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
-                         # Ctrl-C's default in the child, even where this process runs in a script's background
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and p.poll() is None:
-        if parts.is_dir() and len(list(parts.glob("chunk-*.json"))) >= at_least:
-            break
-        time.sleep(0.005)
-    assert p.poll() is None, "the sweep ended before it could be interrupted"
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=120)
-    return p.returncode, err, sorted(parts.glob("chunk-*.json"))
+    return interrupt(["sweep", str(scenario), "--out", str(out), "--chunk-size", "1"], out / sf.PARTS, sig, at_least)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
