@@ -1433,10 +1433,17 @@ def _qmul(px, py, pz, pw, qx, qy, qz, qw):
 
 @nb.njit(forceinline=True, **_OPT)
 def _rotvec_exp(r0, r1, r2):
-    """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``)."""
-    th = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``); below
+    2 rad by the series of ``sin(th / 2) / th`` and ``cos(th / 2)`` in ``th^2`` (truncation below
+    1e-17; per vehicle, as ``_lead_coeffs``: a step's rotation is a milliradian)."""
+    y = r0 * r0 + r1 * r1 + r2 * r2
+    if y <= 4.0:
+        z = 0.25 * y
+        s = 0.5 + 0.5 * z * sin_tail_nb(z)
+        return s * r0, s * r1, s * r2, 1.0 + z * cos_tail_nb(z)
+    th = math.sqrt(y)
     sh, ch = sincos(0.5 * th)
-    s = 0.5 if th == 0.0 else sh / th
+    s = sh / th
     return s * r0, s * r1, s * r2, ch
 
 
