@@ -52,7 +52,7 @@ def step_ns(C: int, m: int = 20000) -> float:
     A = arrays(C)
     tag, Z, P, U, TAB = A["tag"], A["Z"][0].copy(), A["P"][0], A["U"][0], A["TAB"]
     N = len(tag[1])
-    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.NWR * N * C)
+    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.fw_fields(N, C))
     opt = A["opt"]
     mode = k.chunk_mode(tag, P, opt[7] != 0, opt[9] != 0, 1e-3)
     K1 = np.zeros(Z.size)

@@ -32,7 +32,7 @@ def compiled_wrench(vehicle, x, alpha, beta, omega, wind_W):
     tag, NM = tag_of(1, N), rotor_slots(N)
     mode = k.chunk_mode(tag, P[0], False, False, 1e-3)
     K, WR = np.zeros_like(Z), np.zeros(6)
-    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, 1)), np.zeros(6 * NM), mode,
+    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, 1)), np.zeros(k.fw_fields(NM, 1)), mode,
                  plugins.table_head(1, NM, aero=True))
     return WR[:3].copy(), WR[3:].copy(), K[13 + 4 * NM:13 + 4 * NM + N].copy()
 

@@ -307,7 +307,7 @@ def leaf_kernels(C: int, N: int) -> list:
     Z, P, U, TAB = z(n), z((k.NV + k.NR * NM) * C), z((4 * NM + 3) * C), z(1)
     S, Y, BIAS, XW, RING = z(k.NPID * C), z(k.y_fields(0) * C), z(k.bias_fields(C) * C), z(5 * C), z(7 * C)
     KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
-    WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(6 * NM * C), z(k.cw_fields(NM, C)), z(4)
+    WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(k.fw_fields(NM, C)), z(k.cw_fields(NM, C)), z(4)
     i, x, b = 1, 1.0, True
     calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
              (k.wind_set, (tag, P, U, XW, x)),

@@ -702,6 +702,14 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     sa, ca = _fma(sa0, cda, ca0 * sda), _fma(ca0, cda, -(sa0 * sda))
     sb, cb = _fma(sb0, cdb, cb0 * sdb), _fma(cb0, cdb, -(sb0 * sdb))
     r00, r10, r20, gx, gy, gz, hx, hy, hz, Dx, Dy, Dz, rx, ry, rz = _geometry(Pi, b, N, C, sa, ca, sb, cb)
+    # kept for the aerodynamic moments' plug-in (``aero_add``): a few stores, where a branch for
+    # them here would cost every flight the plug-in's arithmetic
+    _st(FW, i0 + (6 * N) * C + b, Dx)
+    _st(FW, i0 + (7 * N) * C + b, Dy)
+    _st(FW, i0 + (8 * N) * C + b, Dz)
+    _st(FW, i0 + (9 * N) * C + b, rx)
+    _st(FW, i0 + (10 * N) * C + b, ry)
+    _st(FW, i0 + (11 * N) * C + b, rz)
     ww = w * abs(w)
     T = p(R_K) * ww
     Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
@@ -756,30 +764,42 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         WR[5 * C + b] += Mz
 
 
+@nb.njit(forceinline=True, cache=True)
+def fw_fields(N, C):
+    """Fields of ``derivative``'s scratch ``FW``: each rotor's wrench (6 N C, one vehicle), its
+    thrust direction and hub position (6 N C, for ``aero_add``), a vehicle's airspeed (3 C)."""
+    return 12 * N * C + 3 * C
+
+
 @nb.njit(**_LEAF)
-def aero_add(tag, Z, P, U, WR):
+def aero_add(tag, Z, P, U, WR, FW):
     """The aerodynamic moments' terms of ``derivative`` (``MODE_AERO``; a plug-in, ``TAB[2]``),
     added to the wrench ``WR`` after the rotors': each rotor's drag ``-lambda_1 |w| v_perp`` at its
     hub and rolling moment ``-mu_1 |w| v_perp``, ``v_perp`` the part of the hub's airspeed
     ``v_B + omega x r - R^T wind_W`` in the rotor's plane (``plant.aero.rotor_drag_wrench``), then
     the hull drag's share of its centre of pressure ``r_cp``: the drag of ``omega x r_cp`` and the
-    moment ``r_cp x F`` of the whole hull drag (``derivative`` adds the drag of ``v_B - R^T wind_W``)."""
+    moment ``r_cp x F`` of the whole hull drag (``derivative`` adds the drag of ``v_B - R^T wind_W``).
+    The rotors' thrust directions and hub positions are those ``_rotor`` left in ``FW``."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
+    va = 12 * N * C
+    for b in range(C):
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
+        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
+        FW[va + b] = Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)
+        FW[va + C + b] = Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)
+        FW[va + 2 * C + b] = Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)
     for i in range(NA):
         for b in range(C):
             j = i * C + b
-            sa, ca = sincos(Z[13 * C + j])
-            sb, cb = sincos(Z[(13 + 2 * N) * C + j])
-            _, _, _, _, _, _, _, _, _, Dx, Dy, Dz, rx, ry, rz = _geometry(P, j, N, C, sa, ca, sb, cb)
+            Dx, Dy, Dz = FW[(6 * N) * C + j], FW[(7 * N) * C + j], FW[(8 * N) * C + j]
+            rx, ry, rz = FW[(9 * N) * C + j], FW[(10 * N) * C + j], FW[(11 * N) * C + j]
             w = Z[(13 + 4 * N) * C + j]
-            R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
-            ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
             ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-            vx = (Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + (oy * rz - oz * ry)
-            vy = (Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + (oz * rx - ox * rz)
-            vz = (Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + (ox * ry - oy * rx)
+            vx = FW[va + b] + (oy * rz - oz * ry)
+            vy = FW[va + C + b] + (oz * rx - ox * rz)
+            vz = FW[va + 2 * C + b] + (ox * ry - oy * rx)
             vn = vx * Dx + vy * Dy + vz * Dz
             px, py, pz = vx - vn * Dx, vy - vn * Dy, vz - vn * Dz
             cd = -P[V_RDRAG * C + b] * abs(w)
@@ -792,15 +812,13 @@ def aero_add(tag, Z, P, U, WR):
             WR[4 * C + b] += (rz * dFx - rx * dFz) + cr * py
             WR[5 * C + b] += (rx * dFy - ry * dFx) + cr * pz
     for b in range(C):
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Z[3 * C + b], Z[4 * C + b], Z[5 * C + b], Z[6 * C + b])
-        ux, uy, uz = U[(4 * N) * C + b], U[(4 * N + 1) * C + b], U[(4 * N + 2) * C + b]
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
         cx, cy, cz = P[V_CP * C + b], P[(V_CP + 1) * C + b], P[(V_CP + 2) * C + b]
         ex, ey, ez = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
         d0, d1, d2 = -P[V_PDRAG * C + b], -P[(V_PDRAG + 1) * C + b], -P[(V_PDRAG + 2) * C + b]
-        fx = d0 * ((Z[7 * C + b] - (R00 * ux + R10 * uy + R20 * uz)) + ex)
-        fy = d1 * ((Z[8 * C + b] - (R01 * ux + R11 * uy + R21 * uz)) + ey)
-        fz = d2 * ((Z[9 * C + b] - (R02 * ux + R12 * uy + R22 * uz)) + ez)
+        fx = d0 * (FW[va + b] + ex)
+        fy = d1 * (FW[va + C + b] + ey)
+        fz = d2 * (FW[va + 2 * C + b] + ez)
         WR[b] += d0 * ex
         WR[C + b] += d1 * ey
         WR[2 * C + b] += d2 * ez
@@ -967,10 +985,10 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     motor_derivative / speed_lag_derivative, rotor_wrench with omega_dot, aero_wrench (linear
     or the vehicle's table in ``TAB``), with ``react_on`` servo_reaction_torque of
     servo_acceleration, state_derivative); ``mode`` from ``chunk_mode``.  ``FR``
-    (``fr_fields``) and ``FW`` (6 N C) are scratch (separate arrays: views of one keep the
+    (``fr_fields``) and ``FW`` (``fw_fields``) are scratch (separate arrays: views of one keep the
     loops from vectorising): the motors' Coulomb friction, the tables' scratch and the servo
     angles' sines and cosines, kept for ``rk4_step``; each rotor's wrench (one vehicle; a chunk
-    sums the rotors' wrenches into ``WR`` in the rotor loop)."""
+    sums the rotors' wrenches into ``WR`` in the rotor loop), thrust direction and hub position."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -1018,7 +1036,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
     # the aerodynamic moments and tables, each a plug-in (the loops above and below vectorise,
     # and in them a branch for either cost every flight a quarter of a chunk's step)
     if mode & MODE_AERO:
-        _plug(int(TAB[2]), NA, Z, P, U, WR, WR, WR)                 # aero_add
+        _plug(int(TAB[2]), NA, Z, P, U, WR, FW, WR)                 # aero_add
     if mode & MODE_TABLES:
         _plug(int(TAB[0]), NA, Z, P, U, TAB, WR, FR[N * C:])        # tables_add
     for b in range(C):
@@ -2296,7 +2314,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     K4 = np.zeros(n)
     WR = np.zeros(NWR * C)
     FR = np.zeros(fr_fields(N, C))
-    FW = np.zeros(NWR * N * C)
+    FW = np.zeros(fw_fields(N, C))
     CW = np.empty(cw_fields(N, C))
     W6, DA, FAST, SAT = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C)
     WS = np.empty(10)

@@ -61,9 +61,9 @@ def _aero(C: int, NM: int):
     tag0, slots = (0,) * C, (0,) * NM
 
     @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
-    def plug(NA, z, nz, p, n_p, u, nu, wr, nwr, _x, _nx, _y, _ny):
+    def plug(NA, z, nz, p, n_p, u, nu, wr, nwr, fw, nfw, _y, _ny):
         k.aero_add((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
-                   nb.carray(u, nu, np.float64), nb.carray(wr, nwr, np.float64))
+                   nb.carray(u, nu, np.float64), nb.carray(wr, nwr, np.float64), nb.carray(fw, nfw, np.float64))
     return plug
 
 
