@@ -1,8 +1,9 @@
 """The compiled plant step alone: ``derivative`` then ``rk4_step`` of the engine's kernels, for
 one vehicle and for a chunk of 8, looped in a compiled driver on the arrays of a real flight
 (the double-tilt preset hovering, servo and motor models as flown, gyroscopic and reaction
-terms as simulate's defaults).  CPU time per step, best of 7: steadier than whole flights on a
-shared machine, and what kernel changes move.  The last line is one JSON object.
+terms as simulate's defaults), and the same with the moving mass distribution (``moving_mass``,
+its plug-in).  CPU time per step, best of 7: steadier than whole flights on a shared machine, and
+what kernel changes move.  The last line is one JSON object.
 Run: ``python benchmarks/kernel_step.py``.
 
 (A driver timing ``derivative`` alone measures nothing: its inputs do not change between
@@ -48,28 +49,40 @@ def drive(m, tag, Z, P, U, K1, WR, FR, FW, mode, TAB):
         k.rk4_step(tag, Z, P, U, 1e-6, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
 
 
-def step_ns(C: int, m: int = 20000) -> float:
+def step_ns(C: int, m: int = 20000) -> tuple[float, float]:
+    """CPU ns per step, ``(as flown, with the moving mass distribution)``, best of 7 rounds that
+    alternate the two."""
+    from tiltcopter.engine import plugins
+
     A = arrays(C)
     tag, Z, P, U, TAB = A["tag"], A["Z"][0].copy(), A["P"][0], A["U"][0], A["TAB"]
     N = len(tag[1])
-    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.NWR * N * C)
+    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.fw_fields(N, C))
     opt = A["opt"]
     mode = k.chunk_mode(tag, P, opt[7] != 0, opt[9] != 0, 1e-3)
+    TABm = TAB.copy()
+    TABm[:k.TAB_PLUGS] = plugins.table_head(C, N, mass=True)
+    runs = [(Z.copy(), mode, TAB), (Z.copy(), (mode | k.MODE_MASS) & ~k.MODE_REACT, TABm)]
     K1 = np.zeros(Z.size)
-    drive(1, tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
-    best = np.inf
+    best = [np.inf, np.inf]
+    for z, md, tab in runs:
+        drive(1, tag, z, P, U, K1, WR, FR, FW, md, tab)
     for _ in range(7):
-        t = time.process_time()
-        drive(m, tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
-        best = min(best, time.process_time() - t)
-    return best / m * 1e9
+        for j, (z, md, tab) in enumerate(runs):
+            t = time.process_time()
+            drive(m, tag, z, P, U, K1, WR, FR, FW, md, tab)
+            best[j] = min(best[j], time.process_time() - t)
+    return best[0] / m * 1e9, best[1] / m * 1e9
 
 
 def main():
-    one, chunk = step_ns(1), step_ns(8)
+    (one, one_m), (chunk, chunk_m) = step_ns(1), step_ns(8)
     print(f"plant step (derivative + RK4), one vehicle: {one:.0f} ns")
     print(f"plant step, chunk of 8: {chunk:.0f} ns, {chunk / 8:.0f} ns per vehicle ({8 * one / chunk:.2f}x one vehicle's rate)")
-    print(json.dumps({"one_vehicle_step_ns": one, "chunk8_step_ns": chunk, "chunk_speedup": 8 * one / chunk}))
+    print(f"with the moving mass distribution: one vehicle {one_m:.0f} ns ({one_m / one:.2f}x), chunk of 8 "
+          f"{chunk_m:.0f} ns ({chunk_m / chunk:.2f}x)")
+    print(json.dumps({"one_vehicle_step_ns": one, "chunk8_step_ns": chunk, "chunk_speedup": 8 * one / chunk,
+                      "moving_mass_one_vehicle_step_ns": one_m, "moving_mass_chunk8_step_ns": chunk_m}))
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ largest position and attitude errors at 55 deg and the worst case of the roll sw
   ``spin I_s dw/dt`` only); the gyroscopic torque (body rate and tilt rate), with the spinning
   inertia ``I_s = I_p + I_m`` and, as the engine had it, ``I_p`` alone; the servos' reaction;
   both; the moving mass distribution (``moving_mass``: the parts of the vehicle file move the
-  centre of mass and the inertia, the full coupled equations, ``tiltcopter.model.mass``);
+  centre of mass and the inertia, the full coupled equations, ``tiltcopter.model.mass``), with
+  and without the controller's feed-forward of the moving parts (``parts_feedforward``; the
+  paper's set-up has none);
 * NumPy reference loop (the engine's twin; 55 deg and the sweep's worst roll, our set-up):
   the gyroscopic torque without its tilt-rate part (as the loops had it), and the
   configuration-dependent mass distribution: the plant's body accelerations from the
@@ -23,6 +25,7 @@ Run: ``python benchmarks/moving_parts.py [--quick]`` (``--quick``: the engine pa
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -85,17 +88,20 @@ def engine_table(rolls):
                 ("+ gyroscopic, body terms with I_p alone", {**off, "gyroscopic": True, "old": True}),
                 ("+ servo reaction", {**off, "servo_reaction": True}),
                 ("+ gyroscopic + servo reaction (the default)", dict(gyroscopic=True, servo_reaction=True)),
+                ("+ gyroscopic + moving mass, no parts feed-forward", dict(gyroscopic=True, moving_mass=True,
+                                                                            noff=True)),
                 ("+ gyroscopic + moving mass distribution", dict(gyroscopic=True, moving_mass=True))]
     out = {}
     for setup in (paper_setup(), tuned_setup("exact")):
         for name, kw in variants:
             kw = dict(kw)
             old = kw.pop("old", False)
+            s = dataclasses.replace(setup, parts_feedforward=False) if kw.pop("noff", False) else setup
             if old:
                 with propeller_only_body_terms():
-                    recs = roll_sweep(V, rolls_deg=rolls, setups=[setup], **kw)
+                    recs = roll_sweep(V, rolls_deg=rolls, setups=[s], **kw)
             else:
-                recs = roll_sweep(V, rolls_deg=rolls, setups=[setup], **kw)
+                recs = roll_sweep(V, rolls_deg=rolls, setups=[s], **kw)
             out[(setup.name, name)] = sweep_worst(recs)
     return out
 

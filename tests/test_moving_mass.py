@@ -219,3 +219,64 @@ def test_moving_mass_flight_is_the_same_alone_and_in_a_chunk():
     for b in (0, 1):
         alone = simulate(fleet[b], 0.6, **{**kw, "seeds": b})
         np.testing.assert_array_equal(batch.state[b], alone.state[0])
+
+
+# ---- the controller's feed-forward of the moving parts ------------------------------------
+def test_moving_wrench_gives_the_moving_body_the_rigid_bodys_accelerations():
+    """``moving_wrench`` inverts ``moving_acceleration`` (itself the multibody model's to
+    round-off): under it the body with its moving parts has the accelerations the rigid body has
+    under the wrench it was given, for random parts, motions and wrenches; under that wrench
+    itself (no feed-forward) it does not."""
+    rng = np.random.default_rng(77)
+    worst, without = 0.0, np.inf
+    for _ in range(20):
+        v, _, _ = random_parts_setup(rng, n_arms=int(rng.integers(3, 7)))
+        A = v.arrays
+        x, m = random_state(rng), random_motion(rng, v.n_arms)
+        F, M = rng.normal(scale=10.0, size=3), rng.normal(scale=0.5, size=3)
+        w, g_B = x[10:13], -v.gravity * quat_to_rot(x[3:7])[2]
+        motion = (m["alpha"], m["beta"], m["alpha_dot"], m["beta_dot"], m["alpha_ddot"], m["beta_ddot"])
+        rigid = (g_B + F / A.mass, A.J_inv @ (M - np.cross(w, A.J @ w)))
+        F2, M2 = mm.moving_wrench(v, w, F, M, *motion)
+        worst = max(worst, relative_error(mm.moving_acceleration(v, w, g_B, F2, M2, *motion), rigid))
+        without = min(without, relative_error(mm.moving_acceleration(v, w, g_B, F, M, *motion), rigid))
+    assert worst < ROUND_OFF
+    assert without > 1e6 * ROUND_OFF
+
+
+def test_parts_feedforward_in_flight_equals_reference_and_changes_the_flight():
+    """The engine's feed-forward (the plug-in's controller job) is the reference controller's:
+    ``test_full_loop_with_moving_mass_equals_reference_step_by_step`` flies it (``for_vehicle``
+    turns it on); here: it is on there, and turning it off changes the flight."""
+    from test_engine import X0, tilted_ref
+    from tiltcopter.control.config import AllocationConfig, ControllerConfig
+    from tiltcopter.engine import simulate
+
+    on = ControllerConfig.for_vehicle(BASE, allocation=AllocationConfig(method="exact"))
+    assert on.parts_feedforward
+    kw = dict(reference=tilted_ref(0.4), seeds=5, log_rate=1000, x0=X0, moving_mass=True)
+    r = simulate(BASE, 0.25, gains=on, **kw)
+    r0 = simulate(BASE, 0.25, gains=on.model_copy(update=dict(parts_feedforward=False)), **kw)
+    assert np.max(np.abs(r.commands[0] - r0.commands[0])) > 1e-3
+    # with the rigid plant the option does nothing
+    rr = simulate(BASE, 0.25, gains=on, **{**kw, "moving_mass": False})
+    rr0 = simulate(BASE, 0.25, gains=on.model_copy(update=dict(parts_feedforward=False)), **{**kw, "moving_mass": False})
+    np.testing.assert_array_equal(rr.state[0], rr0.state[0])
+
+
+def test_parts_feedforward_brings_the_manoeuvre_back_to_the_rigid_vehicles_errors():
+    """The paper's manoeuvre at 55 deg, sensors and noise on: with the moving mass distribution
+    and without the feed-forward the position error is several times the rigid vehicle's (the
+    body recoils against the swinging parts); with it, within a quarter of it (both errors)."""
+    import dataclasses
+
+    from tiltcopter.sweep import roll_sweep, tuned_setup
+
+    tuned = tuned_setup("exact")
+    rigid = roll_sweep(BASE, rolls_deg=[55.0], setups=[tuned])[0]
+    ff, off = roll_sweep(BASE, rolls_deg=[55.0], moving_mass=True,
+                         setups=[tuned, dataclasses.replace(tuned, name="no-ff", parts_feedforward=False)])
+    p, q = "max_position_error_m", "max_attitude_error_rad"
+    assert off[p] > 3.0 * rigid[p]
+    assert ff[p] < 1.25 * rigid[p] and ff[q] < 1.25 * rigid[q]
+    assert ff["stable"] and off["stable"]

@@ -184,7 +184,7 @@ def compiled_acceleration(vehicles, xs, ms, moving_mass=False):
         mode = (mode | k.MODE_MASS) & ~k.MODE_REACT
     K, WR = np.zeros_like(Z), np.zeros(6 * C)
     TAB = plugins.table_head(C, NM, mass=moving_mass)
-    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, C)), np.zeros(6 * NM * C), mode, TAB)
+    k.derivative(tag, Z, P[0], U, K, WR, np.zeros(k.fr_fields(NM, C)), np.zeros(k.fw_fields(NM, C)), mode, TAB)
     Kv = K.reshape(-1, C)
     out = []
     for j in range(B):

@@ -68,13 +68,17 @@ class SweepSetup:
     feed-forward; ``False`` gives it the pose set-points only, as plain PIDs see them."""
     disturbance: bool = False
     """The disturbance observer (``DisturbanceConfig.tuned()``): the set-up for wind."""
+    parts_feedforward: bool = True
+    """With the model terms: the moving parts' feed-forward (``ControllerConfig.parts_feedforward``)."""
 
     def config(self, vehicle) -> ControllerConfig:
         from .control.config import DisturbanceConfig
 
-        extra = {} if self.model_terms else {"lead_time": 0.0, "drag_feedforward": False}
+        extra = {} if self.model_terms else {"lead_time": 0.0, "drag_feedforward": False, "parts_feedforward": False}
         if self.disturbance:
             extra["disturbance"] = DisturbanceConfig.tuned()
+        if not self.parts_feedforward:
+            extra["parts_feedforward"] = False
         return ControllerConfig.for_vehicle(vehicle, position_bandwidth=self.position_bandwidth,
                                             attitude_bandwidth=self.attitude_bandwidth, rate=self.rate,
                                             allocation=AllocationConfig(method=AllocationMethod(self.allocator)),

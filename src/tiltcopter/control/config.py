@@ -8,7 +8,7 @@ integrator ``m e'' = u``, has a triple closed-loop pole at ``-bandwidth``:
 
 Model-based tracking terms (``control.controller``), each on by default in ``for_vehicle``
 and off in a bare ``ControllerConfig``: the servo-lag lead ``lead_time`` (s), the drag
-feed-forward ``drag_feedforward`` and the latency-compensating estimator ``estimator``
+feed-forward ``drag_feedforward``, the moving parts' feed-forward ``parts_feedforward`` and the latency-compensating estimator ``estimator``
 (``control.estimator``) between the sensors and the controller.  The disturbance observer
 ``disturbance`` (``DisturbanceConfig``) is off in both: at the default position bandwidth of
 2 rad/s it costs calm air on the paper's manoeuvre with noisy sensors 1.6 mm (the
@@ -250,6 +250,10 @@ class ControllerConfig(_Frozen):
     """Add the vehicle's linear drag at the reference velocity, ``D (R_pred^T v_ref_W)``
     (``D = aero.linear_drag``, body axes) and every rotor's in-plane drag at the measured
     actuators (``Controller.drag_feedforward``), to the body force."""
+    parts_feedforward: bool = False
+    """With the moving mass distribution (``simulate(moving_mass=True)``): the wrench of the rigid
+    body made the moving one's that gives the body the same accelerations, from the parts' motion
+    at the measured joints and held commands (``Controller.moving_parts_wrench``)."""
     estimator: EstimatorConfig = EstimatorConfig()
     """With sensors: what the controller sees (``control.estimator``)."""
     disturbance: DisturbanceConfig = DisturbanceConfig()
@@ -265,7 +269,7 @@ class ControllerConfig(_Frozen):
                     rate: float = 250.0, allocation: AllocationConfig | None = None,
                     derivative_filter: float | None = None, lead_time: float | None = None,
                     drag_feedforward: bool = True, estimator: EstimatorConfig | None = None,
-                    disturbance: DisturbanceConfig | None = None) -> ControllerConfig:
+                    disturbance: DisturbanceConfig | None = None, parts_feedforward: bool = True) -> ControllerConfig:
         """Gains from the vehicle's mass (kg) and principal inertia (kg m^2).
 
         ``*_bandwidth`` (rad/s) places a triple pole per axis (module docstring); the
@@ -292,7 +296,7 @@ class ControllerConfig(_Frozen):
         return cls(rate=rate, position=position, attitude=attitude,
                    allocation=allocation if allocation is not None else AllocationConfig(),
                    lead_time=servo_lag(vehicle) if lead_time is None else lead_time,
-                   drag_feedforward=drag_feedforward,
+                   drag_feedforward=drag_feedforward, parts_feedforward=parts_feedforward,
                    estimator=EstimatorConfig.tuned() if estimator is None else estimator,
                    disturbance=DisturbanceConfig() if disturbance is None else disturbance)
 

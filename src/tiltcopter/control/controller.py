@@ -57,7 +57,9 @@ from typing import Callable
 import numpy as np
 
 from ..integrate import RotorInputs
+from ..plant.servo import servo_acceleration, servo_derivative, servo_params
 from ..model.kinematics import rotor_forces, thrust_direction
+from ..model.mass import moving_wrench
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
 from ..validation import QUAT, ROTORS, VEC3, Arg, checked
 from .allocation import Allocation, make_allocator
@@ -123,8 +125,10 @@ _CS = Arg("type", types=(ControllerState,), fields=(("pid", Arg(last=18, ndim=1)
 class Controller:
     """Six PIDs and an allocator for one vehicle, built once; ``step`` is pure."""
 
-    def __init__(self, vehicle, config: ControllerConfig | None = None, *, active=None):
+    def __init__(self, vehicle, config: ControllerConfig | None = None, *, active=None, moving_mass: bool = False):
         self.vehicle = vehicle
+        # the plant's moving mass distribution, which config.parts_feedforward feeds forward
+        self.moving_mass = bool(moving_mass)
         self.config = config if config is not None else ControllerConfig.for_vehicle(vehicle)
         self.allocator = make_allocator(vehicle, self.config.allocation, period=self.config.period)
         self.gains = gain_arrays(self.config)
@@ -230,20 +234,42 @@ class Controller:
         t = (J @ ((w - s[6:9]) / self.config.period) + np.cross(w, J @ w)) - s[9:12]
         return d_W, a_M * s[3:6] + (1.0 - a_M) * t
 
+    def moving_parts_wrench(self, F_B, M_B, omega_B, alpha, beta, alpha_dot, beta_dot, alpha_cmd, beta_cmd
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """The moving parts' feed-forward (``config.parts_feedforward`` with ``moving_mass``): the
+        wrench ``(F_B, M_B)`` of the rigid body made the one that gives the body with its moving
+        parts the same accelerations (``model.mass.moving_wrench``), at the body rate
+        ``omega_B`` (rad/s), the joints' angles and rate states (rad, rad/s) and the servo model's
+        rates and accelerations under the held commands ``alpha_cmd``, ``beta_cmd`` (rad)."""
+        if not hasattr(self, "_servos"):
+            self._servos = servo_params(self.vehicle, "alpha"), servo_params(self.vehicle, "beta")
+        sa, sb = self._servos
+        ra, _ = servo_derivative(alpha, alpha_dot, alpha_cmd, sa)
+        rb, _ = servo_derivative(beta, beta_dot, beta_cmd, sb)
+        return moving_wrench(self.vehicle, omega_B, F_B, M_B, alpha, beta, ra, rb,
+                             servo_acceleration(alpha, alpha_dot, alpha_cmd, sa),
+                             servo_acceleration(beta, beta_dot, beta_cmd, sb))
+
     @checked("self.vehicle", state=_CS, x=_X, reference=_REF, specific_force=VEC3(ndim=1, optional=True))
-    def step(self, state: ControllerState, x, reference: Reference, *, actuators=None, specific_force=None
-             ) -> tuple[Allocation, ControllerState]:
+    def step(self, state: ControllerState, x, reference: Reference, *, actuators=None, specific_force=None,
+             joint_rates=None) -> tuple[Allocation, ControllerState]:
         """One control step (module docstring); returns the allocation and the new state.
 
         ``actuators``: the measured ``(alpha, beta, omega)`` (rad, rad, rad/s; (N,) each) the
         allocator starts from; default the previous command.  ``specific_force``: the
         accelerometer (m/s^2, body axes, bias removed) for the disturbance observer.
+        ``joint_rates``: the joints' rate states ``(alpha_dot, beta_dot)`` (rad/s; a second-order
+        servo's, for the moving parts' feed-forward; default 0).
         """
         x = np.asarray(x, dtype=float)
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
         dist = self.disturbance(state, x, reference, specific_force, (a0, b0, w0)) if self.config.disturbance.enabled else None
         F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0))
-        alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=self.active,
+        F_a, M_a = F_B, M_B
+        if self.moving_mass and self.config.parts_feedforward:
+            rates = (np.zeros(len(a0)), np.zeros(len(b0))) if joint_rates is None else joint_rates
+            F_a, M_a = self.moving_parts_wrench(F_B, M_B, x[10:13], a0, b0, rates[0], rates[1], state.alpha, state.beta)
+        alloc = self.allocator.allocate(F_a, M_a, a0, b0, w0, active=self.active,
                                         up_B=quat_to_rot(x[3:7])[2, :])
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_B])
         return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob)

@@ -213,6 +213,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         for off, arr in zip((k.V_KP, k.V_KI, k.V_KD, k.V_TAU, k.V_IMAX), gain_arrays(config)):
             r[off:off + 6] = arr
         r[k.V_LEAD], r[k.V_DFF] = config.lead_time, float(config.drag_feedforward)
+        r[k.V_PFF] = float(config.parts_feedforward)
         dob = config.disturbance
         r[k.V_DOB] = float(dob.enabled)
         r[k.V_DOBF], r[k.V_DOBM] = dob.coefficients(config.period)

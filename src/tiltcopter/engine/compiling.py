@@ -306,12 +306,12 @@ def leaf_kernels(C: int, N: int) -> list:
     Z, P, U, TAB = z(n), z((k.NV + k.NR * NM) * C), z((4 * NM + 3) * C), z(1)
     S, Y, BIAS, XW, RING = z(k.NPID * C), z(k.y_fields(0) * C), z(k.bias_fields(C) * C), z(5 * C), z(7 * C)
     KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
-    WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(6 * NM * C), z(k.cw_fields(NM, C)), z(4)
+    WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(k.fw_fields(NM, C)), z(k.cw_fields(NM, C)), z(4)
     i, x, b = 1, 1.0, True
     calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
              (k.wind_set, (tag, P, U, XW, x)),
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
-             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
+             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, i)),
              (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
              (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
              (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),

@@ -292,7 +292,9 @@ V_RDRAG, V_RROLL, V_CP = 149, 150, 151
 # moving mass distribution (model.mass): the body's own part's first moment S_0 (3, kg m) and the
 # moving parts' inertia about O at rest (6: xx, yy, zz, xy, xz, yz; J less it is the body part's)
 V_S0, V_JPR = 154, 157
-NV = 163
+# the controller's feed-forward of the moving parts (ControllerConfig.parts_feedforward; with moving_mass)
+V_PFF = 163
+NV = 164
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -528,6 +530,13 @@ def fr_fields(N, C):
     alpha, sin beta, cos beta): at the step's state, kept for the later RK4 stages, and at a
     stage too far from it (``rk4_step``)."""
     return 9 * N * C + 26
+
+
+@nb.njit(forceinline=True, cache=True)
+def fw_fields(N, C):
+    """Fields of ``derivative``'s scratch ``FW``: each rotor's wrench (6 N C), and after their sum
+    the moving mass distribution's scratch (``mm_fields``)."""
+    return max(NWR * N * C, 3 * C + MM_SUMS * (N if C == 1 else C))
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -813,90 +822,203 @@ def _part_terms(m, I0, I1, I2, c0, c1, c2, c, dc, ddc, rho, drho, w):
     return (m * c[0], m * c[1], m * c[2]), jo, (m * rel[0], m * rel[1], m * rel[2]), qm
 
 
+@nb.njit(forceinline=True, **_OPT)
+def _joint_motion(kind, c, th, td, w_c, wn, zeta, r, lean):
+    """A joint's rate and acceleration at angle ``th``, rate state ``td`` and the held command
+    ``c`` (clipped to its travel): ``servo_derivative``'s rate and ``servo_acceleration``."""
+    v1 = w_c * (c - th)
+    if lean:
+        return _clip(v1, -r, r), (-w_c * v1 if abs(v1) < r else 0.0)
+    acc = wn ** 2 * (c - th) - 2.0 * zeta * wn * td
+    if (td >= r and acc > 0) or (td <= -r and acc < 0):
+        acc = 0.0
+    rate = _clip(v1, -r, r) if kind == 1.0 else (_clip(td, -r, r) if kind == 2.0 else 0.0)
+    return rate, ((-w_c * v1 if abs(v1) < r else 0.0) if kind == 1.0 else (acc if kind == 2.0 else 0.0))
+
+
+MM_SUMS = 15       # moving_mass's sums per vehicle: S (3), J_O's parts (6), Q_F's (3), Q_M's (3)
+
+
+@nb.njit(forceinline=True, cache=True)
+def mm_fields(N, C):
+    """Fields of ``moving_mass``'s scratch: the body rate (3 C), then its sums (``MM_SUMS``: per
+    rotor for one vehicle, summed after the loop, per vehicle for a chunk)."""
+    return 3 * C + MM_SUMS * (N if C == 1 else C)
+
+
+@nb.njit(forceinline=True, **_LEAF)
+def _mm_rotor(i, b, C, N, Z, P, U, X, lean):
+    """Rotor ``i``'s two parts of ``moving_mass``'s sums for vehicle ``b`` (``model.mass``): the
+    joints' rates and accelerations of the servo model at ``Z``'s state and the held commands."""
+    Zi, Ui, Pi, i0 = _at(Z, i * C), _at(U, i * C), _at(P, i * C), i * C  # the rotor's slot (``_rotor``)
+    def p(f):
+        return Pi[(NV + f * N) * C + b]
+    w = (X[b], X[C + b], X[2 * C + b])
+    ang = (Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b])
+    rt_a, dd_a = _joint_motion(p(R_SA), _clip(Ui[b], p(R_SA + 5), p(R_SA + 6)), ang[0], Zi[(13 + N) * C + b],
+                               p(R_SA + 1), p(R_SA + 2), p(R_SA + 3), p(R_SA + 4), lean)
+    rt_b, dd_b = _joint_motion(p(R_SB), _clip(Ui[(N) * C + b], p(R_SB + 5), p(R_SB + 6)), ang[1],
+                               Zi[(13 + 3 * N) * C + b], p(R_SB + 1), p(R_SB + 2), p(R_SB + 3), p(R_SB + 4), lean)
+    sa, ca = sincos(ang[0])
+    sb, cb = sincos(ang[1])
+    e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
+    e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
+    e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
+    g = (ca * e1[0] + sa * e2[0], ca * e1[1] + sa * e2[1], ca * e1[2] + sa * e2[2])
+    h = (sa * e1[0] - ca * e2[0], sa * e1[1] - ca * e2[1], sa * e1[2] - ca * e2[2])
+    D = (sb * g[0] - cb * e0[0], sb * g[1] - cb * e0[1], sb * g[2] - cb * e0[2])       # R_A = [e0, h, g]
+    E = (-sb * e0[0] - cb * g[0], -sb * e0[1] - cb * g[1], -sb * e0[2] - cb * g[2])   # R_P = [D, h, E]
+    ja = (p(R_OFF), p(R_OFF + 1), p(R_OFF + 2))
+    jb = _in_frame(ja, p(R_L), p(R_L + 1), p(R_L + 2), e0, h, g)
+    rP = _in_frame(jb, p(R_LP), p(R_LP + 1), p(R_LP + 2), D, h, E)
+    ca_ = _in_frame(ja, p(R_PAC), p(R_PAC + 1), p(R_PAC + 2), e0, h, g)
+    cb_ = _in_frame(rP, p(R_PBC), p(R_PBC + 1), p(R_PBC + 2), D, h, E)
+    da, el, db = _ax(ca_, -1.0, ja), _ax(jb, -1.0, ja), _ax(cb_, -1.0, jb)
+    rho_a = (rt_a * e0[0], rt_a * e0[1], rt_a * e0[2])
+    drho_a = (dd_a * e0[0], dd_a * e0[1], dd_a * e0[2])
+    rho_b = _ax(rho_a, rt_b, h)
+    drho_b = _ax(_ax(drho_a, dd_b, h), rt_a * rt_b, g)        # e0 x h = g
+    dc_a = _cr(rho_a, da)
+    ddc_a = _ax(_cr(drho_a, da), 1.0, _cr(rho_a, dc_a))
+    de, dl = _cr(rho_a, el), _cr(rho_b, db)
+    dc_b = _ax(de, 1.0, dl)
+    ddc_b = _ax(_ax(_ax(_cr(drho_a, el), 1.0, _cr(rho_a, de)), 1.0, _cr(drho_b, db)), 1.0, _cr(rho_b, dl))
+    ms1, jo1, mr1, qm1 = _part_terms(p(R_PAM), p(R_PAI), p(R_PAI + 1), p(R_PAI + 2), e0, h, g, ca_, dc_a,
+                                     ddc_a, rho_a, drho_a, w)
+    ms2, jo2, mr2, qm2 = _part_terms(p(R_PBM), p(R_PBI), p(R_PBI + 1), p(R_PBI + 2), D, h, E, cb_, dc_b,
+                                     ddc_b, rho_b, drho_b, w)
+    # written out field by field: a tuple indexed in a loop is not a vector's lanes
+    if C == 1:
+        # stored per rotor and summed after the loop (``_rotor``: a sum here keeps the loop across
+        # rotors from vectorising)
+        _st(X, 3 + i0 + 0 * N + b, ms1[0] + ms2[0])
+        _st(X, 3 + i0 + 1 * N + b, ms1[1] + ms2[1])
+        _st(X, 3 + i0 + 2 * N + b, ms1[2] + ms2[2])
+        _st(X, 3 + i0 + 3 * N + b, jo1[0] + jo2[0])
+        _st(X, 3 + i0 + 4 * N + b, jo1[1] + jo2[1])
+        _st(X, 3 + i0 + 5 * N + b, jo1[2] + jo2[2])
+        _st(X, 3 + i0 + 6 * N + b, jo1[3] + jo2[3])
+        _st(X, 3 + i0 + 7 * N + b, jo1[4] + jo2[4])
+        _st(X, 3 + i0 + 8 * N + b, jo1[5] + jo2[5])
+        _st(X, 3 + i0 + 9 * N + b, mr1[0] + mr2[0])
+        _st(X, 3 + i0 + 10 * N + b, mr1[1] + mr2[1])
+        _st(X, 3 + i0 + 11 * N + b, mr1[2] + mr2[2])
+        _st(X, 3 + i0 + 12 * N + b, qm1[0] + qm2[0])
+        _st(X, 3 + i0 + 13 * N + b, qm1[1] + qm2[1])
+        _st(X, 3 + i0 + 14 * N + b, qm1[2] + qm2[2])
+    else:
+        X[3 * C + b] += ms1[0] + ms2[0]
+        X[4 * C + b] += ms1[1] + ms2[1]
+        X[5 * C + b] += ms1[2] + ms2[2]
+        X[6 * C + b] += jo1[0] + jo2[0]
+        X[7 * C + b] += jo1[1] + jo2[1]
+        X[8 * C + b] += jo1[2] + jo2[2]
+        X[9 * C + b] += jo1[3] + jo2[3]
+        X[10 * C + b] += jo1[4] + jo2[4]
+        X[11 * C + b] += jo1[5] + jo2[5]
+        X[12 * C + b] += mr1[0] + mr2[0]
+        X[13 * C + b] += mr1[1] + mr2[1]
+        X[14 * C + b] += mr1[2] + mr2[2]
+        X[15 * C + b] += qm1[0] + qm2[0]
+        X[16 * C + b] += qm1[1] + qm2[1]
+        X[17 * C + b] += qm1[2] + qm2[2]
+
+
 @nb.njit(**_LEAF)
-def moving_mass(tag, Z, P, U, K, WR):
-    """The body's accelerations with the moving mass distribution (``MODE_MASS``), twin of
-    ``model.mass.moving_state_derivative``: ``K``'s velocity and body-rate rows rewritten from
-    the wrench ``WR`` (no servo reaction in it) and the joints' angles, the rates ``derivative``
-    left in ``K`` and the accelerations of ``servo_acceleration``.  A call of its own, not
-    inlined: the default path's code does not grow with it."""
+def moving_mass(tag, Z, P, U, K, WR, X, ctl):
+    """The moving mass distribution (``MODE_MASS``, twin of ``model.mass``), one of two jobs:
+
+    * the plant (``ctl`` false): the body's accelerations, twin of
+      ``model.mass.moving_state_derivative``: ``K``'s velocity and body-rate rows rewritten from the
+      wrench ``WR`` (no servo reaction in it), the joints' angles and the rates and accelerations of
+      the servo model at ``Z``'s state and the held commands ``U`` (``servo_derivative``,
+      ``servo_acceleration``);
+    * the controller's feed-forward (``ctl``, twin of ``Controller.moving_parts_wrench``): the
+      desired wrench ``WR`` (``control_update``'s, 6 C) of the rigid body made the moving one's
+      that gives the same accelerations of O and the body, with the body rate in ``X[0:3C]``
+      (the controller's) and the parts' motion as for the plant.
+
+    Vectorised: the loop across a chunk's vehicles innermost (one vehicle's across rotors).
+    ``X`` (``mm_fields``) is scratch; a plug-in, so that the default loop's code does not hold it."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
-    for b in range(C):
-        w = (Z[10 * C + b], Z[11 * C + b], Z[12 * C + b])
-        S = (P[V_S0 * C + b], P[(V_S0 + 1) * C + b], P[(V_S0 + 2) * C + b])
-        # J_O = J - (the parts' at rest) + (the parts' now)
-        j00 = P[V_J * C + b] - P[V_JPR * C + b]
-        j11 = P[(V_J + 4) * C + b] - P[(V_JPR + 1) * C + b]
-        j22 = P[(V_J + 8) * C + b] - P[(V_JPR + 2) * C + b]
-        j01 = P[(V_J + 1) * C + b] - P[(V_JPR + 3) * C + b]
-        j02 = P[(V_J + 2) * C + b] - P[(V_JPR + 4) * C + b]
-        j12 = P[(V_J + 5) * C + b] - P[(V_JPR + 5) * C + b]
-        QF = (0.0, 0.0, 0.0)
-        QM = (0.0, 0.0, 0.0)
+    FS = N if C == 1 else C
+    if not ctl:
+        for f in range(3):
+            for b in range(C):
+                X[f * C + b] = Z[(10 + f) * C + b]
+    lean = True
+    for j in range(NA * C):
+        lean &= (P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
+    if C > 1:
+        for j in range(MM_SUMS * C):
+            X[3 * C + j] = 0.0
+    if lean:
         for i in range(NA):
-            def p(f):
-                return P[(NV + f * N + i) * C + b]
-            dd = (0.0, 0.0)
-            for s in range(2):
-                base = R_SA if s == 0 else R_SB
-                th = Z[(13 + 2 * s * N + i) * C + b]
-                kind = p(base)
-                v1 = p(base + 1) * (_clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6)) - th)
-                a1 = -p(base + 1) * v1 if abs(v1) < p(base + 4) else 0.0
-                a = a1 if kind == 1.0 else (K[(13 + (2 * s + 1) * N + i) * C + b] if kind == 2.0 else 0.0)
-                dd = (a, dd[1]) if s == 0 else (dd[0], a)
-            rt_a, rt_b = K[(13 + i) * C + b], K[(13 + 2 * N + i) * C + b]
-            sa, ca = sincos(Z[(13 + i) * C + b])
-            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
-            e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
-            e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
-            e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
-            g = _ax(_ax((0.0, 0.0, 0.0), ca, e1), sa, e2)
-            h = _ax(_ax((0.0, 0.0, 0.0), sa, e1), -ca, e2)
-            D = _ax(_ax((0.0, 0.0, 0.0), sb, g), -cb, e0)       # R_A = [e0, h, g], R_P = [D, h, E]
-            E = _ax(_ax((0.0, 0.0, 0.0), -sb, e0), -cb, g)
-            ja = (p(R_OFF), p(R_OFF + 1), p(R_OFF + 2))
-            jb = _in_frame(ja, p(R_L), p(R_L + 1), p(R_L + 2), e0, h, g)
-            rP = _in_frame(jb, p(R_LP), p(R_LP + 1), p(R_LP + 2), D, h, E)
-            ca_ = _in_frame(ja, p(R_PAC), p(R_PAC + 1), p(R_PAC + 2), e0, h, g)
-            cb_ = _in_frame(rP, p(R_PBC), p(R_PBC + 1), p(R_PBC + 2), D, h, E)
-            da, el, db = _ax(ca_, -1.0, ja), _ax(jb, -1.0, ja), _ax(cb_, -1.0, jb)
-            rho_a = (rt_a * e0[0], rt_a * e0[1], rt_a * e0[2])
-            drho_a = (dd[0] * e0[0], dd[0] * e0[1], dd[0] * e0[2])
-            rho_b = _ax(rho_a, rt_b, h)
-            drho_b = _ax(_ax(drho_a, dd[1], h), rt_a * rt_b, g)        # e0 x h = g
-            dc_a = _cr(rho_a, da)
-            ddc_a = _ax(_cr(drho_a, da), 1.0, _cr(rho_a, dc_a))
-            de, dl = _cr(rho_a, el), _cr(rho_b, db)
-            dc_b = _ax(de, 1.0, dl)
-            ddc_b = _ax(_ax(_ax(_cr(drho_a, el), 1.0, _cr(rho_a, de)), 1.0, _cr(drho_b, db)), 1.0, _cr(rho_b, dl))
-            for part in range(2):
-                if part == 0:
-                    ms, jo, mr, qm = _part_terms(p(R_PAM), p(R_PAI), p(R_PAI + 1), p(R_PAI + 2), e0, h, g, ca_, dc_a,
-                                                 ddc_a, rho_a, drho_a, w)
-                else:
-                    ms, jo, mr, qm = _part_terms(p(R_PBM), p(R_PBI), p(R_PBI + 1), p(R_PBI + 2), D, h, E, cb_, dc_b,
-                                                 ddc_b, rho_b, drho_b, w)
-                S = _ax(S, 1.0, ms)
-                j00, j11, j22, j01, j02, j12 = j00 + jo[0], j11 + jo[1], j22 + jo[2], j01 + jo[3], j02 + jo[4], j12 + jo[5]
-                QF = _ax(QF, 1.0, mr)
-                QM = _ax(QM, 1.0, qm)
-        M = P[V_MASS * C + b]
+            for b in range(C):
+                _mm_rotor(i, b, C, N, Z, P, U, X, True)
+    else:
+        for i in range(NA):
+            for b in range(C):
+                _mm_rotor(i, b, C, N, Z, P, U, X, False)
+    if C == 1:
+        for f in range(MM_SUMS):
+            s = 0.0
+            for i in range(NA):
+                s += X[3 + f * N + i]
+            X[3 + f * N] = s
+    for b in range(C):
+        def q(f):
+            return X[3 * C + f * FS + b]
+        w = (X[b], X[C + b], X[2 * C + b])
+        S = (P[V_S0 * C + b] + q(0), P[(V_S0 + 1) * C + b] + q(1), P[(V_S0 + 2) * C + b] + q(2))
+        # J_O = J - (the parts' at rest) + (the parts' now)
+        d00, d11, d22 = q(3) - P[V_JPR * C + b], q(4) - P[(V_JPR + 1) * C + b], q(5) - P[(V_JPR + 2) * C + b]
+        d01, d02, d12 = q(6) - P[(V_JPR + 3) * C + b], q(7) - P[(V_JPR + 4) * C + b], q(8) - P[(V_JPR + 5) * C + b]
+        j00, j11, j22 = P[V_J * C + b] + d00, P[(V_J + 4) * C + b] + d11, P[(V_J + 8) * C + b] + d22
+        j01, j02, j12 = P[(V_J + 1) * C + b] + d01, P[(V_J + 2) * C + b] + d02, P[(V_J + 5) * C + b] + d12
+        wwS = _cr(w, _cr(w, S))
+        QF = (q(9) + wwS[0], q(10) + wwS[1], q(11) + wwS[2])
+        QM = (q(12), q(13), q(14))
         im = P[V_INVM * C + b]
-        QF = _ax(QF, 1.0, _cr(w, _cr(w, S)))
         Jw = (j00 * w[0] + j01 * w[1] + j02 * w[2], j01 * w[0] + j11 * w[1] + j12 * w[2],
               j02 * w[0] + j12 * w[1] + j22 * w[2])
-        Fr = (WR[b] - QF[0], WR[C + b] - QF[1], WR[2 * C + b] - QF[2])
-        t1, t2 = _cr(w, Jw), _cr(S, Fr)
-        r0 = WR[3 * C + b] - t1[0] - QM[0] - t2[0] * im
-        r1 = WR[4 * C + b] - t1[1] - QM[1] - t2[1] * im
-        r2 = WR[5 * C + b] - t1[2] - QM[2] - t2[2] * im
-        # J_c = J_O - (|S|^2 E - S S^T) / M, solved by its adjugate
+        t1 = _cr(w, Jw)
+        # J_c = J_O - (|S|^2 E - S S^T) / M
         ss = S[0] * S[0] + S[1] * S[1] + S[2] * S[2]
         a00, a11, a22 = j00 - (ss - S[0] * S[0]) * im, j11 - (ss - S[1] * S[1]) * im, j22 - (ss - S[2] * S[2]) * im
         a01, a02, a12 = j01 + S[0] * S[1] * im, j02 + S[0] * S[2] * im, j12 + S[1] * S[2] * im
+        if ctl and P[V_PFF * C + b] > 0.5:
+            # the rigid body's accelerations of the desired wrench: a_O - g = F / M, J domega = M_B - w x J w
+            J = V_J * C + b
+            Ji = V_JINV * C + b
+            Jw0 = (P[J] * w[0] + P[J + C] * w[1] + P[J + 2 * C] * w[2],
+                   P[J + 3 * C] * w[0] + P[J + 4 * C] * w[1] + P[J + 5 * C] * w[2],
+                   P[J + 6 * C] * w[0] + P[J + 7 * C] * w[1] + P[J + 8 * C] * w[2])
+            t0 = _cr(w, Jw0)
+            e = (WR[3 * C + b] - t0[0], WR[4 * C + b] - t0[1], WR[5 * C + b] - t0[2])
+            dw = (P[Ji] * e[0] + P[Ji + C] * e[1] + P[Ji + 2 * C] * e[2],
+                  P[Ji + 3 * C] * e[0] + P[Ji + 4 * C] * e[1] + P[Ji + 5 * C] * e[2],
+                  P[Ji + 6 * C] * e[0] + P[Ji + 7 * C] * e[1] + P[Ji + 8 * C] * e[2])
+            # F - Q_F = F_rigid + domega x S; M_O = J_c domega + w x J_O w + Q_M + S x (F - Q_F) / M
+            wS = _cr(dw, S)
+            Fr = (WR[b] + wS[0], WR[C + b] + wS[1], WR[2 * C + b] + wS[2])
+            sF = _cr(S, Fr)
+            WR[b] = Fr[0] + QF[0]
+            WR[C + b] = Fr[1] + QF[1]
+            WR[2 * C + b] = Fr[2] + QF[2]
+            WR[3 * C + b] = (a00 * dw[0] + a01 * dw[1] + a02 * dw[2]) + t1[0] + QM[0] + sF[0] * im
+            WR[4 * C + b] = (a01 * dw[0] + a11 * dw[1] + a12 * dw[2]) + t1[1] + QM[1] + sF[1] * im
+            WR[5 * C + b] = (a02 * dw[0] + a12 * dw[1] + a22 * dw[2]) + t1[2] + QM[2] + sF[2] * im
+        if ctl:
+            continue
+        Fr = (WR[b] - QF[0], WR[C + b] - QF[1], WR[2 * C + b] - QF[2])
+        t2 = _cr(S, Fr)
+        r0 = WR[3 * C + b] - t1[0] - QM[0] - t2[0] * im
+        r1 = WR[4 * C + b] - t1[1] - QM[1] - t2[1] * im
+        r2 = WR[5 * C + b] - t1[2] - QM[2] - t2[2] * im
+        # solved by J_c's adjugate
         c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
         c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
         idet = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
@@ -1024,7 +1146,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         K[11 * C + b] = _fma(P[Ji + 3 * C], ex, _fma(P[Ji + 4 * C], ey, P[Ji + 5 * C] * ez))
         K[12 * C + b] = _fma(P[Ji + 6 * C], ex, _fma(P[Ji + 7 * C], ey, P[Ji + 8 * C] * ez))
     if mode & MODE_MASS:
-        _plug(int(TAB[1]), NA, Z, P, U, K, WR, WR)                  # moving_mass
+        _plug(int(TAB[1]), NA, Z, P, U, K, WR, FW)                  # moving_mass (the plant's)
 
 
 @nb.njit(**_LEAF)
@@ -1637,14 +1759,16 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 
 
 @nb.njit(**_LEAF)
-def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
+def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, mass_plug):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run.  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
-    (``_recover_both``), else vehicle by vehicle (``allocate_exact``)."""
+    (``_recover_both``), else vehicle by vehicle (``allocate_exact``).  ``mass_plug``: the moving
+    mass distribution's plug-in (``moving_mass``, 0: none), whose feed-forward of the moving parts
+    the wrench of a vehicle with ``V_PFF`` takes before the allocation."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -1792,6 +1916,13 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(3):
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
+    if mass_plug != 0:
+        # the moving parts' feed-forward (the limits' scratch free until the allocation): the body rate it sees
+        for b in range(C):
+            SW[b] = Y[7 * C + b] if sensors else Z[10 * C + b]
+            SW[C + b] = Y[8 * C + b] if sensors else Z[11 * C + b]
+            SW[2 * C + b] = Y[9 * C + b] if sensors else Z[12 * C + b]
+        _plug(mass_plug, -NA, Z, P, U, Z, W6, SW)                    # moving_mass (the controller's)
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
     # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
@@ -2239,15 +2370,18 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     K4 = np.zeros(n)
     WR = np.zeros(NWR * C)
     FR = np.zeros(fr_fields(N, C))
-    FW = np.zeros(NWR * N * C)
+    FW = np.zeros(fw_fields(N, C))
     CW = np.empty(cw_fields(N, C))
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
     mode = chunk_mode(tag, P, gyro_on, react_on, dt)
+    mass_ff = 0
     if opt[10] != 0:     # moving_mass: the parts' terms replace the servo reaction
         mode = (mode | MODE_MASS) & ~MODE_REACT
+        for b in range(C):
+            mass_ff = int(TAB[1]) if P[V_PFF * C + b] > 0.5 else mass_ff
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     faults = EV.shape[0] > 0
@@ -2261,7 +2395,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
-            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
+            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
+                           mass_ff)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
         derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)

@@ -50,9 +50,11 @@ def _mass(C: int, NM: int):
     tag0, slots = (0,) * C, (0,) * NM
 
     @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
-    def plug(NA, z, nz, p, n_p, u, nu, kk, nk, wr, nwr, _x, _nx):
-        k.moving_mass((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
-                      nb.carray(u, nu, np.float64), nb.carray(kk, nk, np.float64), nb.carray(wr, nwr, np.float64))
+    def plug(NA, z, nz, p, n_p, u, nu, kk, nk, wr, nwr, x, nx):
+        # a negative arm count asks for the controller's feed-forward
+        k.moving_mass((tag0, slots, abs(NA)), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
+                      nb.carray(u, nu, np.float64), nb.carray(kk, nk, np.float64), nb.carray(wr, nwr, np.float64),
+                      nb.carray(x, nx, np.float64), NA < 0)
     return plug
 
 

@@ -147,7 +147,7 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     sa, sb, mp, ap = servo_params(vehicle, "alpha"), servo_params(vehicle, "beta"), motor_params(vehicle), aero_params(vehicle)
     if opts.moving_mass:
         check_parts(vehicle)
-    ctl = Controller(vehicle, config)
+    ctl = Controller(vehicle, config, moving_mass=opts.moving_mass)
     filt = wind_filter(wind if wind is not None else Wind(), dt)
     keys = {s: stream_key(seed, s) for s in (STREAM_IMU, STREAM_POSE, STREAM_WIND)}
     est = None
@@ -292,7 +292,8 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
             if k == 0:
                 state = ctl.initial_state(y, reference)
             ta, tb, w = z[13:13 + N], z[13 + 2 * N:13 + 3 * N], z[13 + 4 * N:13 + 5 * N]
-            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
+            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl,
+                                    joint_rates=(z[13 + N:13 + 2 * N], z[13 + 3 * N:13 + 4 * N]))
             volt = np.where(is_dc & ~zero_v, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
             if any_ideal:

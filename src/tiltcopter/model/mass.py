@@ -36,7 +36,7 @@ from ..errors import InputError
 from .rotations import R_X, R_Y, quat_to_rot
 
 __all__ = ["part_arrays", "parts_at_rest", "body_part", "check_parts", "link_frames", "parts_motion",
-           "mass_properties", "moving_acceleration", "moving_state_derivative"]
+           "mass_properties", "moving_terms", "moving_acceleration", "moving_wrench", "moving_state_derivative"]
 
 
 def part_arrays(vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,10 +156,9 @@ def mass_properties(vehicle, alpha, beta) -> tuple[np.ndarray, np.ndarray, np.nd
     return S / A.mass, J_O - _shift(1.0 / A.mass, S), J_O
 
 
-def moving_acceleration(vehicle, omega_B, g_B, F, M, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
-    """``(a_O (3,), domega_B (3,))`` of the module's equations for one state: body rate
-    ``omega_B`` (rad/s), gravity in body axes ``g_B`` (m/s^2), force ``F`` (N) and moment about
-    O ``M`` (N m) of everything but gravity, joint angles, rates and accelerations ``(N,)``."""
+def moving_terms(vehicle, omega_B, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
+    """``(S (3,), J_O (3, 3), Q_F (3,), Q_M (3,))`` of the module's equations for one state: body
+    rate ``omega_B`` (rad/s), joint angles, rates and accelerations ``(N,)``."""
     A = vehicle.arrays
     m0, S0, J0 = A.body_part
     w = np.asarray(omega_B, dtype=float)
@@ -175,12 +174,38 @@ def moving_acceleration(vehicle, omega_B, g_B, F, M, alpha, beta, alpha_dot, bet
     Q_M = (np.einsum("nk,nki->i", m, np.cross(c, rel))
            + (np.einsum("nkij,nkj->nki", inertia, psi) + np.cross(w, Ir) + np.cross(rho, Iw)
               + np.cross(rho, Ir)).sum(axis=(0, 1)))
+    return S, J_O, Q_F, Q_M
+
+
+def moving_acceleration(vehicle, omega_B, g_B, F, M, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
+    """``(a_O (3,), domega_B (3,))`` of the module's equations for one state: body rate
+    ``omega_B`` (rad/s), gravity in body axes ``g_B`` (m/s^2), force ``F`` (N) and moment about
+    O ``M`` (N m) of everything but gravity, joint angles, rates and accelerations ``(N,)``."""
+    A = vehicle.arrays
+    w = np.asarray(omega_B, dtype=float)
+    S, J_O, Q_F, Q_M = moving_terms(vehicle, w, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot)
     F = np.asarray(F, dtype=float)
     rhs = np.asarray(M, dtype=float) - np.cross(w, J_O @ w) - Q_M - np.cross(S, F - Q_F) / A.mass
     J_c = J_O - _shift(1.0 / A.mass, S)
     dw = np.linalg.solve(J_c, rhs)
     a_O = np.asarray(g_B, dtype=float) + (F - Q_F - np.cross(dw, S)) / A.mass
     return a_O, dw
+
+
+def moving_wrench(vehicle, omega_B, F, M, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
+    """``(F (3,), M_O (3,))``: the force and moment about O that give the body with its moving
+    parts the accelerations the rigid body (``rigid_body``: constant ``J``, centre of mass at O)
+    has under ``F``, ``M``; the inverse of ``moving_acceleration``: with the rigid body's
+    ``domega = J^-1 (M - omega x J omega)``, ``F' = F + Q_F + domega x S`` and
+    ``M_O = J_c domega + omega x J_O omega + Q_M + S x (F + domega x S) / M``.  The controller's
+    feed-forward of the moving parts (``Controller.moving_parts_wrench``)."""
+    A = vehicle.arrays
+    w = np.asarray(omega_B, dtype=float)
+    S, J_O, Q_F, Q_M = moving_terms(vehicle, w, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot)
+    dw = A.J_inv @ (np.asarray(M, dtype=float) - np.cross(w, A.J @ w))
+    Fr = np.asarray(F, dtype=float) + np.cross(dw, S)
+    J_c = J_O - _shift(1.0 / A.mass, S)
+    return Fr + Q_F, J_c @ dw + np.cross(w, J_O @ w) + Q_M + np.cross(S, Fr) / A.mass
 
 
 def moving_state_derivative(vehicle, x, F, M, alpha, beta, alpha_dot, beta_dot, alpha_ddot, beta_ddot):
