@@ -786,43 +786,6 @@ def _ax(a, s, b):
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _in_frame(o, p0, p1, p2, c0, c1, c2):
-    """``o + R p`` with ``R``'s columns ``c0, c1, c2``."""
-    return _ax(_ax(_ax(o, p0, c0), p1, c1), p2, c2)
-
-
-@nb.njit(forceinline=True, **_OPT)
-def _iv(I0, I1, I2, c0, c1, c2, v):
-    """``I v`` for the inertia ``sum_j I_j c_j c_j^T`` (principal moments along the columns)."""
-    return _ax(_ax(_ax((0.0, 0.0, 0.0), I0 * (c0[0] * v[0] + c0[1] * v[1] + c0[2] * v[2]), c0),
-                   I1 * (c1[0] * v[0] + c1[1] * v[1] + c1[2] * v[2]), c1),
-               I2 * (c2[0] * v[0] + c2[1] * v[1] + c2[2] * v[2]), c2)
-
-
-@nb.njit(forceinline=True, **_OPT)
-def _part_terms(m, I0, I1, I2, c0, c1, c2, c, dc, ddc, rho, drho, w):
-    """One moving part's share (``model.mass``): ``m c``, its inertia about O (xx, yy, zz, xy,
-    xz, yz), ``m (2 w x c' + c'')`` and its moment ``m c x (..) + I psi + w x I rho + rho x I w
-    + rho x I rho``."""
-    rel = _ax(ddc, 2.0, _cr(w, dc))
-    Ir = _iv(I0, I1, I2, c0, c1, c2, rho)
-    Iw = _iv(I0, I1, I2, c0, c1, c2, w)
-    Ip = _iv(I0, I1, I2, c0, c1, c2, _ax(drho, 1.0, _cr(w, rho)))
-    mc = _cr(c, rel)
-    a, b, e = _cr(w, Ir), _cr(rho, Iw), _cr(rho, Ir)
-    qm = (m * mc[0] + Ip[0] + a[0] + b[0] + e[0], m * mc[1] + Ip[1] + a[1] + b[1] + e[1],
-          m * mc[2] + Ip[2] + a[2] + b[2] + e[2])
-    cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
-    jo = (I0 * c0[0] * c0[0] + I1 * c1[0] * c1[0] + I2 * c2[0] * c2[0] + m * (cc - c[0] * c[0]),
-          I0 * c0[1] * c0[1] + I1 * c1[1] * c1[1] + I2 * c2[1] * c2[1] + m * (cc - c[1] * c[1]),
-          I0 * c0[2] * c0[2] + I1 * c1[2] * c1[2] + I2 * c2[2] * c2[2] + m * (cc - c[2] * c[2]),
-          I0 * c0[0] * c0[1] + I1 * c1[0] * c1[1] + I2 * c2[0] * c2[1] - m * c[0] * c[1],
-          I0 * c0[0] * c0[2] + I1 * c1[0] * c1[2] + I2 * c2[0] * c2[2] - m * c[0] * c[2],
-          I0 * c0[1] * c0[2] + I1 * c1[1] * c1[2] + I2 * c2[1] * c2[2] - m * c[1] * c[2])
-    return (m * c[0], m * c[1], m * c[2]), jo, (m * rel[0], m * rel[1], m * rel[2]), qm
-
-
-@nb.njit(forceinline=True, **_OPT)
 def _joint_motion(kind, c, th, td, w_c, wn, zeta, r, lean):
     """A joint's rate and acceleration at angle ``th``, rate state ``td`` and the held command
     ``c`` (clipped to its travel): ``servo_derivative``'s rate and ``servo_acceleration``."""
@@ -846,82 +809,139 @@ def mm_fields(N, C):
     return 3 * C + MM_SUMS * (N if C == 1 else C)
 
 
-@nb.njit(forceinline=True, **_LEAF)
+@nb.njit(forceinline=True, **_OPT)
+def _a2p(v0, v1, v2, sb, cb):
+    """The alpha link's frame ``[e0, h, g]`` to the propeller's ``[D, h, E]`` (``D = sb g - cb e0``,
+    ``E = -sb e0 - cb g``): a vector's coordinates."""
+    return -cb * v0 + sb * v2, v1, -sb * v0 - cb * v2
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _p2a(v0, v1, v2, sb, cb):
+    """The inverse of ``_a2p``."""
+    return -cb * v0 - sb * v2, v1, sb * v0 - cb * v2
+
+
+@nb.njit(forceinline=True, **_OPT)
 def _mm_rotor(i, b, C, N, Z, P, U, X, lean):
     """Rotor ``i``'s two parts of ``moving_mass``'s sums for vehicle ``b`` (``model.mass``): the
-    joints' rates and accelerations of the servo model at ``Z``'s state and the held commands."""
+    joints' rates and accelerations of the servo model at ``Z``'s state and the held commands.
+    The parts' motion in their links' frames, the alpha link's ``A = [e0, h, g]`` and the
+    propeller's ``[D, h, E]`` (right-handed; their joint axes and rates are coordinates there),
+    the sums turned into B once."""
     Zi, Ui, Pi, i0 = _at(Z, i * C), _at(U, i * C), _at(P, i * C), i * C  # the rotor's slot (``_rotor``)
     def p(f):
         return Pi[(NV + f * N) * C + b]
     w = (X[b], X[C + b], X[2 * C + b])
-    ang = (Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b])
-    rt_a, dd_a = _joint_motion(p(R_SA), _clip(Ui[b], p(R_SA + 5), p(R_SA + 6)), ang[0], Zi[(13 + N) * C + b],
+    ang_a, ang_b = Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b]
+    rt_a, dd_a = _joint_motion(p(R_SA), _clip(Ui[b], p(R_SA + 5), p(R_SA + 6)), ang_a, Zi[(13 + N) * C + b],
                                p(R_SA + 1), p(R_SA + 2), p(R_SA + 3), p(R_SA + 4), lean)
-    rt_b, dd_b = _joint_motion(p(R_SB), _clip(Ui[(N) * C + b], p(R_SB + 5), p(R_SB + 6)), ang[1],
+    rt_b, dd_b = _joint_motion(p(R_SB), _clip(Ui[(N) * C + b], p(R_SB + 5), p(R_SB + 6)), ang_b,
                                Zi[(13 + 3 * N) * C + b], p(R_SB + 1), p(R_SB + 2), p(R_SB + 3), p(R_SB + 4), lean)
-    sa, ca = sincos(ang[0])
-    sb, cb = sincos(ang[1])
+    sa, ca = sincos(ang_a)
+    sb, cb = sincos(ang_b)
     e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
     e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
     e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
     g = (ca * e1[0] + sa * e2[0], ca * e1[1] + sa * e2[1], ca * e1[2] + sa * e2[2])
     h = (sa * e1[0] - ca * e2[0], sa * e1[1] - ca * e2[1], sa * e1[2] - ca * e2[2])
-    D = (sb * g[0] - cb * e0[0], sb * g[1] - cb * e0[1], sb * g[2] - cb * e0[2])       # R_A = [e0, h, g]
-    E = (-sb * e0[0] - cb * g[0], -sb * e0[1] - cb * g[1], -sb * e0[2] - cb * g[2])   # R_P = [D, h, E]
-    ja = (p(R_OFF), p(R_OFF + 1), p(R_OFF + 2))
-    jb = _in_frame(ja, p(R_L), p(R_L + 1), p(R_L + 2), e0, h, g)
-    rP = _in_frame(jb, p(R_LP), p(R_LP + 1), p(R_LP + 2), D, h, E)
-    ca_ = _in_frame(ja, p(R_PAC), p(R_PAC + 1), p(R_PAC + 2), e0, h, g)
-    cb_ = _in_frame(rP, p(R_PBC), p(R_PBC + 1), p(R_PBC + 2), D, h, E)
-    da, el, db = _ax(ca_, -1.0, ja), _ax(jb, -1.0, ja), _ax(cb_, -1.0, jb)
-    rho_a = (rt_a * e0[0], rt_a * e0[1], rt_a * e0[2])
-    drho_a = (dd_a * e0[0], dd_a * e0[1], dd_a * e0[2])
-    rho_b = _ax(rho_a, rt_b, h)
-    drho_b = _ax(_ax(drho_a, dd_b, h), rt_a * rt_b, g)        # e0 x h = g
-    dc_a = _cr(rho_a, da)
-    ddc_a = _ax(_cr(drho_a, da), 1.0, _cr(rho_a, dc_a))
-    de, dl = _cr(rho_a, el), _cr(rho_b, db)
-    dc_b = _ax(de, 1.0, dl)
-    ddc_b = _ax(_ax(_ax(_cr(drho_a, el), 1.0, _cr(rho_a, de)), 1.0, _cr(drho_b, db)), 1.0, _cr(rho_b, dl))
-    ms1, jo1, mr1, qm1 = _part_terms(p(R_PAM), p(R_PAI), p(R_PAI + 1), p(R_PAI + 2), e0, h, g, ca_, dc_a,
-                                     ddc_a, rho_a, drho_a, w)
-    ms2, jo2, mr2, qm2 = _part_terms(p(R_PBM), p(R_PBI), p(R_PBI + 1), p(R_PBI + 2), D, h, E, cb_, dc_b,
-                                     ddc_b, rho_b, drho_b, w)
+    D = (sb * g[0] - cb * e0[0], sb * g[1] - cb * e0[1], sb * g[2] - cb * e0[2])
+    E = (-sb * e0[0] - cb * g[0], -sb * e0[1] - cb * g[1], -sb * e0[2] - cb * g[2])
+    def dots(v):     # coordinates in A
+        return (v[0] * e0[0] + v[1] * e0[1] + v[2] * e0[2], v[0] * h[0] + v[1] * h[1] + v[2] * h[2],
+                v[0] * g[0] + v[1] * g[1] + v[2] * g[2])
+    def toB(v):      # from A
+        return (v[0] * e0[0] + v[1] * h[0] + v[2] * g[0], v[0] * e0[1] + v[1] * h[1] + v[2] * g[1],
+                v[0] * e0[2] + v[1] * h[2] + v[2] * g[2])
+    wA = dots(w)
+    jA = dots((p(R_OFF), p(R_OFF + 1), p(R_OFF + 2)))
+    # alpha's part: rho = rt_a e0, drho = dd_a e0; e0 x (its centre from the joint) and e0 x that
+    pa = (p(R_PAC), p(R_PAC + 1), p(R_PAC + 2))
+    cA = (jA[0] + pa[0], jA[1] + pa[1], jA[2] + pa[2])
+    r2 = rt_a * rt_a
+    dcA = (0.0, -rt_a * pa[2], rt_a * pa[1])
+    ddcA = (0.0, -dd_a * pa[2] - r2 * pa[1], dd_a * pa[1] - r2 * pa[2])
+    relA = _ax(ddcA, 2.0, _cr(wA, dcA))
+    ma = p(R_PAM)
+    I0, I1, I2 = p(R_PAI), p(R_PAI + 1), p(R_PAI + 2)
+    tA = _cr(cA, relA)
+    # I psi + w x I rho + rho x I w (rho x I rho = 0)
+    qmA = (ma * tA[0] + I0 * dd_a, ma * tA[1] + rt_a * wA[2] * (I0 + I1 - I2), ma * tA[2] - rt_a * wA[1] * (I0 + I2 - I1))
+    # beta's part, in the propeller's frame: rho = rt_a e0 + rt_b h, drho = dd_a e0 + dd_b h + rt_a rt_b g
+    wP = _a2p(wA[0], wA[1], wA[2], sb, cb)
+    r = _a2p(rt_a, rt_b, 0.0, sb, cb)
+    q = _a2p(dd_a, dd_b, rt_a * rt_b, sb, cb)
+    L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
+    dP = (p(R_LP) + p(R_PBC), p(R_LP + 1) + p(R_PBC + 1), p(R_LP + 2) + p(R_PBC + 2))
+    jbP = _a2p(jA[0] + L0, jA[1] + L1, jA[2] + L2, sb, cb)
+    cP = (jbP[0] + dP[0], jbP[1] + dP[1], jbP[2] + dP[2])
+    deP = _a2p(0.0, -rt_a * L2, rt_a * L1, sb, cb)
+    ddeP = _a2p(0.0, -dd_a * L2 - r2 * L1, dd_a * L1 - r2 * L2, sb, cb)
+    dl = _cr(r, dP)
+    dcP = _ax(deP, 1.0, dl)
+    ddcP = _ax(_ax(ddeP, 1.0, _cr(q, dP)), 1.0, _cr(r, dl))
+    relP = _ax(ddcP, 2.0, _cr(wP, dcP))
+    mb = p(R_PBM)
+    J0, J1, J2 = p(R_PBI), p(R_PBI + 1), p(R_PBI + 2)
+    psi = _ax(q, 1.0, _cr(wP, r))
+    Ir = (J0 * r[0], J1 * r[1], J2 * r[2])
+    a1, a2, a3 = _cr(wP, Ir), _cr(r, (J0 * wP[0], J1 * wP[1], J2 * wP[2])), _cr(r, Ir)
+    tP = _cr(cP, relP)
+    qmP = (mb * tP[0] + J0 * psi[0] + a1[0] + a2[0] + a3[0], mb * tP[1] + J1 * psi[1] + a1[1] + a2[1] + a3[1],
+           mb * tP[2] + J2 * psi[2] + a1[2] + a2[2] + a3[2])
+    # both in A, then in B
+    qm = _ax(qmA, 1.0, _p2a(qmP[0], qmP[1], qmP[2], sb, cb))
+    rb = _p2a(relP[0], relP[1], relP[2], sb, cb)
+    QF = toB((ma * relA[0] + mb * rb[0], ma * relA[1] + mb * rb[1], ma * relA[2] + mb * rb[2]))
+    QM = toB(qm)
+    c1 = toB(cA)
+    c2 = toB(_p2a(cP[0], cP[1], cP[2], sb, cb))
+    S = (ma * c1[0] + mb * c2[0], ma * c1[1] + mb * c2[1], ma * c1[2] + mb * c2[2])
+    # inertia about O: the principal moments along the frames' axes (h shared) and m (|c|^2 E - c c^T)
+    Ih = I1 + J1
+    k1 = ma * (c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2])
+    k2 = mb * (c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2])
+    def jo(x, y):
+        return (I0 * e0[x] * e0[y] + Ih * h[x] * h[y] + I2 * g[x] * g[y] + J0 * D[x] * D[y] + J2 * E[x] * E[y]
+                - ma * c1[x] * c1[y] - mb * c2[x] * c2[y])
+    kk = k1 + k2
+    j00, j11, j22 = jo(0, 0) + kk, jo(1, 1) + kk, jo(2, 2) + kk
+    j01, j02, j12 = jo(0, 1), jo(0, 2), jo(1, 2)
     # written out field by field: a tuple indexed in a loop is not a vector's lanes
     if C == 1:
         # stored per rotor and summed after the loop (``_rotor``: a sum here keeps the loop across
         # rotors from vectorising)
-        _st(X, 3 + i0 + 0 * N + b, ms1[0] + ms2[0])
-        _st(X, 3 + i0 + 1 * N + b, ms1[1] + ms2[1])
-        _st(X, 3 + i0 + 2 * N + b, ms1[2] + ms2[2])
-        _st(X, 3 + i0 + 3 * N + b, jo1[0] + jo2[0])
-        _st(X, 3 + i0 + 4 * N + b, jo1[1] + jo2[1])
-        _st(X, 3 + i0 + 5 * N + b, jo1[2] + jo2[2])
-        _st(X, 3 + i0 + 6 * N + b, jo1[3] + jo2[3])
-        _st(X, 3 + i0 + 7 * N + b, jo1[4] + jo2[4])
-        _st(X, 3 + i0 + 8 * N + b, jo1[5] + jo2[5])
-        _st(X, 3 + i0 + 9 * N + b, mr1[0] + mr2[0])
-        _st(X, 3 + i0 + 10 * N + b, mr1[1] + mr2[1])
-        _st(X, 3 + i0 + 11 * N + b, mr1[2] + mr2[2])
-        _st(X, 3 + i0 + 12 * N + b, qm1[0] + qm2[0])
-        _st(X, 3 + i0 + 13 * N + b, qm1[1] + qm2[1])
-        _st(X, 3 + i0 + 14 * N + b, qm1[2] + qm2[2])
+        _st(X, 3 + i0 + 0 * N + b, S[0])
+        _st(X, 3 + i0 + 1 * N + b, S[1])
+        _st(X, 3 + i0 + 2 * N + b, S[2])
+        _st(X, 3 + i0 + 3 * N + b, j00)
+        _st(X, 3 + i0 + 4 * N + b, j11)
+        _st(X, 3 + i0 + 5 * N + b, j22)
+        _st(X, 3 + i0 + 6 * N + b, j01)
+        _st(X, 3 + i0 + 7 * N + b, j02)
+        _st(X, 3 + i0 + 8 * N + b, j12)
+        _st(X, 3 + i0 + 9 * N + b, QF[0])
+        _st(X, 3 + i0 + 10 * N + b, QF[1])
+        _st(X, 3 + i0 + 11 * N + b, QF[2])
+        _st(X, 3 + i0 + 12 * N + b, QM[0])
+        _st(X, 3 + i0 + 13 * N + b, QM[1])
+        _st(X, 3 + i0 + 14 * N + b, QM[2])
     else:
-        X[3 * C + b] += ms1[0] + ms2[0]
-        X[4 * C + b] += ms1[1] + ms2[1]
-        X[5 * C + b] += ms1[2] + ms2[2]
-        X[6 * C + b] += jo1[0] + jo2[0]
-        X[7 * C + b] += jo1[1] + jo2[1]
-        X[8 * C + b] += jo1[2] + jo2[2]
-        X[9 * C + b] += jo1[3] + jo2[3]
-        X[10 * C + b] += jo1[4] + jo2[4]
-        X[11 * C + b] += jo1[5] + jo2[5]
-        X[12 * C + b] += mr1[0] + mr2[0]
-        X[13 * C + b] += mr1[1] + mr2[1]
-        X[14 * C + b] += mr1[2] + mr2[2]
-        X[15 * C + b] += qm1[0] + qm2[0]
-        X[16 * C + b] += qm1[1] + qm2[1]
-        X[17 * C + b] += qm1[2] + qm2[2]
+        X[3 * C + b] += S[0]
+        X[4 * C + b] += S[1]
+        X[5 * C + b] += S[2]
+        X[6 * C + b] += j00
+        X[7 * C + b] += j11
+        X[8 * C + b] += j22
+        X[9 * C + b] += j01
+        X[10 * C + b] += j02
+        X[11 * C + b] += j12
+        X[12 * C + b] += QF[0]
+        X[13 * C + b] += QF[1]
+        X[14 * C + b] += QF[2]
+        X[15 * C + b] += QM[0]
+        X[16 * C + b] += QM[1]
+        X[17 * C + b] += QM[2]
 
 
 @nb.njit(**_LEAF)
