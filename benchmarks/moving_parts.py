@@ -88,9 +88,8 @@ def engine_table(rolls):
                 ("+ gyroscopic, body terms with I_p alone", {**off, "gyroscopic": True, "old": True}),
                 ("+ servo reaction", {**off, "servo_reaction": True}),
                 ("+ gyroscopic + servo reaction (the default)", dict(gyroscopic=True, servo_reaction=True)),
-                ("+ gyroscopic + moving mass, no parts feed-forward", dict(gyroscopic=True, moving_mass=True,
-                                                                            noff=True)),
-                ("+ gyroscopic + moving mass distribution", dict(gyroscopic=True, moving_mass=True))]
+                ("+ gyroscopic + moving mass, no feed-forward", dict(gyroscopic=True, moving_mass=True, noff=True)),
+                ("+ gyroscopic + moving mass, parts feed-forward", dict(gyroscopic=True, moving_mass=True))]
     out = {}
     for setup in (paper_setup(), tuned_setup("exact")):
         for name, kw in variants:
@@ -189,7 +188,7 @@ def main(argv=None):
     if args.quick:
         return
     worst = eng[("tuned-exact", "+ gyroscopic + servo reaction (the default)")]["q_roll"]
-    worst_mm = eng[("tuned-exact", "+ gyroscopic + moving mass distribution")]["p_roll"]
+    worst_mm = eng[("tuned-exact", "+ gyroscopic + moving mass, parts feed-forward")]["p_roll"]
     from multibody import preset_parts
 
     body, trees, model = preset_parts(V)

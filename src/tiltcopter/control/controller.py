@@ -18,6 +18,14 @@ in its plane at the actuators the allocator starts from, ``plant.aero``), when
 ``E^T f = f - s (u x f) + c (u x (u x f))``, ``u = tau omega_B``, ``th = |u|``,
 ``s = sin(th)/th``, ``c = 2 sin^2(th/2)/th^2`` (``s = 1``, ``c = 1/2`` at ``th = 0``).
 
+Moving parts (``config.parts_feedforward``, for a plant with the moving mass distribution,
+``Controller(..., moving_mass=True)``): the wrench above, the rigid body's, is replaced by the one
+that gives the body with its moving parts the same accelerations of O and of the body
+(``model.mass.moving_wrench``), at the measured joints with the servo model's rates and
+accelerations under the held (previous) commands: ``F_B += Q_F + domega x S`` and ``M_B`` the
+moment about O of the moving body (``moving_parts_wrench``).  The disturbance observer keeps the
+rigid wrench as the last step's torque.
+
 The allocator sees the previous command as the current actuator state (ideal actuators),
 unless ``step`` is given the measured actuator state (``actuators=(alpha, beta, omega)``).
 

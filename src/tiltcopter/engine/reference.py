@@ -40,7 +40,8 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    ``y = (p_meas, q_meas, R(q_meas)^T v_hat_W, gyro)`` (the true state with sensors off), the
    reference of step ``k``, the plant's servo angles and motor speeds and, for the disturbance
    observer, the accelerometer sample before step 2's less the estimator's bias estimate (the
-   true specific force of step ``k - 1`` with sensors off); ``omega_ref`` through
+   true specific force of step ``k - 1`` with sensors off), and with ``moving_mass`` the joints'
+   rate states for the moving parts' feed-forward; ``omega_ref`` through
    the E block gives the voltage; at ``k = 0`` the PIDs start from ``initial_state(e(y_0))``;
    ideal joints and motors take the new commands at once (``servo_project``, ``motor_project``
    of the ideal parts: a command holds from its own step on, the limit of a fast servo, not one

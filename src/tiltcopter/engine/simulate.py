@@ -361,7 +361,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     moving_mass : the configuration-dependent mass distribution (``model.mass``): the parts the
         joints turn (``Joint.part``) move the centre of mass and the inertia with the angles, with
         the full coupled equations of the body and its driven parts; their inertial terms replace
-        the servos' reaction (``servo_reaction`` is then unused).  Off by default.
+        the servos' reaction (``servo_reaction`` is then unused); the built-in controller feeds the
+        moving parts forward (``ControllerConfig.parts_feedforward``).  Off by default: a flight
+        costs 2-3 times as much with it (``benchmarks/moving_mass_speed.py``).
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite.  ``ground_z`` is the
         height of a ground plane: a vehicle whose ``p_W z`` falls below it stops as HIT_GROUND.  The
         default ``"below_start"`` puts it ``GROUND_BELOW_START`` (1 m) below the lowest start
