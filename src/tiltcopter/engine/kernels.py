@@ -292,7 +292,9 @@ V_RDRAG, V_RROLL, V_CP = 149, 150, 151
 # moving mass distribution (model.mass): the body's own part's first moment S_0 (3, kg m) and the
 # moving parts' inertia about O at rest (6: xx, yy, zz, xy, xz, yz; J less it is the body part's)
 V_S0, V_JPR = 154, 157
-NV = 163
+# the controller's feed-forward of the moving parts (ControllerConfig.parts_feedforward; with moving_mass)
+V_PFF = 163
+NV = 164
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -531,6 +533,14 @@ def fr_fields(N, C):
 
 
 @nb.njit(forceinline=True, cache=True)
+def fw_fields(N, C):
+    """Fields of ``derivative``'s scratch ``FW``: each rotor's wrench (6 N C), thrust direction and
+    hub position (6 N C, for ``aero_add``), a vehicle's airspeed (3 C); once those are used, the
+    moving mass distribution's scratch (``mm_fields``)."""
+    return max(12 * N * C + 3 * C, 3 * C + MM_SUMS * (N if C == 1 else C))
+
+
+@nb.njit(forceinline=True, cache=True)
 def _fr_kept(N, C):
     """Offset in ``FR`` of the step's sines and cosines (``fr_fields``)."""
     return N * C + 26
@@ -764,13 +774,6 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
         WR[5 * C + b] += Mz
 
 
-@nb.njit(forceinline=True, cache=True)
-def fw_fields(N, C):
-    """Fields of ``derivative``'s scratch ``FW``: each rotor's wrench (6 N C, one vehicle), its
-    thrust direction and hub position (6 N C, for ``aero_add``), a vehicle's airspeed (3 C)."""
-    return 12 * N * C + 3 * C
-
-
 @nb.njit(**_LEAF)
 def aero_add(tag, Z, P, U, WR, FW):
     """The aerodynamic moments' terms of ``derivative`` (``MODE_AERO``; a plug-in, ``TAB[2]``),
@@ -839,126 +842,259 @@ def _ax(a, s, b):
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _in_frame(o, p0, p1, p2, c0, c1, c2):
-    """``o + R p`` with ``R``'s columns ``c0, c1, c2``."""
-    return _ax(_ax(_ax(o, p0, c0), p1, c1), p2, c2)
+def _joint_motion(kind, c, th, td, w_c, wn, zeta, r, lean):
+    """A joint's rate and acceleration at angle ``th``, rate state ``td`` and the held command
+    ``c`` (clipped to its travel): ``servo_derivative``'s rate and ``servo_acceleration``."""
+    v1 = w_c * (c - th)
+    if lean:
+        return _clip(v1, -r, r), (-w_c * v1 if abs(v1) < r else 0.0)
+    acc = wn ** 2 * (c - th) - 2.0 * zeta * wn * td
+    if (td >= r and acc > 0) or (td <= -r and acc < 0):
+        acc = 0.0
+    rate = _clip(v1, -r, r) if kind == 1.0 else (_clip(td, -r, r) if kind == 2.0 else 0.0)
+    return rate, ((-w_c * v1 if abs(v1) < r else 0.0) if kind == 1.0 else (acc if kind == 2.0 else 0.0))
+
+
+MM_SUMS = 15       # moving_mass's sums per vehicle: S (3), J_O's parts (6), Q_F's (3), Q_M's (3)
+
+
+@nb.njit(forceinline=True, cache=True)
+def mm_fields(N, C):
+    """Fields of ``moving_mass``'s scratch: the body rate (3 C), then its sums (``MM_SUMS``: per
+    rotor for one vehicle, summed after the loop, per vehicle for a chunk)."""
+    return 3 * C + MM_SUMS * (N if C == 1 else C)
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _iv(I0, I1, I2, c0, c1, c2, v):
-    """``I v`` for the inertia ``sum_j I_j c_j c_j^T`` (principal moments along the columns)."""
-    return _ax(_ax(_ax((0.0, 0.0, 0.0), I0 * (c0[0] * v[0] + c0[1] * v[1] + c0[2] * v[2]), c0),
-                   I1 * (c1[0] * v[0] + c1[1] * v[1] + c1[2] * v[2]), c1),
-               I2 * (c2[0] * v[0] + c2[1] * v[1] + c2[2] * v[2]), c2)
+def _a2p(v0, v1, v2, sb, cb):
+    """The alpha link's frame ``[e0, h, g]`` to the propeller's ``[D, h, E]`` (``D = sb g - cb e0``,
+    ``E = -sb e0 - cb g``): a vector's coordinates."""
+    return -cb * v0 + sb * v2, v1, -sb * v0 - cb * v2
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _part_terms(m, I0, I1, I2, c0, c1, c2, c, dc, ddc, rho, drho, w):
-    """One moving part's share (``model.mass``): ``m c``, its inertia about O (xx, yy, zz, xy,
-    xz, yz), ``m (2 w x c' + c'')`` and its moment ``m c x (..) + I psi + w x I rho + rho x I w
-    + rho x I rho``."""
-    rel = _ax(ddc, 2.0, _cr(w, dc))
-    Ir = _iv(I0, I1, I2, c0, c1, c2, rho)
-    Iw = _iv(I0, I1, I2, c0, c1, c2, w)
-    Ip = _iv(I0, I1, I2, c0, c1, c2, _ax(drho, 1.0, _cr(w, rho)))
-    mc = _cr(c, rel)
-    a, b, e = _cr(w, Ir), _cr(rho, Iw), _cr(rho, Ir)
-    qm = (m * mc[0] + Ip[0] + a[0] + b[0] + e[0], m * mc[1] + Ip[1] + a[1] + b[1] + e[1],
-          m * mc[2] + Ip[2] + a[2] + b[2] + e[2])
-    cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
-    jo = (I0 * c0[0] * c0[0] + I1 * c1[0] * c1[0] + I2 * c2[0] * c2[0] + m * (cc - c[0] * c[0]),
-          I0 * c0[1] * c0[1] + I1 * c1[1] * c1[1] + I2 * c2[1] * c2[1] + m * (cc - c[1] * c[1]),
-          I0 * c0[2] * c0[2] + I1 * c1[2] * c1[2] + I2 * c2[2] * c2[2] + m * (cc - c[2] * c[2]),
-          I0 * c0[0] * c0[1] + I1 * c1[0] * c1[1] + I2 * c2[0] * c2[1] - m * c[0] * c[1],
-          I0 * c0[0] * c0[2] + I1 * c1[0] * c1[2] + I2 * c2[0] * c2[2] - m * c[0] * c[2],
-          I0 * c0[1] * c0[2] + I1 * c1[1] * c1[2] + I2 * c2[1] * c2[2] - m * c[1] * c[2])
-    return (m * c[0], m * c[1], m * c[2]), jo, (m * rel[0], m * rel[1], m * rel[2]), qm
+def _p2a(v0, v1, v2, sb, cb):
+    """The inverse of ``_a2p``."""
+    return -cb * v0 - sb * v2, v1, sb * v0 - cb * v2
+
+
+@nb.njit(forceinline=True, **_OPT)
+def _mm_rotor(i, b, C, N, Z, P, U, X, lean):
+    """Rotor ``i``'s two parts of ``moving_mass``'s sums for vehicle ``b`` (``model.mass``): the
+    joints' rates and accelerations of the servo model at ``Z``'s state and the held commands.
+    The parts' motion in their links' frames, the alpha link's ``A = [e0, h, g]`` and the
+    propeller's ``[D, h, E]`` (right-handed; their joint axes and rates are coordinates there),
+    the sums turned into B once."""
+    Zi, Ui, Pi, i0 = _at(Z, i * C), _at(U, i * C), _at(P, i * C), i * C  # the rotor's slot (``_rotor``)
+    def p(f):
+        return Pi[(NV + f * N) * C + b]
+    w = (X[b], X[C + b], X[2 * C + b])
+    ang_a, ang_b = Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b]
+    rt_a, dd_a = _joint_motion(p(R_SA), _clip(Ui[b], p(R_SA + 5), p(R_SA + 6)), ang_a, Zi[(13 + N) * C + b],
+                               p(R_SA + 1), p(R_SA + 2), p(R_SA + 3), p(R_SA + 4), lean)
+    rt_b, dd_b = _joint_motion(p(R_SB), _clip(Ui[(N) * C + b], p(R_SB + 5), p(R_SB + 6)), ang_b,
+                               Zi[(13 + 3 * N) * C + b], p(R_SB + 1), p(R_SB + 2), p(R_SB + 3), p(R_SB + 4), lean)
+    sa, ca = sincos(ang_a)
+    sb, cb = sincos(ang_b)
+    e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
+    e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
+    e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
+    g = (ca * e1[0] + sa * e2[0], ca * e1[1] + sa * e2[1], ca * e1[2] + sa * e2[2])
+    h = (sa * e1[0] - ca * e2[0], sa * e1[1] - ca * e2[1], sa * e1[2] - ca * e2[2])
+    D = (sb * g[0] - cb * e0[0], sb * g[1] - cb * e0[1], sb * g[2] - cb * e0[2])
+    E = (-sb * e0[0] - cb * g[0], -sb * e0[1] - cb * g[1], -sb * e0[2] - cb * g[2])
+    def dots(v):     # coordinates in A
+        return (v[0] * e0[0] + v[1] * e0[1] + v[2] * e0[2], v[0] * h[0] + v[1] * h[1] + v[2] * h[2],
+                v[0] * g[0] + v[1] * g[1] + v[2] * g[2])
+    def toB(v):      # from A
+        return (v[0] * e0[0] + v[1] * h[0] + v[2] * g[0], v[0] * e0[1] + v[1] * h[1] + v[2] * g[1],
+                v[0] * e0[2] + v[1] * h[2] + v[2] * g[2])
+    wA = dots(w)
+    jA = dots((p(R_OFF), p(R_OFF + 1), p(R_OFF + 2)))
+    # alpha's part: rho = rt_a e0, drho = dd_a e0; e0 x (its centre from the joint) and e0 x that
+    pa = (p(R_PAC), p(R_PAC + 1), p(R_PAC + 2))
+    cA = (jA[0] + pa[0], jA[1] + pa[1], jA[2] + pa[2])
+    r2 = rt_a * rt_a
+    dcA = (0.0, -rt_a * pa[2], rt_a * pa[1])
+    ddcA = (0.0, -dd_a * pa[2] - r2 * pa[1], dd_a * pa[1] - r2 * pa[2])
+    relA = _ax(ddcA, 2.0, _cr(wA, dcA))
+    ma = p(R_PAM)
+    I0, I1, I2 = p(R_PAI), p(R_PAI + 1), p(R_PAI + 2)
+    tA = _cr(cA, relA)
+    # I psi + w x I rho + rho x I w (rho x I rho = 0)
+    qmA = (ma * tA[0] + I0 * dd_a, ma * tA[1] + rt_a * wA[2] * (I0 + I1 - I2), ma * tA[2] - rt_a * wA[1] * (I0 + I2 - I1))
+    # beta's part, in the propeller's frame: rho = rt_a e0 + rt_b h, drho = dd_a e0 + dd_b h + rt_a rt_b g
+    wP = _a2p(wA[0], wA[1], wA[2], sb, cb)
+    r = _a2p(rt_a, rt_b, 0.0, sb, cb)
+    q = _a2p(dd_a, dd_b, rt_a * rt_b, sb, cb)
+    L0, L1, L2 = p(R_L), p(R_L + 1), p(R_L + 2)
+    dP = (p(R_LP) + p(R_PBC), p(R_LP + 1) + p(R_PBC + 1), p(R_LP + 2) + p(R_PBC + 2))
+    jbP = _a2p(jA[0] + L0, jA[1] + L1, jA[2] + L2, sb, cb)
+    cP = (jbP[0] + dP[0], jbP[1] + dP[1], jbP[2] + dP[2])
+    deP = _a2p(0.0, -rt_a * L2, rt_a * L1, sb, cb)
+    ddeP = _a2p(0.0, -dd_a * L2 - r2 * L1, dd_a * L1 - r2 * L2, sb, cb)
+    dl = _cr(r, dP)
+    dcP = _ax(deP, 1.0, dl)
+    ddcP = _ax(_ax(ddeP, 1.0, _cr(q, dP)), 1.0, _cr(r, dl))
+    relP = _ax(ddcP, 2.0, _cr(wP, dcP))
+    mb = p(R_PBM)
+    J0, J1, J2 = p(R_PBI), p(R_PBI + 1), p(R_PBI + 2)
+    psi = _ax(q, 1.0, _cr(wP, r))
+    Ir = (J0 * r[0], J1 * r[1], J2 * r[2])
+    a1, a2, a3 = _cr(wP, Ir), _cr(r, (J0 * wP[0], J1 * wP[1], J2 * wP[2])), _cr(r, Ir)
+    tP = _cr(cP, relP)
+    qmP = (mb * tP[0] + J0 * psi[0] + a1[0] + a2[0] + a3[0], mb * tP[1] + J1 * psi[1] + a1[1] + a2[1] + a3[1],
+           mb * tP[2] + J2 * psi[2] + a1[2] + a2[2] + a3[2])
+    # both in A, then in B
+    qm = _ax(qmA, 1.0, _p2a(qmP[0], qmP[1], qmP[2], sb, cb))
+    rb = _p2a(relP[0], relP[1], relP[2], sb, cb)
+    QF = toB((ma * relA[0] + mb * rb[0], ma * relA[1] + mb * rb[1], ma * relA[2] + mb * rb[2]))
+    QM = toB(qm)
+    c1 = toB(cA)
+    c2 = toB(_p2a(cP[0], cP[1], cP[2], sb, cb))
+    S = (ma * c1[0] + mb * c2[0], ma * c1[1] + mb * c2[1], ma * c1[2] + mb * c2[2])
+    # inertia about O: the principal moments along the frames' axes (h shared) and m (|c|^2 E - c c^T)
+    Ih = I1 + J1
+    k1 = ma * (c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2])
+    k2 = mb * (c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2])
+    def jo(x, y):
+        return (I0 * e0[x] * e0[y] + Ih * h[x] * h[y] + I2 * g[x] * g[y] + J0 * D[x] * D[y] + J2 * E[x] * E[y]
+                - ma * c1[x] * c1[y] - mb * c2[x] * c2[y])
+    kk = k1 + k2
+    j00, j11, j22 = jo(0, 0) + kk, jo(1, 1) + kk, jo(2, 2) + kk
+    j01, j02, j12 = jo(0, 1), jo(0, 2), jo(1, 2)
+    # written out field by field: a tuple indexed in a loop is not a vector's lanes
+    if C == 1:
+        # stored per rotor and summed after the loop (``_rotor``: a sum here keeps the loop across
+        # rotors from vectorising)
+        _st(X, 3 + i0 + 0 * N + b, S[0])
+        _st(X, 3 + i0 + 1 * N + b, S[1])
+        _st(X, 3 + i0 + 2 * N + b, S[2])
+        _st(X, 3 + i0 + 3 * N + b, j00)
+        _st(X, 3 + i0 + 4 * N + b, j11)
+        _st(X, 3 + i0 + 5 * N + b, j22)
+        _st(X, 3 + i0 + 6 * N + b, j01)
+        _st(X, 3 + i0 + 7 * N + b, j02)
+        _st(X, 3 + i0 + 8 * N + b, j12)
+        _st(X, 3 + i0 + 9 * N + b, QF[0])
+        _st(X, 3 + i0 + 10 * N + b, QF[1])
+        _st(X, 3 + i0 + 11 * N + b, QF[2])
+        _st(X, 3 + i0 + 12 * N + b, QM[0])
+        _st(X, 3 + i0 + 13 * N + b, QM[1])
+        _st(X, 3 + i0 + 14 * N + b, QM[2])
+    else:
+        X[3 * C + b] += S[0]
+        X[4 * C + b] += S[1]
+        X[5 * C + b] += S[2]
+        X[6 * C + b] += j00
+        X[7 * C + b] += j11
+        X[8 * C + b] += j22
+        X[9 * C + b] += j01
+        X[10 * C + b] += j02
+        X[11 * C + b] += j12
+        X[12 * C + b] += QF[0]
+        X[13 * C + b] += QF[1]
+        X[14 * C + b] += QF[2]
+        X[15 * C + b] += QM[0]
+        X[16 * C + b] += QM[1]
+        X[17 * C + b] += QM[2]
 
 
 @nb.njit(**_LEAF)
-def moving_mass(tag, Z, P, U, K, WR):
-    """The body's accelerations with the moving mass distribution (``MODE_MASS``), twin of
-    ``model.mass.moving_state_derivative``: ``K``'s velocity and body-rate rows rewritten from
-    the wrench ``WR`` (no servo reaction in it) and the joints' angles, the rates ``derivative``
-    left in ``K`` and the accelerations of ``servo_acceleration``.  A call of its own, not
-    inlined: the default path's code does not grow with it."""
+def moving_mass(tag, Z, P, U, K, WR, X, ctl):
+    """The moving mass distribution (``MODE_MASS``, twin of ``model.mass``), one of two jobs:
+
+    * the plant (``ctl`` false): the body's accelerations, twin of
+      ``model.mass.moving_state_derivative``: ``K``'s velocity and body-rate rows rewritten from the
+      wrench ``WR`` (no servo reaction in it), the joints' angles and the rates and accelerations of
+      the servo model at ``Z``'s state and the held commands ``U`` (``servo_derivative``,
+      ``servo_acceleration``);
+    * the controller's feed-forward (``ctl``, twin of ``Controller.moving_parts_wrench``): the
+      desired wrench ``WR`` (``control_update``'s, 6 C) of the rigid body made the moving one's
+      that gives the same accelerations of O and the body, with the body rate in ``X[0:3C]``
+      (the controller's) and the parts' motion as for the plant.
+
+    Vectorised: the loop across a chunk's vehicles innermost (one vehicle's across rotors).
+    ``X`` (``mm_fields``) is scratch; a plug-in, so that the default loop's code does not hold it."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
-    for b in range(C):
-        w = (Z[10 * C + b], Z[11 * C + b], Z[12 * C + b])
-        S = (P[V_S0 * C + b], P[(V_S0 + 1) * C + b], P[(V_S0 + 2) * C + b])
-        # J_O = J - (the parts' at rest) + (the parts' now)
-        j00 = P[V_J * C + b] - P[V_JPR * C + b]
-        j11 = P[(V_J + 4) * C + b] - P[(V_JPR + 1) * C + b]
-        j22 = P[(V_J + 8) * C + b] - P[(V_JPR + 2) * C + b]
-        j01 = P[(V_J + 1) * C + b] - P[(V_JPR + 3) * C + b]
-        j02 = P[(V_J + 2) * C + b] - P[(V_JPR + 4) * C + b]
-        j12 = P[(V_J + 5) * C + b] - P[(V_JPR + 5) * C + b]
-        QF = (0.0, 0.0, 0.0)
-        QM = (0.0, 0.0, 0.0)
+    FS = N if C == 1 else C
+    if not ctl:
+        for f in range(3):
+            for b in range(C):
+                X[f * C + b] = Z[(10 + f) * C + b]
+    lean = True
+    for j in range(NA * C):
+        lean &= (P[(NV + R_SA * N) * C + j] == 1.0) & (P[(NV + R_SB * N) * C + j] == 1.0)
+    if C > 1:
+        for j in range(MM_SUMS * C):
+            X[3 * C + j] = 0.0
+    if lean:
         for i in range(NA):
-            def p(f):
-                return P[(NV + f * N + i) * C + b]
-            dd = (0.0, 0.0)
-            for s in range(2):
-                base = R_SA if s == 0 else R_SB
-                th = Z[(13 + 2 * s * N + i) * C + b]
-                kind = p(base)
-                v1 = p(base + 1) * (_clip(U[(s * N + i) * C + b], p(base + 5), p(base + 6)) - th)
-                a1 = -p(base + 1) * v1 if abs(v1) < p(base + 4) else 0.0
-                a = a1 if kind == 1.0 else (K[(13 + (2 * s + 1) * N + i) * C + b] if kind == 2.0 else 0.0)
-                dd = (a, dd[1]) if s == 0 else (dd[0], a)
-            rt_a, rt_b = K[(13 + i) * C + b], K[(13 + 2 * N + i) * C + b]
-            sa, ca = sincos(Z[(13 + i) * C + b])
-            sb, cb = sincos(Z[(13 + 2 * N + i) * C + b])
-            e0 = (p(R_RBA), p(R_RBA + 3), p(R_RBA + 6))
-            e1 = (p(R_RBA + 1), p(R_RBA + 4), p(R_RBA + 7))
-            e2 = (p(R_RBA + 2), p(R_RBA + 5), p(R_RBA + 8))
-            g = _ax(_ax((0.0, 0.0, 0.0), ca, e1), sa, e2)
-            h = _ax(_ax((0.0, 0.0, 0.0), sa, e1), -ca, e2)
-            D = _ax(_ax((0.0, 0.0, 0.0), sb, g), -cb, e0)       # R_A = [e0, h, g], R_P = [D, h, E]
-            E = _ax(_ax((0.0, 0.0, 0.0), -sb, e0), -cb, g)
-            ja = (p(R_OFF), p(R_OFF + 1), p(R_OFF + 2))
-            jb = _in_frame(ja, p(R_L), p(R_L + 1), p(R_L + 2), e0, h, g)
-            rP = _in_frame(jb, p(R_LP), p(R_LP + 1), p(R_LP + 2), D, h, E)
-            ca_ = _in_frame(ja, p(R_PAC), p(R_PAC + 1), p(R_PAC + 2), e0, h, g)
-            cb_ = _in_frame(rP, p(R_PBC), p(R_PBC + 1), p(R_PBC + 2), D, h, E)
-            da, el, db = _ax(ca_, -1.0, ja), _ax(jb, -1.0, ja), _ax(cb_, -1.0, jb)
-            rho_a = (rt_a * e0[0], rt_a * e0[1], rt_a * e0[2])
-            drho_a = (dd[0] * e0[0], dd[0] * e0[1], dd[0] * e0[2])
-            rho_b = _ax(rho_a, rt_b, h)
-            drho_b = _ax(_ax(drho_a, dd[1], h), rt_a * rt_b, g)        # e0 x h = g
-            dc_a = _cr(rho_a, da)
-            ddc_a = _ax(_cr(drho_a, da), 1.0, _cr(rho_a, dc_a))
-            de, dl = _cr(rho_a, el), _cr(rho_b, db)
-            dc_b = _ax(de, 1.0, dl)
-            ddc_b = _ax(_ax(_ax(_cr(drho_a, el), 1.0, _cr(rho_a, de)), 1.0, _cr(drho_b, db)), 1.0, _cr(rho_b, dl))
-            for part in range(2):
-                if part == 0:
-                    ms, jo, mr, qm = _part_terms(p(R_PAM), p(R_PAI), p(R_PAI + 1), p(R_PAI + 2), e0, h, g, ca_, dc_a,
-                                                 ddc_a, rho_a, drho_a, w)
-                else:
-                    ms, jo, mr, qm = _part_terms(p(R_PBM), p(R_PBI), p(R_PBI + 1), p(R_PBI + 2), D, h, E, cb_, dc_b,
-                                                 ddc_b, rho_b, drho_b, w)
-                S = _ax(S, 1.0, ms)
-                j00, j11, j22, j01, j02, j12 = j00 + jo[0], j11 + jo[1], j22 + jo[2], j01 + jo[3], j02 + jo[4], j12 + jo[5]
-                QF = _ax(QF, 1.0, mr)
-                QM = _ax(QM, 1.0, qm)
-        M = P[V_MASS * C + b]
+            for b in range(C):
+                _mm_rotor(i, b, C, N, Z, P, U, X, True)
+    else:
+        for i in range(NA):
+            for b in range(C):
+                _mm_rotor(i, b, C, N, Z, P, U, X, False)
+    if C == 1:
+        for f in range(MM_SUMS):
+            s = 0.0
+            for i in range(NA):
+                s += X[3 + f * N + i]
+            X[3 + f * N] = s
+    for b in range(C):
+        def q(f):
+            return X[3 * C + f * FS + b]
+        w = (X[b], X[C + b], X[2 * C + b])
+        S = (P[V_S0 * C + b] + q(0), P[(V_S0 + 1) * C + b] + q(1), P[(V_S0 + 2) * C + b] + q(2))
+        # J_O = J - (the parts' at rest) + (the parts' now)
+        d00, d11, d22 = q(3) - P[V_JPR * C + b], q(4) - P[(V_JPR + 1) * C + b], q(5) - P[(V_JPR + 2) * C + b]
+        d01, d02, d12 = q(6) - P[(V_JPR + 3) * C + b], q(7) - P[(V_JPR + 4) * C + b], q(8) - P[(V_JPR + 5) * C + b]
+        j00, j11, j22 = P[V_J * C + b] + d00, P[(V_J + 4) * C + b] + d11, P[(V_J + 8) * C + b] + d22
+        j01, j02, j12 = P[(V_J + 1) * C + b] + d01, P[(V_J + 2) * C + b] + d02, P[(V_J + 5) * C + b] + d12
+        wwS = _cr(w, _cr(w, S))
+        QF = (q(9) + wwS[0], q(10) + wwS[1], q(11) + wwS[2])
+        QM = (q(12), q(13), q(14))
         im = P[V_INVM * C + b]
-        QF = _ax(QF, 1.0, _cr(w, _cr(w, S)))
         Jw = (j00 * w[0] + j01 * w[1] + j02 * w[2], j01 * w[0] + j11 * w[1] + j12 * w[2],
               j02 * w[0] + j12 * w[1] + j22 * w[2])
-        Fr = (WR[b] - QF[0], WR[C + b] - QF[1], WR[2 * C + b] - QF[2])
-        t1, t2 = _cr(w, Jw), _cr(S, Fr)
-        r0 = WR[3 * C + b] - t1[0] - QM[0] - t2[0] * im
-        r1 = WR[4 * C + b] - t1[1] - QM[1] - t2[1] * im
-        r2 = WR[5 * C + b] - t1[2] - QM[2] - t2[2] * im
-        # J_c = J_O - (|S|^2 E - S S^T) / M, solved by its adjugate
+        t1 = _cr(w, Jw)
+        # J_c = J_O - (|S|^2 E - S S^T) / M
         ss = S[0] * S[0] + S[1] * S[1] + S[2] * S[2]
         a00, a11, a22 = j00 - (ss - S[0] * S[0]) * im, j11 - (ss - S[1] * S[1]) * im, j22 - (ss - S[2] * S[2]) * im
         a01, a02, a12 = j01 + S[0] * S[1] * im, j02 + S[0] * S[2] * im, j12 + S[1] * S[2] * im
+        if ctl and P[V_PFF * C + b] > 0.5:
+            # the rigid body's accelerations of the desired wrench: a_O - g = F / M, J domega = M_B - w x J w
+            J = V_J * C + b
+            Ji = V_JINV * C + b
+            Jw0 = (P[J] * w[0] + P[J + C] * w[1] + P[J + 2 * C] * w[2],
+                   P[J + 3 * C] * w[0] + P[J + 4 * C] * w[1] + P[J + 5 * C] * w[2],
+                   P[J + 6 * C] * w[0] + P[J + 7 * C] * w[1] + P[J + 8 * C] * w[2])
+            t0 = _cr(w, Jw0)
+            e = (WR[3 * C + b] - t0[0], WR[4 * C + b] - t0[1], WR[5 * C + b] - t0[2])
+            dw = (P[Ji] * e[0] + P[Ji + C] * e[1] + P[Ji + 2 * C] * e[2],
+                  P[Ji + 3 * C] * e[0] + P[Ji + 4 * C] * e[1] + P[Ji + 5 * C] * e[2],
+                  P[Ji + 6 * C] * e[0] + P[Ji + 7 * C] * e[1] + P[Ji + 8 * C] * e[2])
+            # F - Q_F = F_rigid + domega x S; M_O = J_c domega + w x J_O w + Q_M + S x (F - Q_F) / M
+            wS = _cr(dw, S)
+            Fr = (WR[b] + wS[0], WR[C + b] + wS[1], WR[2 * C + b] + wS[2])
+            sF = _cr(S, Fr)
+            WR[b] = Fr[0] + QF[0]
+            WR[C + b] = Fr[1] + QF[1]
+            WR[2 * C + b] = Fr[2] + QF[2]
+            WR[3 * C + b] = (a00 * dw[0] + a01 * dw[1] + a02 * dw[2]) + t1[0] + QM[0] + sF[0] * im
+            WR[4 * C + b] = (a01 * dw[0] + a11 * dw[1] + a12 * dw[2]) + t1[1] + QM[1] + sF[1] * im
+            WR[5 * C + b] = (a02 * dw[0] + a12 * dw[1] + a22 * dw[2]) + t1[2] + QM[2] + sF[2] * im
+        if ctl:
+            continue
+        Fr = (WR[b] - QF[0], WR[C + b] - QF[1], WR[2 * C + b] - QF[2])
+        t2 = _cr(S, Fr)
+        r0 = WR[3 * C + b] - t1[0] - QM[0] - t2[0] * im
+        r1 = WR[4 * C + b] - t1[1] - QM[1] - t2[1] * im
+        r2 = WR[5 * C + b] - t1[2] - QM[2] - t2[2] * im
+        # solved by J_c's adjugate
         c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
         c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
         idet = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
@@ -1074,7 +1210,7 @@ def _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z0, o):
         K[11 * C + b] = _fma(P[Ji + 3 * C], ex, _fma(P[Ji + 4 * C], ey, P[Ji + 5 * C] * ez))
         K[12 * C + b] = _fma(P[Ji + 6 * C], ex, _fma(P[Ji + 7 * C], ey, P[Ji + 8 * C] * ez))
     if mode & MODE_MASS:
-        _plug(int(TAB[1]), NA, Z, P, U, K, WR, WR)                  # moving_mass
+        _plug(int(TAB[1]), NA, Z, P, U, K, WR, FW)                  # moving_mass (the plant's)
 
 
 @nb.njit(**_LEAF)
@@ -1699,7 +1835,8 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 
 
 @nb.njit(**_LEAF)
-def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT):
+def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT,
+                   mass_plug):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run, and so are the
@@ -1711,7 +1848,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
     that stopped keeps its PID state), then the allocation: across rotors and vehicles at once
     when every rotor of the chunk has two tilting joints and a one-way motor
-    (``_recover_both``), else vehicle by vehicle (``allocate_exact``)."""
+    (``_recover_both``), else vehicle by vehicle (``allocate_exact``).  ``mass_plug``: the moving
+    mass distribution's plug-in (``moving_mass``, 0: none), whose feed-forward of the moving parts
+    the wrench of a vehicle with ``V_PFF`` takes before the allocation."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -1865,6 +2004,13 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(3):
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
+    if mass_plug != 0:
+        # the moving parts' feed-forward (the limits' scratch free until the allocation): the body rate it sees
+        for b in range(C):
+            SW[b] = Y[7 * C + b] if sensors else Z[10 * C + b]
+            SW[C + b] = Y[8 * C + b] if sensors else Z[11 * C + b]
+            SW[2 * C + b] = Y[9 * C + b] if sensors else Z[12 * C + b]
+        _plug(mass_plug, -NA, Z, P, U, Z, W6, SW)                    # moving_mass (the controller's)
     if method == PAPER:
         for j in range(6 * C):
             CW[6 + 5 * N + j] = W6[j]
@@ -2322,8 +2468,11 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
     mode = chunk_mode(tag, P, gyro_on, react_on, dt)
+    mass_ff = 0
     if opt[10] != 0:     # moving_mass: the parts' terms replace the servo reaction
         mode = (mode | MODE_MASS) & ~MODE_REACT
+        for b in range(C):
+            mass_ff = int(TAB[1]) if P[V_PFF * C + b] > 0.5 else mass_ff
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     faults = EV.shape[0] > 0
@@ -2338,7 +2487,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
-                           W6, DA, FAST, SAT)
+                           W6, DA, FAST, SAT, mass_ff)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
         derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)

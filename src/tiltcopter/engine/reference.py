@@ -40,7 +40,8 @@ Step ``k`` (``t = k dt``), in order (the wind ``v_wind_W`` of the turbulence sta
    ``y = (p_meas, q_meas, R(q_meas)^T v_hat_W, gyro)`` (the true state with sensors off), the
    reference of step ``k``, the plant's servo angles and motor speeds and, for the disturbance
    observer, the accelerometer sample before step 2's less the estimator's bias estimate (the
-   true specific force of step ``k - 1`` with sensors off); ``omega_ref`` through
+   true specific force of step ``k - 1`` with sensors off), and with ``moving_mass`` the joints'
+   rate states for the moving parts' feed-forward; ``omega_ref`` through
    the E block gives the voltage; at ``k = 0`` the PIDs start from ``initial_state(e(y_0))``;
    ideal joints and motors take the new commands at once (``servo_project``, ``motor_project``
    of the ideal parts: a command holds from its own step on, the limit of a fast servo, not one
@@ -147,7 +148,7 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
     sa, sb, mp, ap = servo_params(vehicle, "alpha"), servo_params(vehicle, "beta"), motor_params(vehicle), aero_params(vehicle)
     if opts.moving_mass:
         check_parts(vehicle)
-    ctl = Controller(vehicle, config)
+    ctl = Controller(vehicle, config, moving_mass=opts.moving_mass)
     filt = wind_filter(wind if wind is not None else Wind(), dt)
     keys = {s: stream_key(seed, s) for s in (STREAM_IMU, STREAM_POSE, STREAM_WIND)}
     est = None
@@ -292,7 +293,8 @@ def reference_loop(vehicle, config, opts: LoopOptions, n_steps: int, x0, ref_row
             if k == 0:
                 state = ctl.initial_state(y, reference)
             ta, tb, w = z[13:13 + N], z[13 + 2 * N:13 + 3 * N], z[13 + 4 * N:13 + 5 * N]
-            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl)
+            alloc, state = ctl.step(state, y, reference, actuators=(ta, tb, w), specific_force=f_ctl,
+                                    joint_rates=(z[13 + N:13 + 2 * N], z[13 + 3 * N:13 + 4 * N]))
             volt = np.where(is_dc & ~zero_v, speed_to_voltage(alloc.omega, w, mp), 0.0)
             u[:4 * N] = np.concatenate([alloc.alpha, alloc.beta, alloc.omega, volt])
             if any_ideal:
