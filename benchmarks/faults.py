@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from tiltcopter import Vehicle
-from tiltcopter.control.config import AllocationConfig, ControllerConfig, DisturbanceConfig
+from tiltcopter.control.config import AllocationConfig, ControllerConfig, DisturbanceConfig, FaultConfig
 from tiltcopter.engine import simulate
 from tiltcopter.metrics import attitude_error_angle
 from tiltcopter.plant.faults import Fault
@@ -38,6 +38,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
                     help="the disturbance observer's force and torque time constants, s (default: off)")
     ap.add_argument("--attitude-bandwidth", type=float, default=10.0, help="the controller's, rad/s (default 10)")
+    ap.add_argument("--detect", type=float, default=None, metavar="RAD_S",
+                    help="the failed-rotor detector's speed deficit, rad/s (FaultConfig.speed_deficit; default: none)")
+    ap.add_argument("--no-present", action="store_true",
+                    help="a rotor out: the exact allocation of the demand (not from the present state)")
+    ap.add_argument("--priority", type=float, default=FaultConfig().priority_weight,
+                    help="FaultConfig.priority_weight (default %(default)g)")
     args = ap.parse_args(argv)
     told = None if args.told == "none" else float(args.told)
     v = Vehicle.from_preset("double-tilt")
@@ -57,8 +63,9 @@ def main(argv=None) -> dict:
     x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
     dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
                                                                               torque_time_constant=args.observer[1])
+    fc = FaultConfig(speed_deficit=args.detect, present_state=not args.no_present, priority_weight=args.priority)
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
-                                       attitude_bandwidth=args.attitude_bandwidth)
+                                       attitude_bandwidth=args.attitude_bandwidth, faults=fc)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
                  ground_z=0.0, gains=cfg)
     wall = time.perf_counter() - t0
@@ -67,28 +74,39 @@ def main(argv=None) -> dict:
           f"{'never' if told is None else f'after {told * 1e3:g} ms'}, disturbance observer "
           f"{'off' if args.observer is None else f'tau_F {args.observer[0]:g} s, tau_M {args.observer[1]:g} s'}; "
           f"{len(refs)} vehicles in one batch, {wall:.1f} s")
-    print(f"{'roll':>5} {'rotor':>5} {'t_fail':>6}  {'peak att. err after [mrad]':>26} {'peak pos. err [mm]':>18}  status")
+    print(f"{'roll':>5} {'rotor':>5} {'t_fail':>6}  {'peak att. err after [mrad]':>26} {'peak pos. err [mm]':>18} "
+          f"{'out after [ms]':>14}  status")
     for b, (roll, i, t) in enumerate(rows):
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         pos = np.linalg.norm(r.state[b, :, 0:3] - r.reference[b, :, 0:3], axis=1)
         after = r.t >= (t if t is not None else 0.0)
         peak = float(np.nanmax(att[after])) if np.any(np.isfinite(att[after])) else float("nan")
         status = r.exit_status(b)
+        # a rotor out (told or detected) is commanded to speed 0 from then on: the first sample of it
+        off = np.flatnonzero(np.any(r.commands[b, :, 2 * v.n_arms:3 * v.n_arms] == 0.0, axis=1))
+        t_out = float(r.t[off[0]]) if off.size else None
         rec = dict(roll_deg=roll, rotor=i, t_fail_s=t, peak_attitude_error_mrad=peak * 1e3,
                    peak_position_error_mm=float(np.nanmax(pos)) * 1e3, status=status[0].name,
-                   exit_time_s=float(status[1]))
+                   exit_time_s=float(status[1]), out_after_ms=None if t_out is None else (t_out - (t or 0.0)) * 1e3)
         out.append(rec)
         print(f"{roll:5.0f} {'-' if i is None else i:>5} {'-' if t is None else f'{t:.1f}':>6}  "
-              f"{rec['peak_attitude_error_mrad']:26.1f} {rec['peak_position_error_mm']:18.1f}  {rec['status']}"
+              f"{rec['peak_attitude_error_mrad']:26.1f} {rec['peak_position_error_mm']:18.1f} "
+              f"{'-' if t_out is None else format(rec['out_after_ms'], '.0f'):>14}  {rec['status']}"
               + ("" if rec["status"] == "FINISHED" else f" at {rec['exit_time_s']:.2f} s"))
     summary = {}
     for roll in args.rolls:
         fl = [x for x in out if x["roll_deg"] == roll and x["rotor"] is not None]
+        calm = [x for x in out if x["roll_deg"] == roll and x["rotor"] is None]
+        outs = [x["out_after_ms"] for x in fl if x["out_after_ms"] is not None]
         summary[f"{roll:g}"] = dict(worst_attitude_error_mrad=max(x["peak_attitude_error_mrad"] for x in fl),
-                                    finished=sum(x["status"] == "FINISHED" for x in fl), flights=len(fl))
-        print(f"roll {roll:g} deg: worst peak attitude error after a failure "
-              f"{summary[f'{roll:g}']['worst_attitude_error_mrad']:.1f} mrad; "
-              f"{summary[f'{roll:g}']['finished']}/{len(fl)} flights finished")
+                                    finished=sum(x["status"] == "FINISHED" for x in fl), flights=len(fl),
+                                    out=len(outs), latest_out_ms=max(outs) if outs else None,
+                                    fault_free_out=sum(x["out_after_ms"] is not None for x in calm))
+        sm = summary[f"{roll:g}"]
+        print(f"roll {roll:g} deg: worst peak attitude error after a failure {sm['worst_attitude_error_mrad']:.1f} mrad; "
+              f"{sm['finished']}/{len(fl)} flights finished; the failed rotor out in {sm['out']}/{len(fl)}"
+              + ("" if not outs else f" (at the latest {sm['latest_out_ms']:.0f} ms after the failure, sampled at 100 Hz)")
+              + f"; a rotor out in {sm['fault_free_out']}/{len(calm)} fault-free flights")
     res = dict(kind=args.kind, told_after_s=told, observer=args.observer, batch=len(refs), wall_s=wall, summary=summary, flights=out)
     print(json.dumps(res))
     return res

@@ -301,11 +301,14 @@ class FoldController:
     rate (Python path: the compiled loop has no rotor schedule yet)."""
 
     def __init__(self, vehicle, ref, dt: float, events, config=None, ramp: float = 1.0):
-        from .control.config import AllocationConfig, AllocationMethod, ControllerConfig
+        from .control.config import AllocationConfig, AllocationMethod, ControllerConfig, FaultConfig
         from .control.controller import Controller
 
+        # a rotor switched off here is braked to rest on purpose, its share handed over beforehand:
+        # the healthy gains and the exact allocation, not the failed-rotor handling
         self.config = config if config is not None else ControllerConfig.for_vehicle(
-            vehicle, allocation=AllocationConfig(method=AllocationMethod.EXACT))
+            vehicle, allocation=AllocationConfig(method=AllocationMethod.EXACT),
+            faults=FaultConfig(present_state=False, attitude_slowdown=1.0))
         self.ctl = Controller(vehicle, self.config)
         self.v, self.ref, self.dt, self.events, self.ramp = vehicle, ref, dt, list(events), ramp
         hover = np.sqrt(vehicle.weight / vehicle.n_arms / vehicle.arrays.k)

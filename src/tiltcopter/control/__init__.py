@@ -8,8 +8,8 @@ from .allocation import (
     RotorGeometry,
     make_allocator,
 )
-from .config import (AllocationConfig, AllocationMethod, ControllerConfig, DisturbanceConfig, EstimatorConfig, PIDGains,
-                     TrimConfig)
+from .config import (AllocationConfig, AllocationMethod, ControllerConfig, DisturbanceConfig, EstimatorConfig, FaultConfig,
+                     PIDGains, TrimConfig)
 from .controller import Controller, ControllerState, Reference
 from .estimator import DelayEstimator
 from .pid import attitude_error, initial_state, pid_step
@@ -20,4 +20,5 @@ __all__ = [
     "make_allocator", "AllocationConfig", "AllocationMethod", "ControllerConfig", "PIDGains",
     "TrimConfig", "attitude_error", "initial_state", "pid_step", "Controller", "ControllerState",
     "Reference", "TrimResult", "trim", "EstimatorConfig", "DisturbanceConfig", "DelayEstimator",
+    "FaultConfig",
 ]

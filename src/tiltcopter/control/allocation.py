@@ -490,6 +490,208 @@ def limit_start(g, n, wc2, a0, b0, F, a, b, T, fixed, pin, resolve_off) -> bool:
     return limit_check(g, n, F, a, b, T, fixed, pin)
 
 
+# ---- after a rotor is out: allocation from the actuators' present state ------------------
+# Plain scalar code as the limits above (the engine compiles these very functions).  A rotor
+# switched off (``wc2`` 0) still spins down and pushes: its wrench at the present angles and speed
+# is taken from the demand; the others' thrusts are fitted along their present directions, since
+# the servos reach the allocated angles only after their lag and rate limit (a thrust meant for the
+# new direction acts along the old one meanwhile).
+PF_EPS = 1e-9
+"""Tikhonov term of the present-state fit, relative to its largest diagonal entry (two parallel
+rotors share a demand equally instead of by round-off)."""
+
+
+def pf_fields(n) -> int:
+    """Scratch of ``present_fit`` for ``n`` rotors."""
+    return 6 * n + n * n + 3 * n + 6
+
+
+def coast_wrench(g, n, wc2, a, b, T, w) -> None:
+    """``w`` (6, N and N m) less, in place, the wrench of every rotor switched off (``wc2`` 0) at its
+    present angles ``a, b`` and thrust ``T`` (N): the force ``F = T R_BA d(a, b)`` and its moment
+    ``rho x F``; no drag torque (a coasting rotor's aerodynamic torque decelerates the rotor, the
+    motor's bridge open passes none to the body)."""
+    for i in range(n):
+        if wc2[i] != 0.0 or T[i] == 0.0:
+            continue
+        o = i * NLG
+        sb = math.sin(b[i])
+        dx, dy, dz = -math.cos(b[i]), math.cos(a[i]) * sb, math.sin(a[i]) * sb
+        Fx = T[i] * (g[o + LG_RBA] * dx + g[o + LG_RBA + 1] * dy + g[o + LG_RBA + 2] * dz)
+        Fy = T[i] * (g[o + LG_RBA + 3] * dx + g[o + LG_RBA + 4] * dy + g[o + LG_RBA + 5] * dz)
+        Fz = T[i] * (g[o + LG_RBA + 6] * dx + g[o + LG_RBA + 7] * dy + g[o + LG_RBA + 8] * dz)
+        rx, ry, rz = g[o + LG_RHO], g[o + LG_RHO + 1], g[o + LG_RHO + 2]
+        w[0] -= Fx
+        w[1] -= Fy
+        w[2] -= Fz
+        w[3] -= ry * Fz - rz * Fy
+        w[4] -= rz * Fx - rx * Fz
+        w[5] -= rx * Fy - ry * Fx
+
+
+def _present_axis(g, o, k, a, b):
+    """Axis ``k`` (arm frame) of a rotor's force in ``present_solve``: for two tilting joints the
+    present direction ``d(a, b)``, then ``dd/db`` and ``(dd/da) / sin b`` (an orthonormal frame);
+    else ``E``'s columns."""
+    if g[o + LG_NE] != 3.0:
+        return g[o + LG_E + 3 * k], g[o + LG_E + 3 * k + 1], g[o + LG_E + 3 * k + 2]
+    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+    if k == 0:
+        return -cb, ca * sb, sa * sb
+    if k == 1:
+        return sb, ca * cb, sa * cb
+    return 0.0, -sa, ca
+
+
+def present_solve(g, n, wc2, a, b, turn, s, r, W, F) -> None:
+    """``limit_solve``'s weighted minimum-norm forces ``F`` (3 n, arm frame) for the scaled wrench
+    ``r``, each rotor's force measured in its present frame (``_present_axis``): the part across
+    its present direction costs ``turn`` times the part along it (the servos must travel for it),
+    ``min sum_i wc2_i^-1 (|f_i . d_i|^2 + turn |f_i x d_i|^2)``; a rotor switched off (``wc2`` 0)
+    gets none.  ``W`` (48) scratch as ``limit_solve``'s."""
+    for j in range(48):
+        W[j] = 0.0
+    for i in range(n):
+        F[3 * i], F[3 * i + 1], F[3 * i + 2] = 0.0, 0.0, 0.0
+        if wc2[i] == 0.0:
+            continue
+        o = i * NLG
+        for k in range(int(g[o + LG_NE])):
+            ex, ey, ez = _present_axis(g, o, k, a[i], b[i])
+            wk = wc2[i] if k == 0 or g[o + LG_NE] != 3.0 else wc2[i] / turn
+            _limit_column(g, o, ex, ey, ez, s, W, 42)
+            for p in range(6):
+                for q in range(p + 1):
+                    W[6 * p + q] += wk * (W[42 + p] * W[42 + q])
+    big = 0.0
+    for j in range(6):
+        big = max(big, W[7 * j])
+    if not big > 0.0:
+        return
+    tol = LIMIT_TOL * big
+    for j in range(6):
+        d = W[7 * j]
+        for k in range(j):
+            d -= W[6 * j + k] * W[6 * j + k]
+        d = math.sqrt(d) if d > tol else 0.0
+        W[7 * j] = d
+        for p in range(j + 1, 6):
+            x = W[6 * p + j]
+            for k in range(j):
+                x -= W[6 * p + k] * W[6 * j + k]
+            W[6 * p + j] = x / d if d > 0.0 else 0.0
+    for j in range(6):
+        x = r[j]
+        for k in range(j):
+            x -= W[6 * j + k] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    for j in range(5, -1, -1):
+        x = W[36 + j]
+        for k in range(j + 1, 6):
+            x -= W[6 * k + j] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    for i in range(n):
+        if wc2[i] == 0.0:
+            continue
+        o = i * NLG
+        for k in range(int(g[o + LG_NE])):
+            ex, ey, ez = _present_axis(g, o, k, a[i], b[i])
+            wk = wc2[i] if k == 0 or g[o + LG_NE] != 3.0 else wc2[i] / turn
+            _limit_column(g, o, ex, ey, ez, s, W, 42)
+            z = 0.0
+            for p in range(6):
+                z += W[42 + p] * W[36 + p]
+            z *= wk
+            F[3 * i] += z * ex
+            F[3 * i + 1] += z * ey
+            F[3 * i + 2] += z * ez
+
+
+def present_fit(g, n, wc2, a, b, ux, uy, uz, pw, s, w, T, W) -> None:
+    """Thrusts ``T`` (N) of the rotors switched on along their present directions ``d(a_i, b_i)``
+    for the wrench ``w`` (6; moments times ``s = 1/l_ref``): weighted least squares in which the
+    torque and the force along the world's up ``u`` (unit, body axes) weigh ``pw`` and the force
+    across ``u`` 1 (the attitude and the height first, the horizontal force given up first),
+    ``min |Q (A T - S w)|^2 + eps |T|^2`` (``eps = PF_EPS`` times the largest diagonal entry), by
+    Cholesky of the normal equations (a pivot below ``LIMIT_TOL`` dropped); a thrust outside its
+    range is fixed at the nearest end and the rest fitted again (at most ``n`` passes).  A rotor
+    switched off gets 0.  ``W`` (``pf_fields(n)``) is scratch: the columns, the normal matrix, the
+    right side, the fixed flags, the solution, the residual."""
+    oc, om, orh, ofx, oy, orr = 0, 6 * n, 6 * n + n * n, 7 * n + n * n, 8 * n + n * n, 9 * n + n * n
+    p2 = pw * pw
+    for i in range(n):
+        T[i] = 0.0
+        W[ofx + i] = 0.0 if wc2[i] != 0.0 else 1.0
+        o = i * NLG
+        sb = math.sin(b[i])
+        _limit_column(g, o, -math.cos(b[i]), math.cos(a[i]) * sb, math.sin(a[i]) * sb, s, W, oc + 6 * i)
+    for _ in range(n + 1):
+        for j in range(6):
+            W[orr + j] = w[j] if j < 3 else s * w[j]
+        for i in range(n):
+            if W[ofx + i] == 1.0 and T[i] != 0.0:
+                for j in range(6):
+                    W[orr + j] -= T[i] * W[oc + 6 * i + j]
+        big = 0.0
+        for p in range(n):
+            cp = oc + 6 * p
+            up = ux * W[cp] + uy * W[cp + 1] + uz * W[cp + 2]
+            ur = ux * W[orr] + uy * W[orr + 1] + uz * W[orr + 2]
+            x = W[cp] * W[orr] + W[cp + 1] * W[orr + 1] + W[cp + 2] * W[orr + 2] + (p2 - 1.0) * up * ur
+            for j in range(3, 6):
+                x += p2 * W[cp + j] * W[orr + j]
+            W[orh + p] = x if W[ofx + p] == 0.0 else 0.0
+            for q in range(p + 1):
+                cq = oc + 6 * q
+                uq = ux * W[cq] + uy * W[cq + 1] + uz * W[cq + 2]
+                x = W[cp] * W[cq] + W[cp + 1] * W[cq + 1] + W[cp + 2] * W[cq + 2] + (p2 - 1.0) * up * uq
+                for j in range(3, 6):
+                    x += p2 * W[cp + j] * W[cq + j]
+                x = x if (W[ofx + p] == 0.0 and W[ofx + q] == 0.0) else 0.0
+                W[om + n * p + q] = x
+            big = max(big, W[om + n * p + p])
+        if not big > 0.0:
+            return
+        for p in range(n):
+            W[om + n * p + p] += PF_EPS * big if W[ofx + p] == 0.0 else 0.0
+        tol = LIMIT_TOL * big
+        for j in range(n):
+            d = W[om + n * j + j]
+            for k in range(j):
+                d -= W[om + n * j + k] * W[om + n * j + k]
+            d = math.sqrt(d) if d > tol else 0.0
+            W[om + n * j + j] = d
+            for p in range(j + 1, n):
+                x = W[om + n * p + j]
+                for k in range(j):
+                    x -= W[om + n * p + k] * W[om + n * j + k]
+                W[om + n * p + j] = x / d if d > 0.0 else 0.0
+        for j in range(n):
+            x = W[orh + j]
+            for k in range(j):
+                x -= W[om + n * j + k] * W[oy + k]
+            W[oy + j] = x / W[om + n * j + j] if W[om + n * j + j] > 0.0 else 0.0
+        for j in range(n - 1, -1, -1):
+            x = W[oy + j]
+            for k in range(j + 1, n):
+                x -= W[om + n * k + j] * W[oy + k]
+            W[oy + j] = x / W[om + n * j + j] if W[om + n * j + j] > 0.0 else 0.0
+        clipped = False
+        for i in range(n):
+            if W[ofx + i] != 0.0:
+                continue
+            o = i * NLG
+            t = W[oy + i]
+            if t > g[o + LG_TMAX] or t < g[o + LG_TMIN]:
+                T[i] = min(max(t, g[o + LG_TMIN]), g[o + LG_TMAX])
+                W[ofx + i] = 1.0
+                clipped = True
+            else:
+                T[i] = t
+        if not clipped:
+            return
+
+
 def limit_geometry(geo: RotorGeometry, lever) -> np.ndarray:
     """The ``NLG`` fields per rotor of the limits (``lever``: ``rho``, (N, 3)), flat ``(N NLG,)``."""
     g = np.zeros((geo.n, NLG))
@@ -655,6 +857,42 @@ class ExactAllocator(_Allocator):
         self._require_finite(F_B, M_B)
         a, b, T = self.solve(np.concatenate([F_B, M_B]), alpha, beta, active)
         return self._result(a, b, T, active)
+
+    def allocate_present(self, F_B, M_B, alpha, beta, omega, active, up_B, priority_weight: float,
+                         turn_weight: float) -> Allocation:
+        """With rotors out (``active`` False), from the actuators' present state: the servos' angles
+        ``alpha, beta`` and the measured speeds ``omega`` (rad/s), (N,) each.  The out rotors' wrench
+        there (``coast_wrench``) is taken from the demand; the angles are those of ``present_solve``'s
+        forces for the rest (turning a rotor's force costs ``turn_weight``), kept within the limits
+        (``_limits``): their targets; the thrusts are ``present_fit``'s along the present directions, with the
+        torque and the force along ``up_B`` weighing ``priority_weight`` (the engine's twin:
+        ``kernels.control_update``'s path for a vehicle with a rotor out)."""
+        g = self.geo
+        n = g.n
+        self._require_finite(F_B, M_B)
+        act = np.asarray(active, dtype=bool)
+        geo = self._limit_geo(self._rest_lever)
+        wcol = self.rotor_weights ** -0.5
+        wc2 = [float(wcol[i] * wcol[i]) if act[i] else 0.0 for i in range(n)]
+        a, b = g.angles(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
+        omega = np.asarray(omega, dtype=float)
+        al, bl = [float(x) for x in a], [float(x) for x in b]
+        w = [float(x) for x in np.concatenate([F_B, M_B])]
+        coast_wrench(geo, n, wc2, al, bl, [float(x) for x in g.k * omega * np.abs(omega)], w)
+        s = 1.0 / g.l_ref
+        r, W6, F = [w[j] if j < 3 else s * w[j] for j in range(6)], [0.0] * 48, [0.0] * (3 * n)
+        present_solve(geo, n, wc2, al, bl, float(turn_weight), s, r, W6, F)
+        a_t, b_t, T_t = np.array(a), np.array(b), np.zeros(n)
+        for i in range(n):
+            if wc2[i] != 0.0:
+                a_t[i], b_t[i], T_t[i] = recover_rotor(g, i, F[3 * i:3 * i + 3], al[i], bl[i])
+        self._limits(np.array(w), a, b, np.array(F).reshape(n, 3), a_t, b_t, T_t, act, self._rest_lever, a, b, False)
+        up = np.asarray(up_B, dtype=float)
+        nu = math.sqrt(float(up[0] * up[0] + up[1] * up[1] + up[2] * up[2]))
+        T, W = [0.0] * n, [0.0] * pf_fields(n)
+        present_fit(geo, n, wc2, al, bl, float(up[0]) / nu, float(up[1]) / nu, float(up[2]) / nu,
+                    float(priority_weight), s, w, T, W)
+        return self._result(a_t, b_t, np.array(T), act)
 
     def solve(self, w, alpha0, beta0, active) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(alpha, beta, thrust)`` (N,) for the stacked wrench ``w = (F_B, M_B)`` (6,)."""

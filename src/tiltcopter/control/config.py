@@ -30,7 +30,8 @@ from ..errors import InputError
 from ..validation import RefusingModel
 
 __all__ = [
-    "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "DisturbanceConfig", "ControllerConfig",
+    "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "DisturbanceConfig", "FaultConfig",
+    "ControllerConfig",
     "TrimConfig", "DEFAULT_SERVO_RATE", "servo_lag", "thrust_max",
 ]
 
@@ -180,6 +181,47 @@ class DisturbanceConfig(_Frozen):
         return cls(force_time_constant=0.008, torque_time_constant=None)
 
 
+class FaultConfig(_Frozen):
+    """What the built-in controller does about a rotor that fails (``plant.faults``).
+
+    A rotor is *out* once the controller is told (``Fault.told_after``) or its detector fires:
+    with ``speed_deficit`` set, a rotor whose measured speed (the ESC's) is more than
+    ``speed_deficit`` rad/s below the speed the controller commanded at the step before is taken
+    out for the rest of the flight, as if told (a healthy motor follows its command within its
+    small-signal lag; a coasting or braking one falls away from it).  With a rotor out and the
+    exact allocator, ``present_state`` allocates from the actuators' present state
+    (``control.allocation``): the out rotor's wrench at its present angles and measured speed
+    (it spins down, still pushing) is taken from the demand, the others' angles are the exact
+    allocation of the rest, and their thrusts are fitted along the directions their servos
+    have now, the torque and the force along the world's up weighing ``priority_weight``
+    against the horizontal force.
+    """
+
+    speed_deficit: float | None = Field(default=None, gt=0)
+    """rad/s: the detector's threshold (``None``: no detector; only being told takes a rotor out)."""
+    present_state: bool = True
+    """Allocate from the present state once a rotor is out (exact allocator); False: the exact
+    allocation of the demand with the rotor at zero thrust."""
+    priority_weight: float = Field(default=30.0, ge=1.0)
+    """Weight of the torque and the vertical force over the horizontal force in the thrust fit."""
+    attitude_slowdown: float = Field(default=0.6, gt=0.0, le=1.0)
+    """Once a rotor is out the attitude PIDs act as a triple pole at this fraction ``r`` of their
+    bandwidth (``kp r^2``, ``ki r^3``, ``kd r``; the integral limit kept): with a rotor lost some
+    torques come from tilting, through the servos' lag and rate limit, and the healthy gains
+    oscillate there (the double-tilt preset at 55 deg roll, 10 rad/s: lost; 6 rad/s: held)."""
+    turn_weight: float = Field(default=30.0, ge=1.0)
+    """Cost of a rotor's force across its present direction over the cost along it, in the
+    allocation of the angles (the servos must travel for it)."""
+
+    @model_validator(mode="after")
+    def _finite(self) -> FaultConfig:
+        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise InputError(f"faults.{name} must be finite, got {v}")
+        return self
+
+
 def thrust_max(vehicle) -> float:
     """Largest total thrust of the rotors, ``sum k_i w_max_i^2``, N."""
     A = vehicle.arrays
@@ -254,6 +296,8 @@ class ControllerConfig(_Frozen):
     """With sensors: what the controller sees (``control.estimator``)."""
     disturbance: DisturbanceConfig = DisturbanceConfig()
     """The disturbance observer (off in a bare config)."""
+    faults: FaultConfig = FaultConfig()
+    """A failed rotor: its detector and the allocation once it is out (``FaultConfig``)."""
 
     @property
     def period(self) -> float:
@@ -265,7 +309,8 @@ class ControllerConfig(_Frozen):
                     rate: float = 250.0, allocation: AllocationConfig | None = None,
                     derivative_filter: float | None = None, lead_time: float | None = None,
                     drag_feedforward: bool = True, estimator: EstimatorConfig | None = None,
-                    disturbance: DisturbanceConfig | None = None) -> ControllerConfig:
+                    disturbance: DisturbanceConfig | None = None, faults: FaultConfig | None = None
+                    ) -> ControllerConfig:
         """Gains from the vehicle's mass (kg) and principal inertia (kg m^2).
 
         ``*_bandwidth`` (rad/s) places a triple pole per axis (module docstring); the
@@ -294,7 +339,8 @@ class ControllerConfig(_Frozen):
                    lead_time=servo_lag(vehicle) if lead_time is None else lead_time,
                    drag_feedforward=drag_feedforward,
                    estimator=EstimatorConfig.tuned() if estimator is None else estimator,
-                   disturbance=DisturbanceConfig() if disturbance is None else disturbance)
+                   disturbance=DisturbanceConfig() if disturbance is None else disturbance,
+                   faults=FaultConfig() if faults is None else faults)
 
     @classmethod
     def for_wind(cls, vehicle, **kwargs) -> ControllerConfig:

@@ -60,9 +60,9 @@ from ..integrate import RotorInputs
 from ..model.kinematics import rotor_forces, thrust_direction
 from ..model.rotations import euler_to_quat, quat_to_euler, quat_to_rot
 from ..validation import QUAT, ROTORS, VEC3, Arg, checked
-from .allocation import Allocation, make_allocator
+from .allocation import Allocation, ExactAllocator, make_allocator
 from .config import ControllerConfig
-from .pid import attitude_error, gain_arrays, initial_state, pid_step
+from .pid import attitude_error, gain_arrays, initial_state, out_gain_arrays, pid_step
 
 __all__ = ["Reference", "ControllerState", "Controller", "lead_rotate"]
 
@@ -109,6 +109,8 @@ class ControllerState:
     beta: np.ndarray
     omega: np.ndarray
     dob: np.ndarray | None = None
+    out: np.ndarray | None = None
+    """Rotors the failed-rotor detector took out (N,) booleans (``config.faults``), ``None``: none yet."""
 
 
 _X = Arg(last=13, ndim=1, what="one rigid-body state")
@@ -128,6 +130,8 @@ class Controller:
         self.config = config if config is not None else ControllerConfig.for_vehicle(vehicle)
         self.allocator = make_allocator(vehicle, self.config.allocation, period=self.config.period)
         self.gains = gain_arrays(self.config)
+        self.out_gains = out_gain_arrays(self.config)
+        """The PID gains once a rotor is out (``config.faults.attitude_slowdown``)."""
         self.active = None if active is None else np.asarray(active, dtype=bool)
         a = vehicle.aero
         self.drag = np.asarray(a.linear_drag, dtype=float) if a is not None else np.zeros(3)
@@ -152,12 +156,13 @@ class Controller:
                                np.zeros(n) if omega is None else np.array(omega, dtype=float))
 
     @checked("self.vehicle", state=_CS, x=_X, reference=_REF)
-    def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None, actuators=None
+    def wrench(self, state: ControllerState, x, reference: Reference, disturbance=None, actuators=None, gains=None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The PIDs and feed-forward only: ``(F_B (3,) N, M_B (3,) N m, new PID state (18,))``;
-        ``disturbance``: the estimates ``(d_W, d_M)`` to subtract (module docstring)."""
+        ``disturbance``: the estimates ``(d_W, d_M)`` to subtract (module docstring); ``gains``
+        ``(kp, ki, kd, tau, i_max)`` (default ``self.gains``)."""
         x = np.asarray(x, dtype=float)
-        kp, ki, kd, tau, i_max = self.gains
+        kp, ki, kd, tau, i_max = self.gains if gains is None else gains
         dt = self.config.period
         e = self.errors(x, reference)
         R_WB = quat_to_rot(x[3:7])
@@ -242,11 +247,27 @@ class Controller:
         x = np.asarray(x, dtype=float)
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
         dist = self.disturbance(state, x, reference, specific_force, (a0, b0, w0)) if self.config.disturbance.enabled else None
-        F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0))
-        alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=self.active,
-                                        up_B=quat_to_rot(x[3:7])[2, :])
+        fc = self.config.faults
+        out = state.out
+        lost = (self.active is not None and not np.all(self.active)) or (out is not None and bool(np.any(out)))
+        # the detector below acts from the next step's PIDs on (the engine's order)
+        F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0), self.out_gains if lost else None)
+        if fc.speed_deficit is not None:
+            # the measured speed this far below the one held since the last step: the rotor is out
+            low = np.asarray(state.omega, dtype=float) - np.asarray(w0, dtype=float) > fc.speed_deficit
+            out = low if out is None else (out | low)
+        active = self.active
+        if out is not None and np.any(out):
+            active = ~out if active is None else (active & ~out)
+        up_B = quat_to_rot(x[3:7])[2, :]
+        if (active is not None and not np.all(active) and fc.present_state
+                and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant):
+            alloc = self.allocator.allocate_present(F_B, M_B, a0, b0, w0, active, up_B, fc.priority_weight,
+                                                    fc.turn_weight)
+        else:
+            alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=active, up_B=up_B)
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_B])
-        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob)
+        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out)
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState
                     ) -> Callable[[float, np.ndarray], RotorInputs]:

@@ -47,6 +47,19 @@ def gain_arrays(config) -> tuple[np.ndarray, ...]:
     return kp, ki, kd, tau, integral_bound(ki, lim)
 
 
+def out_gain_arrays(config) -> tuple[np.ndarray, ...]:
+    """``gain_arrays`` once a rotor is out: the attitude gains slowed by
+    ``r = config.faults.attitude_slowdown`` (``kp r^2``, ``ki r^3``, ``kd r``, the integral limit kept)."""
+    kp, ki, kd, tau, _ = gain_arrays(config)
+    r = config.faults.attitude_slowdown
+    kp, ki, kd = kp.copy(), ki.copy(), kd.copy()
+    kp[3:] *= r * r
+    ki[3:] *= r * r * r
+    kd[3:] *= r
+    lim = np.array(config.position.integral_limit + config.attitude.integral_limit, dtype=float)
+    return kp, ki, kd, tau, integral_bound(ki, lim)
+
+
 def integral_bound(ki: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """``i_max = integral_limit / ki``, the bound of the integral state (inf where ``ki = 0``)."""
     with np.errstate(divide="ignore"):

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import InputError
 from ..control.allocation import ExactAllocator, RotorGeometry
 from ..control.config import AllocationMethod, EstimatorConfig
-from ..control.pid import gain_arrays
+from ..control.pid import gain_arrays, out_gain_arrays
 from ..model.mass import parts_at_rest
 from ..plant.aero import CONFIG_AXES, LINEAR, TABLE, aero_params
 from ..plant.motor import motor_params
@@ -216,6 +216,11 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         dob = config.disturbance
         r[k.V_DOB] = float(dob.enabled)
         r[k.V_DOBF], r[k.V_DOBM] = dob.coefficients(config.period)
+        fc = config.faults
+        for off, arr in zip((k.V_FKP, k.V_FKI, k.V_FKD, k.V_FIMAX), np.array(out_gain_arrays(config))[[0, 1, 2, 4]]):
+            r[off:off + 3] = arr[3:]
+        r[k.V_FDET] = 0.0 if fc.speed_deficit is None else fc.speed_deficit
+        r[k.V_FPRES], r[k.V_FPW], r[k.V_FTURN] = float(fc.present_state), fc.priority_weight, fc.turn_weight
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,

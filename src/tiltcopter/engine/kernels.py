@@ -292,7 +292,12 @@ V_RDRAG, V_RROLL, V_CP = 149, 150, 151
 # moving mass distribution (model.mass): the body's own part's first moment S_0 (3, kg m) and the
 # moving parts' inertia about O at rest (6: xx, yy, zz, xy, xz, yz; J less it is the body part's)
 V_S0, V_JPR = 154, 157
-NV = 163
+# a failed rotor (control.config.FaultConfig): the detector's speed deficit (rad/s, 0: none), the
+# present-state allocation's flag, its priority weight and its turn weight
+V_FDET, V_FPRES, V_FPW, V_FTURN = 163, 164, 165, 166
+# and the attitude PIDs' kp, ki, kd and integral bound (3 each) once a rotor is out (control.pid.out_gain_arrays)
+V_FKP, V_FKI, V_FKD, V_FIMAX = 167, 170, 173, 176
+NV = 179
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -1245,12 +1250,17 @@ _limit_residual = _twin(_alloc.limit_residual)
 _limit_solve = _twin(_alloc.limit_solve, _limit_axis=_limit_axis, _limit_column=_limit_column)
 _limit_check = _twin(_alloc.limit_check, limit_violation=_limit_violation, limit_clip=_limit_clip)
 _limit_start = _twin(_alloc.limit_start, limit_check=_limit_check)
+_coast_wrench = _twin(_alloc.coast_wrench)
+_present_fit = _twin(_alloc.present_fit, _limit_column=_limit_column)
+_present_axis = _twin(_alloc._present_axis)
+_present_solve = _twin(_alloc.present_solve, _present_axis=_present_axis, _limit_column=_limit_column)
 
 
 @nb.njit(forceinline=True, cache=True)
 def sw_fields(N):
-    """Scratch of the limits (``limits``) for ``N`` rotor slots."""
-    return N * (NLG + 8) + 54
+    """Scratch of the limits (``limits``) for ``N`` rotor slots, then of the present-state
+    allocation (``_present``: the measured thrusts, ``present_fit``'s)."""
+    return N * (NLG + 8) + 54 + N + 6 * N + N * N + 3 * N + 6
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -1275,6 +1285,24 @@ def limits(P, N, NA, C, b, w6, a_meas, b_meas, ra, rb, out_a, out_b, out_T, SW, 
     pin = SW[N * (NLG + 7):N * (NLG + 8)]
     r = SW[N * (NLG + 8):N * (NLG + 8) + 6]
     W = SW[N * (NLG + 8) + 6:N * (NLG + 8) + 54]
+    _limit_fill(P, N, NA, C, b, a_meas, b_meas, G, wc2, a0, b0)
+    if not _limit_start(G, NA, wc2, a0, b0, F, out_a, out_b, out_T, fixed, pin, resolve_off):
+        return
+    s = P[V_SCALE * C + b]
+    for _ in range(2 * NA):
+        _limit_residual(G, NA, fixed, out_a, out_b, out_T, w6, s, r)
+        _limit_solve(G, NA, fixed, pin, wc2, s, r, W, F)
+        for i in range(NA):
+            if fixed[i] != 1.0:
+                out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, F[3 * i], F[3 * i + 1], F[3 * i + 2],
+                                                       ra[i], rb[i])
+        if not _limit_check(G, NA, F, out_a, out_b, out_T, fixed, pin):
+            break
+
+
+@nb.njit(forceinline=True, **_LEAF)
+def _limit_fill(P, N, NA, C, b, a_meas, b_meas, G, wc2, a0, b0):
+    """The limits' geometry ``G`` (``NLG`` per rotor), weights ``wc2`` and held angles of vehicle ``b``."""
     for i in range(NA):
         def p(f):
             return P[(NV + f * N) * C + i * C + b]
@@ -1303,18 +1331,42 @@ def limits(P, N, NA, C, b, w6, a_meas, b_meas, ra, rb, out_a, out_b, out_T, SW, 
             G[o + LG_NE] = float(ne)
             for j in range(3 * ne):
                 G[o + LG_E + j] = p(R_E + j)
-    if not _limit_start(G, NA, wc2, a0, b0, F, out_a, out_b, out_T, fixed, pin, resolve_off):
-        return
+
+
+@nb.njit(**_LEAF)
+def _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, ux, uy, uz):
+    """Twin of ``ExactAllocator.allocate_present`` for vehicle ``b`` with a rotor out (``R_WCOL`` 0):
+    the out rotors' wrench at the servos' angles ``am, bm`` and the measured speeds (``Z``) taken
+    from ``w6`` (in place), the angles of the rest from ``present_solve`` within the ``limits``,
+    then the thrusts fitted along the present directions (``present_fit``; ``u`` the world's up in
+    body axes)."""
+    G = SW[0:N * NLG]
+    wc2 = SW[N * (NLG + 4):N * (NLG + 5)]
+    a0 = SW[N * (NLG + 5):N * (NLG + 6)]
+    b0 = SW[N * (NLG + 6):N * (NLG + 7)]
+    o = N * (NLG + 8) + 54
+    Tm = SW[o:o + N]
+    PW = SW[o + N:o + N + 6 * N + N * N + 3 * N + 6]
+    _limit_fill(P, N, NA, C, b, am, bm, G, wc2, a0, b0)
+    for i in range(NA):
+        w = Z[(13 + 4 * N) * C + i * C + b]
+        Tm[i] = P[(NV + R_K * N) * C + i * C + b] * w * abs(w)
+    _coast_wrench(G, NA, wc2, a0, b0, Tm, w6)
+    F = SW[N * NLG:N * (NLG + 3)]
+    r = SW[N * (NLG + 8):N * (NLG + 8) + 6]
+    W = SW[N * (NLG + 8) + 6:N * (NLG + 8) + 54]
     s = P[V_SCALE * C + b]
-    for _ in range(2 * NA):
-        _limit_residual(G, NA, fixed, out_a, out_b, out_T, w6, s, r)
-        _limit_solve(G, NA, fixed, pin, wc2, s, r, W, F)
-        for i in range(NA):
-            if fixed[i] != 1.0:
-                out_a[i], out_b[i], out_T[i] = recover(P, i, N, C, b, F[3 * i], F[3 * i + 1], F[3 * i + 2],
-                                                       ra[i], rb[i])
-        if not _limit_check(G, NA, F, out_a, out_b, out_T, fixed, pin):
-            break
+    for j in range(6):
+        r[j] = w6[j] if j < 3 else s * w6[j]
+    _present_solve(G, NA, wc2, a0, b0, P[V_FTURN * C + b], s, r, W, F)
+    for i in range(NA):
+        oa[i], ob[i], oT[i] = a0[i], b0[i], 0.0
+        if wc2[i] != 0.0:
+            oa[i], ob[i], oT[i] = recover(P, i, N, C, b, F[3 * i], F[3 * i + 1], F[3 * i + 2], am[i], bm[i])
+    limits(P, N, NA, C, b, w6, am, bm, am, bm, oa, ob, oT, SW, False)
+    _limit_fill(P, N, NA, C, b, am, bm, G, wc2, a0, b0)
+    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    _present_fit(G, NA, wc2, a0, b0, ux / nu, uy / nu, uz / nu, P[V_FPW * C + b], P[V_SCALE * C + b], w6, oT, PW)
 
 
 @nb.njit(**_LEAF)
@@ -1792,6 +1844,16 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(3):
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
+    # the failed-rotor detector (control.config.FaultConfig): a rotor whose measured speed is more
+    # than the threshold below the speed held since the last update is out from here on (as told)
+    for b in range(C):
+        thr = P[V_FDET * C + b]
+        if thr > 0.0 and status[b] == RUNNING:
+            for i in range(NA):
+                j = (NV + R_WCOL * N) * C + i * C + b
+                if P[j] != 0.0 and U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b] > thr:
+                    P[j] = 0.0
+                    _out_gains(P, C, b)
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
     # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
@@ -1842,7 +1904,16 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
             if status[b] != RUNNING or (FAST[b] > 0.5 and SAT[b] < 0.5):
                 continue
             _gather(N, NA, C, b, Z, W6, w6, am, bm)
-            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
+            out = False
+            for i in range(NA):
+                out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
+            if out and P[V_FPRES * C + b] > 0.5:
+                # a rotor out: allocated from the present state, the priority along the world's up
+                Q = Y if sensors else Z
+                _, _, _, _, _, _, R20, R21, R22 = _rot(Q[3 * C + b], Q[4 * C + b], Q[5 * C + b], Q[6 * C + b])
+                _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, R20, R21, R22)
+            else:
+                allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
             _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
 
@@ -2113,6 +2184,16 @@ FAULT_COAST, FAULT_BRAKE, FAULT_STUCK_ALPHA, FAULT_STUCK_BETA, FAULT_TOLD = 1, 2
 OPEN_R = 1e300      # ohm: the resistance of an open bridge, so the recorded current (V - K_e w) / R is 0
 
 
+@nb.njit(forceinline=True, **_LEAF)
+def _out_gains(P, C, b):
+    """Vehicle ``b``'s attitude PIDs from here on: the gains for a rotor out (``V_FKP`` ...)."""
+    for j in range(3):
+        P[(V_KP + 3 + j) * C + b] = P[(V_FKP + j) * C + b]
+        P[(V_KI + 3 + j) * C + b] = P[(V_FKI + j) * C + b]
+        P[(V_KD + 3 + j) * C + b] = P[(V_FKD + j) * C + b]
+        P[(V_IMAX + 3 + j) * C + b] = P[(V_FIMAX + j) * C + b]
+
+
 @nb.njit(**_LEAF)
 def apply_faults(tag, k, Z, P, EV):
     """The faults of step ``k``: ``EV`` (events, 3 C) holds per event and vehicle its step, rotor and
@@ -2150,6 +2231,7 @@ def apply_faults(tag, k, Z, P, EV):
                 Z[(13 + (2 * s + 1) * N) * C + i * C + b] = 0.0
             if kind == FAULT_TOLD:
                 P[o + R_WCOL * N * C] = 0.0
+                _out_gains(P, C, b)
 
 
 @nb.njit(**_LEAF)
