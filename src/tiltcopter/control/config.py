@@ -185,10 +185,12 @@ class FaultConfig(_Frozen):
     """What the built-in controller does about a rotor that fails (``plant.faults``).
 
     A rotor is *out* once the controller is told (``Fault.told_after``) or its detector fires:
-    with ``speed_deficit`` set, a rotor whose measured speed (the ESC's) is more than
-    ``speed_deficit`` rad/s below the speed the controller commanded at the step before is taken
-    out for the rest of the flight, as if told (a healthy motor follows its command within its
-    small-signal lag; a coasting or braking one falls away from it).  With a rotor out and the
+    with ``speed_deficit`` set and no rotor out yet, the rotor whose measured speed (the ESC's) is
+    farthest below the speed the controller commanded at the step before, if by more than
+    ``speed_deficit`` rad/s, is taken out for the rest of the flight, as if told (a healthy motor
+    follows its command within its small-signal lag; a coasting or braking one falls away from
+    it).  It detects one failure: with a rotor out the others' commands jump farther than their
+    motors follow at once, and a second rotor lost cannot be flown anyway.  With a rotor out and the
     exact allocator, ``present_state`` allocates from the actuators' present state
     (``control.allocation``): the out rotor's wrench at its present angles and measured speed
     (it spins down, still pushing) is taken from the demand, the others' angles are the exact

@@ -252,10 +252,14 @@ class Controller:
         lost = (self.active is not None and not np.all(self.active)) or (out is not None and bool(np.any(out)))
         # the detector below acts from the next step's PIDs on (the engine's order)
         F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0), self.out_gains if lost else None)
-        if fc.speed_deficit is not None:
-            # the measured speed this far below the one held since the last step: the rotor is out
-            low = np.asarray(state.omega, dtype=float) - np.asarray(w0, dtype=float) > fc.speed_deficit
-            out = low if out is None else (out | low)
+        if fc.speed_deficit is not None and not lost:
+            # while no rotor is out: the one whose measured speed is farthest below the one held since
+            # the last step, by more than the threshold, is out from here on
+            d = np.asarray(state.omega, dtype=float) - np.asarray(w0, dtype=float)
+            i = int(np.argmax(d))
+            if d[i] > fc.speed_deficit:
+                out = np.zeros(d.shape, dtype=bool)
+                out[i] = True
         active = self.active
         if out is not None and np.any(out):
             active = ~out if active is None else (active & ~out)

@@ -1844,16 +1844,24 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(3):
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
-    # the failed-rotor detector (control.config.FaultConfig): a rotor whose measured speed is more
-    # than the threshold below the speed held since the last update is out from here on (as told)
+    # the failed-rotor detector (control.config.FaultConfig): while no rotor is out, the rotor whose
+    # measured speed is farthest below the speed held since the last update, if by more than the
+    # threshold, is out from here on (as told)
     for b in range(C):
         thr = P[V_FDET * C + b]
         if thr > 0.0 and status[b] == RUNNING:
+            worst = -1
+            gap = thr
             for i in range(NA):
-                j = (NV + R_WCOL * N) * C + i * C + b
-                if P[j] != 0.0 and U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b] > thr:
-                    P[j] = 0.0
-                    _out_gains(P, C, b)
+                if P[(NV + R_WCOL * N) * C + i * C + b] == 0.0:
+                    worst = -2
+                    break
+                d = U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b]
+                if d > gap:
+                    worst, gap = i, d
+            if worst >= 0:
+                P[(NV + R_WCOL * N) * C + worst * C + b] = 0.0
+                _out_gains(P, C, b)
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
     # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
