@@ -29,16 +29,16 @@ def close(a, b):
     np.testing.assert_allclose(a / scale, b / scale, rtol=0, atol=RTOL)
 
 
-def compare(vehicle, t_final, faults, *, method="exact", sensors=True, seed=5):
-    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method))
-    r = simulate(vehicle, t_final, reference=REF, gains=cfg, sensors=sensors, seeds=seed, log_rate=1000,
+def compare(vehicle, t_final, faults, *, method="exact", sensors=True, seed=5, faults_config=None, reference=REF):
+    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), faults=faults_config)
+    r = simulate(vehicle, t_final, reference=reference, gains=cfg, sensors=sensors, seeds=seed, log_rate=1000,
                  faults=faults)
     n = int(round(t_final / DT))
     s = vehicle.sensors
     opts = LoopOptions(DT, int(round(1 / (cfg.rate * DT))), int(round(1 / (s.imu.rate_hz * DT))),
                        int(round(1 / (s.pose.rate_hz * DT))), int(np.ceil(s.pose.latency / DT - 1e-9)), 1, sensors,
                        True, True, (-np.inf, 100.0, 100.0, 100.0), True)
-    rt, rows = reference_rows(REF, None, 1, X0[None])
+    rt, rows = reference_rows(reference, None, 1, X0[None])
     idx = np.searchsorted(rt, np.arange(n + 1) * DT + 1e-9 * DT, side="right") - 1
     out = reference_loop(vehicle, cfg, opts, n, X0, rows[0, idx], True, seed, None,
                          fault_events(faults, vehicle.n_arms, DT))
@@ -155,3 +155,193 @@ def test_scenario_file_faults_fly_as_simulate_with_them():
     (one,) = res.values()
     np.testing.assert_array_equal(run.result.state, one.state)
     assert np.all(run.result.commands[0, 26:, 2 * V.n_arms + 2] == 0.0)
+
+
+# ---- a failed rotor detected and held (control.config.FaultConfig) -------------------------------
+def test_detected_failure_and_the_present_state_allocation_equal_reference():
+    """Rotor 2 coasting from 0.05 s of a hover, never told, the detector on (30 rad/s): the loop
+    equals the reference step by step with sensors and noise (the detector, the slowed attitude
+    gains and the allocation from the present state alike); the detector takes out rotor 2 alone,
+    whose speed command is 0 from then on, within 40 ms."""
+    from tiltcopter.control.config import FaultConfig
+
+    r = compare(V, 0.25, [Fault(2, 0.05, "coast")], faults_config=FaultConfig(speed_deficit=30.0),
+                reference=np.r_[X0[:7]])
+    N = V.n_arms
+    zero = r.commands[0, :, 2 * N:3 * N] == 0.0
+    k_out = int(np.argmax(zero[:, 2]))
+    assert 50 < k_out <= 90 and np.all(zero[k_out:, 2]) and not np.any(zero[:, [0, 1, 3]])
+
+
+def _manoeuvre_batch():
+    """The paper's manoeuvre (9 s), one batch: fault-free flights at 0, 30 and 55 deg (two seeds
+    each, with and without the disturbance observer), and five failures, never told or told, each
+    flown with the failed-rotor handling (detector at 30 rad/s, the present-state allocation, the
+    slowed attitude gains) and without it (the exact allocation of the demand with the healthy
+    gains once the rotor is out)."""
+    from tiltcopter.control.config import DisturbanceConfig, FaultConfig
+    from tiltcopter.scenario import PaperManoeuvre
+
+    refs = {roll: PaperManoeuvre(np.radians(roll)).sample(DT) for roll in (0.0, 30.0, 55.0)}
+    dob = DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2)
+    on = FaultConfig(speed_deficit=30.0)
+    off = FaultConfig(speed_deficit=30.0, present_state=False, attitude_slowdown=1.0)
+    cfg = {(d, f): ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"),
+                                                disturbance=dob if d else DisturbanceConfig(), faults=f)
+           for d in (True, False) for f in (on, off)}
+    cases = [(55.0, 1, 0.5, None), (55.0, 0, 2.5, None), (55.0, 3, 4.5, None), (0.0, 2, 5.5, None), (55.0, 2, 6.5, 0.05)]
+    rows = [(roll, None, None, None, d, on) for roll in refs for d in (True, False) for _ in range(2)]
+    rows += [(roll, i, t, told, True, f) for f in (on, off) for roll, i, t, told in cases]
+    faults = [[] if i is None else [Fault(i, t, "coast", told_after=told)] for _, i, t, told, _, _ in rows]
+    x0 = np.r_[refs[0.0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
+    r = simulate([V] * len(rows), 9.0, reference=[refs[row[0]] for row in rows], x0=x0, ground_z=0.0,
+                 gains=[cfg[(d, f)] for *_, d, f in rows], faults=faults, seeds=list(range(10, 10 + len(rows))),
+                 log_rate=1000)
+    return rows, r, on
+
+
+@pytest.fixture(scope="module")
+def manoeuvre_batch():
+    return _manoeuvre_batch()
+
+
+def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoeuvre_batch):
+    """The detector (30 rad/s of speed deficit; a healthy motor's stays below 8 rad/s over the
+    manoeuvre with noisy sensors) takes the failed rotor out within 40 ms of its failure and
+    nothing else: no rotor of a fault-free flight, at any roll, with or without the observer."""
+    from tiltcopter.metrics import attitude_error_angle
+
+    rows, r, on = manoeuvre_batch
+    N = V.n_arms
+    for b, (roll, i, t, told, _, f) in enumerate(rows):
+        zero = r.commands[b, :, 2 * N:3 * N] == 0.0
+        if f is not on:
+            continue
+        if i is None:
+            assert not np.any(zero), (roll, b)
+            att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
+            assert r.status[b] == ExitStatus.FINISHED and np.max(att) < 0.01
+            continue
+        k = int(np.argmax(zero[:, i]))
+        assert np.all(zero[k:, i]) and not np.any(np.delete(zero, i, axis=1))
+        assert 0.0 < r.t[k] - t <= (told if told is not None else 0.04) + 1e-9
+
+
+def test_one_rotor_lost_is_held_within_50_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
+    """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
+    told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
+    after the failure within 50 mrad and its position error within 30 mm; with the exact
+    allocation of the demand and the healthy gains once the rotor is out, some are lost."""
+    from tiltcopter.metrics import attitude_error_angle
+
+    rows, r, on = manoeuvre_batch
+    held, other = [], []
+    for b, (roll, i, t, told, _, f) in enumerate(rows):
+        if i is None:
+            continue
+        att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
+        pos = np.linalg.norm(r.state[b, :, 0:3] - r.reference[b, :, 0:3], axis=1)
+        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.05
+        (held if f is on else other).append((ok, np.nanmax(pos)))
+        if f is on:
+            assert ok and np.nanmax(pos) < 0.03, (roll, i, t, np.nanmax(att[r.t >= t]))
+    assert len(held) == len(other) == 5 and sum(ok for ok, _ in other) <= 3
+
+
+def test_present_fit_is_the_weighted_least_squares_and_present_solve_the_weighted_minimum_norm():
+    """``present_fit`` with no thrust at a bound equals the weighted least-squares solution
+    (torque and force along up weighted ``pw``), with one at its bound the rest fit what it leaves;
+    ``present_solve`` equals ``M^-1 A^T (A M^-1 A^T)^-1 r`` for ``M_i = d d^T + turn (I - d d^T)``;
+    ``coast_wrench`` is a rotor's force and its lever's moment, without its drag torque."""
+    from tiltcopter.control import allocation as al
+
+    g = al.RotorGeometry(V)
+    n = g.n
+    lever = g.levers(g.alpha_fixed, g.beta_fixed)
+    geo = al.limit_geometry(g, lever).tolist()
+    rng = np.random.default_rng(4)
+    s = 1.0 / g.l_ref
+    for trial in range(20):
+        a = np.radians(rng.uniform(40, 140, n))
+        b = np.radians(rng.uniform(40, 140, n))
+        wc2 = [1.0] * n
+        if trial % 2:
+            wc2[trial % n] = 0.0
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        pw = 20.0
+        cols = np.stack([np.r_[g.R_BA[i] @ al._direction(a[i], b[i]),
+                               s * np.cross(lever[i], g.R_BA[i] @ al._direction(a[i], b[i]))
+                               + s * g.c[i] * g.R_BA[i] @ al._direction(a[i], b[i])] for i in range(n)], axis=1)
+        on = np.array(wc2) > 0
+        Q = np.zeros((6, 6))
+        Q[:3, :3] = np.eye(3) + (pw - 1.0) * np.outer(u, u)
+        Q[3:, 3:] = pw * np.eye(3)
+        T_mid = np.full(n, 2.0)
+        w = np.concatenate([cols[:3] @ T_mid, cols[3:] @ T_mid / s]) + 0.3 * rng.normal(size=6)
+        Sw = np.r_[w[:3], s * w[3:]]
+        T, W = [0.0] * n, [0.0] * al.pf_fields(n)
+        al.present_fit(geo, n, wc2, a.tolist(), b.tolist(), *u, pw, s, w.tolist(), T, W)
+        T = np.array(T)
+        x = np.linalg.lstsq(Q @ cols[:, on], Q @ Sw, rcond=None)[0]
+        if np.all((x >= 0) & (x <= g.thrust_max[on])):
+            np.testing.assert_allclose(T[on], x, rtol=1e-6, atol=1e-6)
+        else:
+            hit = on & ((T <= 0.0) | (T >= g.thrust_max))
+            assert hit.any() and np.all((T >= 0) & (T <= g.thrust_max))
+            free = on & ~hit
+            rest = Sw - cols[:, hit] @ T[hit]
+            y = np.linalg.lstsq(Q @ cols[:, free], Q @ rest, rcond=None)[0]
+            if np.all((y >= 0) & (y <= g.thrust_max[free])):
+                np.testing.assert_allclose(T[free], y, rtol=1e-6, atol=1e-6)
+        assert np.all(T[~on] == 0.0)
+        # the turn-weighted minimum norm, in the arm frames
+        turn = 25.0
+        F, W48 = [0.0] * (3 * n), [0.0] * 48
+        al.present_solve(geo, n, wc2, a.tolist(), b.tolist(), turn, s, Sw.tolist(), W48, F)
+        A = np.zeros((6, 3 * n))
+        Minv = np.zeros((3 * n, 3 * n))
+        for i in range(n):
+            R = g.R_BA[i]
+            A[:3, 3 * i:3 * i + 3] = R
+            A[3:, 3 * i:3 * i + 3] = s * (np.cross(lever[i][:, None].T, R.T).T + g.c[i] * R)
+            d = al._direction(a[i], b[i])
+            Minv[3 * i:3 * i + 3, 3 * i:3 * i + 3] = wc2[i] * (np.outer(d, d) + (np.eye(3) - np.outer(d, d)) / turn)
+        z = Minv @ A.T @ np.linalg.solve(A @ Minv @ A.T, Sw)
+        np.testing.assert_allclose(F, z, rtol=1e-9, atol=1e-9 * np.max(np.abs(z)))
+        np.testing.assert_allclose(A @ np.array(F), Sw, atol=1e-9)
+        # a coasting rotor's wrench
+        wl = w.tolist()
+        Tc = [0.0] * n
+        Tc[0] = 1.7
+        al.coast_wrench(geo, n, [0.0] + [1.0] * (n - 1), a.tolist(), b.tolist(), Tc, wl)
+        F0 = 1.7 * g.R_BA[0] @ al._direction(a[0], b[0])
+        np.testing.assert_allclose(w - np.array(wl), np.r_[F0, np.cross(lever[0], F0)], atol=1e-14)
+
+
+def test_present_state_allocation_at_its_own_angles_gives_the_demanded_wrench():
+    """Rotor 0 out and coasting: the allocation's thrusts fitted at the angles it chose before
+    give, at those angles, exactly the demand less the coasting rotor's wrench (the servos have
+    arrived: the fit is the exact allocation there); a bad fault setting is refused with its name."""
+    from tiltcopter.control.allocation import ExactAllocator
+    from tiltcopter.control.config import FaultConfig
+
+    alloc = ExactAllocator(V, AllocationConfig(method="exact"))
+    g = alloc.geo
+    act = np.array([False, True, True, True])
+    F_B, M_B = np.array([0.4, -0.3, 9.9]), np.array([0.02, -0.05, 0.01])
+    a0, b0 = np.full(4, np.pi / 2), np.full(4, np.pi / 2)
+    w_coast = np.array([300.0, 0.0, 0.0, 0.0])
+    first = alloc.allocate_present(F_B, M_B, a0, b0, w_coast, act, np.array([0.0, 0.0, 1.0]), 30.0, 30.0)
+    assert first.within_limits and first.omega[0] == 0.0
+    a1, b1 = first.alpha.copy(), first.beta.copy()
+    a1[0], b1[0] = a0[0], b0[0]
+    again = alloc.allocate_present(F_B, M_B, a1, b1, w_coast, act, np.array([0.0, 0.0, 1.0]), 30.0, 30.0)
+    F, M = g.wrench(a1, b1, np.r_[g.k[0] * 300.0 ** 2, again.thrust[1:]])
+    F0 = g.k[0] * 300.0 ** 2 * g.R_BA[0] @ np.array([0.0, 0.0, 1.0])
+    M -= g.c[0] * F0       # the coasting rotor passes no drag torque to the body
+    np.testing.assert_allclose(np.r_[F, M], np.r_[F_B, M_B], atol=1e-6)
+    with pytest.raises(InputError, match="speed_deficit"):
+        FaultConfig(speed_deficit=-1.0)
+    with pytest.raises(InputError, match="attitude_slowdown"):
+        FaultConfig(attitude_slowdown=1.5)
