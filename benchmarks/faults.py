@@ -2,14 +2,19 @@
 
 Every vehicle of the batch flies the paper's manoeuvre (roll to 0 or 55 deg, hold, 1 m along the
 line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (exact allocation,
-sensors with noise); in each, one rotor's ESC switches off (coasting) at one time, and the allocator
-is told after a latency (``--told``, s) or never (``none``, the default: the controller's feedback,
-with ``--observer`` the disturbance observer, absorbs the lost rotor).  Prints per roll, failed rotor and failure
-time the largest attitude error after the failure (mrad), the largest position error (mm) and the
-exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is one
-JSON object.
-Run: ``python benchmarks/faults.py [--told none|0.05] [--observer 0.02 0.03] [--times 0.5 1.5 ...]
-[--rolls 0 55] [--kind coast|brake]``.
+sensors with noise); in each, one rotor's ESC switches off (coasting) at one time.  The controller
+takes the rotor out when its detector fires (``--detect``, rad/s of speed deficit, default 30;
+``none``: no detector) or when it is told (``--told``, s after the failure; ``none``, the default:
+never), and then allocates from the present state with the attitude gains slowed
+(``control.config.FaultConfig``; ``--no-present``: the exact allocation of the demand instead);
+with neither, its feedback (and with ``--observer`` the disturbance observer) absorbs the lost
+rotor.  Prints per roll, failed rotor and failure time the largest attitude error after the
+failure (mrad), the largest position error (mm), when the rotor was out (its speed command 0,
+ms after the failure, at the log's 100 Hz) and the exit status (the ground at z = 0: a crash is
+HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is
+one JSON object.
+Run: ``python benchmarks/faults.py [--observer 0.2 0.2] [--detect 30|none] [--told none|0.05]
+[--no-present] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake]``.
 """
 
 import argparse
@@ -38,8 +43,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
                     help="the disturbance observer's force and torque time constants, s (default: off)")
     ap.add_argument("--attitude-bandwidth", type=float, default=10.0, help="the controller's, rad/s (default 10)")
-    ap.add_argument("--detect", type=float, default=None, metavar="RAD_S",
-                    help="the failed-rotor detector's speed deficit, rad/s (FaultConfig.speed_deficit; default: none)")
+    ap.add_argument("--detect", default="30", metavar="RAD_S",
+                    help="the failed-rotor detector's speed deficit, rad/s (FaultConfig.speed_deficit; default 30), "
+                         "or 'none' (no detector: only being told takes the rotor out)")
     ap.add_argument("--no-present", action="store_true",
                     help="a rotor out: the exact allocation of the demand (not from the present state)")
     ap.add_argument("--priority", type=float, default=FaultConfig().priority_weight,
@@ -63,7 +69,8 @@ def main(argv=None) -> dict:
     x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
     dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
                                                                               torque_time_constant=args.observer[1])
-    fc = FaultConfig(speed_deficit=args.detect, present_state=not args.no_present, priority_weight=args.priority)
+    detect = None if args.detect == "none" else float(args.detect)
+    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority)
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
@@ -71,7 +78,9 @@ def main(argv=None) -> dict:
     wall = time.perf_counter() - t0
     out = []
     print(f"double-tilt, paper manoeuvre, one rotor {args.kind} at a time, allocator told "
-          f"{'never' if told is None else f'after {told * 1e3:g} ms'}, disturbance observer "
+          f"{'never' if told is None else f'after {told * 1e3:g} ms'}, detector "
+          f"{'off' if detect is None else f'at {detect:g} rad/s'}"
+          f"{'' if fc.present_state else ', the exact allocation of the demand once out'}, disturbance observer "
           f"{'off' if args.observer is None else f'tau_F {args.observer[0]:g} s, tau_M {args.observer[1]:g} s'}; "
           f"{len(refs)} vehicles in one batch, {wall:.1f} s")
     print(f"{'roll':>5} {'rotor':>5} {'t_fail':>6}  {'peak att. err after [mrad]':>26} {'peak pos. err [mm]':>18} "
@@ -107,7 +116,8 @@ def main(argv=None) -> dict:
               f"{sm['finished']}/{len(fl)} flights finished; the failed rotor out in {sm['out']}/{len(fl)}"
               + ("" if not outs else f" (at the latest {sm['latest_out_ms']:.0f} ms after the failure, sampled at 100 Hz)")
               + f"; a rotor out in {sm['fault_free_out']}/{len(calm)} fault-free flights")
-    res = dict(kind=args.kind, told_after_s=told, observer=args.observer, batch=len(refs), wall_s=wall, summary=summary, flights=out)
+    res = dict(kind=args.kind, told_after_s=told, detect_rad_s=detect, present_state=fc.present_state,
+               observer=args.observer, batch=len(refs), wall_s=wall, summary=summary, flights=out)
     print(json.dumps(res))
     return res
 

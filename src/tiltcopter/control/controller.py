@@ -250,8 +250,6 @@ class Controller:
         fc = self.config.faults
         out = state.out
         lost = (self.active is not None and not np.all(self.active)) or (out is not None and bool(np.any(out)))
-        # the detector below acts from the next step's PIDs on (the engine's order)
-        F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0), self.out_gains if lost else None)
         if fc.speed_deficit is not None and not lost:
             # while no rotor is out: the one whose measured speed is farthest below the one held since
             # the last step, by more than the threshold, is out from here on
@@ -260,6 +258,8 @@ class Controller:
             if d[i] > fc.speed_deficit:
                 out = np.zeros(d.shape, dtype=bool)
                 out[i] = True
+                lost = True
+        F_B, M_B, pid = self.wrench(state, x, reference, dist, (a0, b0, w0), self.out_gains if lost else None)
         active = self.active
         if out is not None and np.any(out):
             active = ~out if active is None else (active & ~out)

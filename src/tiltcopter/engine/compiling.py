@@ -311,6 +311,7 @@ def leaf_kernels(C: int, N: int) -> list:
     calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
              (k.wind_set, (tag, P, U, XW, x)),
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
+             (k.detect_faults, (tag, Z, P, U, status)),
              (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW)),
              (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
              (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),

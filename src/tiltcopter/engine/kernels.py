@@ -1844,24 +1844,6 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(3):
             S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
 
-    # the failed-rotor detector (control.config.FaultConfig): while no rotor is out, the rotor whose
-    # measured speed is farthest below the speed held since the last update, if by more than the
-    # threshold, is out from here on (as told)
-    for b in range(C):
-        thr = P[V_FDET * C + b]
-        if thr > 0.0 and status[b] == RUNNING:
-            worst = -1
-            gap = thr
-            for i in range(NA):
-                if P[(NV + R_WCOL * N) * C + i * C + b] == 0.0:
-                    worst = -2
-                    break
-                d = U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b]
-                if d > gap:
-                    worst, gap = i, d
-            if worst >= 0:
-                P[(NV + R_WCOL * N) * C + worst * C + b] = 0.0
-                _out_gains(P, C, b)
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
     # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
@@ -2243,6 +2225,32 @@ def apply_faults(tag, k, Z, P, EV):
 
 
 @nb.njit(**_LEAF)
+def detect_faults(tag, Z, P, U, status):
+    """The failed-rotor detector (``control.config.FaultConfig``), at a control update before the
+    controller: while no rotor of a vehicle is out, the rotor whose measured speed is farthest below
+    the speed held since the last update, if by more than ``V_FDET``, is out from here on (as told:
+    its weight column 0, the attitude gains for a rotor out)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    for b in range(C):
+        thr = P[V_FDET * C + b]
+        if thr > 0.0 and status[b] == RUNNING:
+            worst = -1
+            gap = thr
+            for i in range(NA):
+                if P[(NV + R_WCOL * N) * C + i * C + b] == 0.0:
+                    worst = -2
+                    break
+                d = U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b]
+                if d > gap:
+                    worst, gap = i, d
+            if worst >= 0:
+                P[(NV + R_WCOL * N) * C + worst * C + b] = 0.0
+                _out_gains(P, C, b)
+
+
+@nb.njit(**_LEAF)
 def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     """Mark vehicles that left the envelope; ``limits`` = (ground_z, bound, max_speed, max_rate)."""
     C = len(tag[0])
@@ -2341,6 +2349,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     alive = C
     kend = k1 + 1 if k1 == n_steps else k1
     faults = EV.shape[0] > 0
+    detect = False      # a vehicle with the failed-rotor detector on
+    for b in range(C):
+        detect = detect or P[V_FDET * C + b] > 0.0
     for k in range(k0, kend):
         ref_row = ref_idx[k]
         if faults:
@@ -2351,6 +2362,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
+            if detect:
+                detect_faults(tag, Z, P, U, status)
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
