@@ -14,7 +14,7 @@ ms after the failure, at the log's 100 Hz) and the exit status (the ground at z 
 HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is
 one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2] [--detect 30|none] [--told none|0.05]
-[--no-present] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake]``.
+[--no-present] [--attitude-slowdown 0.6] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake]``.
 """
 
 import argparse
@@ -48,6 +48,8 @@ def main(argv=None) -> dict:
                          "or 'none' (no detector: only being told takes the rotor out)")
     ap.add_argument("--no-present", action="store_true",
                     help="a rotor out: the exact allocation of the demand (not from the present state)")
+    ap.add_argument("--attitude-slowdown", type=float, default=FaultConfig().attitude_slowdown,
+                    help="FaultConfig.attitude_slowdown once a rotor is out (default %(default)g; 1: the healthy gains)")
     ap.add_argument("--priority", type=float, default=FaultConfig().priority_weight,
                     help="FaultConfig.priority_weight (default %(default)g)")
     args = ap.parse_args(argv)
@@ -70,7 +72,8 @@ def main(argv=None) -> dict:
     dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
                                                                               torque_time_constant=args.observer[1])
     detect = None if args.detect == "none" else float(args.detect)
-    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority)
+    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority,
+                     attitude_slowdown=args.attitude_slowdown)
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
