@@ -46,6 +46,12 @@ body rate ``w`` of ``x``::
 feed-forward does not already cancel), and they are subtracted from the wrench: ``F_W -= d_W`` (before the lead rotation),
 ``M_B -= d_M``; the allocator so makes the rotors cancel the disturbance.  The estimates stay
 where they are at a step without ``f_B``.
+
+A failed rotor (``config.faults``, ``FaultConfig``): a rotor is out once the controller is told
+(``active``) or its detector takes it out (``ControllerState.out``: at the start of a step, while
+no rotor is out, the rotor whose measured speed is farthest below the previous step's command,
+by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed)
+and the exact allocator allocates from the present state (``ExactAllocator.allocate_present``).
 """
 
 from __future__ import annotations

@@ -12,10 +12,11 @@ lasts to the end of the flight:
 * ``"stuck-alpha"``, ``"stuck-beta"``: the joint's servo holds the angle it has at ``time``
   (travel and rate 0 from then on).
 
-``told_after`` (s, or None): the controller is told the rotor is out that long after the fault
-(the allocator takes it out of its rotor subset, ``control.allocation``'s limits, and solves the
-wrench with the others); None: never told.  A stuck servo is not told (the allocator keeps
-commanding it; the angle it gets is the stuck one).
+``told_after`` (s, or None): the controller is told the rotor is out that long after the fault;
+None: never told (the controller's own detector, ``control.config.FaultConfig.speed_deficit``,
+may take it out).  Once out, the built-in controller holds the vehicle on the others
+(``FaultConfig``: the allocation from the present state, the attitude gains slowed).  A stuck
+servo is not told (the allocator keeps commanding it; the angle it gets is the stuck one).
 
 The compiled engine and the reference loop apply the same events (``fault_events``).
 """
