@@ -318,6 +318,7 @@ NR = 123
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
 PLUG_PAPER = 11     # opt: the address of the paper allocator's plug-in (engine.plugins)
+PLUG_FAULTS = 12    # opt: the address of the present-state allocation's plug-in (faults_update), 0: none
 TAB_PLUGS = 3       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
@@ -1943,19 +1944,49 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for b in range(C):
             if status[b] != RUNNING or (FAST[b] > 0.5 and SAT[b] < 0.5):
                 continue
-            _gather(N, NA, C, b, Z, W6, w6, am, bm)
             out = False
             for i in range(NA):
                 out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
             if out and P[V_FPRES * C + b] > 0.5:
-                # a rotor out: allocated from the present state, the priority along the world's up
-                Q = Y if sensors else Z
-                _, _, _, _, _, _, R20, R21, R22 = _rot(Q[3 * C + b], Q[4 * C + b], Q[5 * C + b], Q[6 * C + b])
-                _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, R20, R21, R22)
-            else:
-                allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
+                # a rotor out: the present-state allocation's plug-in allocates (faults_update)
+                for j in range(6):
+                    CW[6 + 5 * N + j * C + b] = W6[j * C + b]
+                continue
+            _gather(N, NA, C, b, Z, W6, w6, am, bm)
+            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
             _hold(N, NA, C, b, P, U, oa, ob, oT)
     esc(tag, Z, P, U)
+
+
+@nb.njit(**_OPT)
+def faults_update(tag, Z, P, U, status, CW, Q):
+    """The allocation from the present state (``_present``) of every running vehicle with a rotor
+    out and ``V_FPRES`` set, from the wrench ``control_update`` left in ``CW`` (its per-vehicle
+    allocation skipped them), the world's up from the attitude in ``Q`` (the measurement, or the
+    state without sensors), then the E block again (a plug-in: off the first flight's compile)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    w6, am, bm = CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
+    oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
+    W6 = CW[6 + 5 * N:6 + 5 * N + 6 * C]
+    SW = CW[6 + 5 * N + 6 * C:6 + 5 * N + 6 * C + sw_fields(N)]
+    done = False
+    for b in range(C):
+        if status[b] != RUNNING or P[V_FPRES * C + b] < 0.5:
+            continue
+        out = False
+        for i in range(NA):
+            out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
+        if not out:
+            continue
+        _gather(N, NA, C, b, Z, W6, w6, am, bm)
+        _, _, _, _, _, _, R20, R21, R22 = _rot(Q[3 * C + b], Q[4 * C + b], Q[5 * C + b], Q[6 * C + b])
+        _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, R20, R21, R22)
+        _hold(N, NA, C, b, P, U, oa, ob, oT)
+        done = True
+    if done:
+        esc(tag, Z, P, U)
 
 
 @nb.njit(forceinline=True, **_LEAF)
@@ -2366,7 +2397,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     """Steps ``k0 <= k < k1`` of one chunk (``t = k dt``), and the observation at ``k1`` when it
     is ``n_steps``; returns the number still running.  ``opt`` (int64): ctl_every, imu_every,
     pose_every, D, log_every, sensors, wind_on, gyroscopic, method, servo_reaction, moving_mass,
-    the paper allocator's plug-in (``PLUG_PAPER``); ``TAB`` the aerodynamic tables
+    the paper allocator's plug-in (``PLUG_PAPER``), the present-state allocation's (``PLUG_FAULTS``); ``TAB`` the aerodynamic tables
     (``table_lookup``) after the plug-ins' addresses (``TAB[0]`` the tables', ``TAB[1]`` the moving
     mass distribution's).  Each step: wind, sensors
     (unless ``presensed`` at ``k0``), controller (``ctl_on``), first stage, accelerometer,
@@ -2419,6 +2450,8 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                            W6, DA, FAST, SAT)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
+            elif opt[PLUG_FAULTS] != 0:
+                _plug(opt[PLUG_FAULTS], NA, Z, P, U, status, CW, Y if sensors else Z)     # faults_update
         derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
         if sensors:
             sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)

@@ -67,11 +67,22 @@ def _aero(C: int, NM: int):
     return plug
 
 
-_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass, "aero": _aero}
+def _faults(C: int, NM: int):
+    tag0, slots = (0,) * C, (0,) * NM
+
+    @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
+    def plug(NA, z, nz, p, n_p, u, nu, st, nst, cw, ncw, q, nq):
+        k.faults_update((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
+                        nb.carray(u, nu, np.float64), nb.carray(st, nst, np.int64), nb.carray(cw, ncw, np.float64),
+                        nb.carray(q, nq, np.float64))
+    return plug
+
+
+_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass, "aero": _aero, "faults": _faults}
 
 
 def address(name: str, C: int, NM: int) -> int:
-    """The address of plug-in ``name`` ("paper", "tables", "mass", "aero") for chunk width ``C`` and ``NM`` rotor
+    """The address of plug-in ``name`` ("paper", "tables", "mass", "aero", "faults") for chunk width ``C`` and ``NM`` rotor
     slots, compiled (or loaded from the cache) on first use, with the compile notice."""
     key = (name, C, NM)
     if key not in _DONE:

@@ -520,7 +520,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         if len(seed_list) != B:
             raise InputError(f"seeds must be one int or {B} ints, got {len(seed_list)}")
 
-    from ..plant.faults import fault_events, fault_lists
+    from ..plant.faults import TOLD, fault_events, fault_lists
 
     events = [fault_events(f, N, dt) for f in fault_lists(faults, B)]
     n_ev = max(len(e) for e in events)
@@ -579,9 +579,14 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         ground_z = float(X0[:, 2].min()) - GROUND_BELOW_START
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
-                    method, int(servo_reaction), int(moving_mass), 0], dtype=np.int64)
+                    method, int(servo_reaction), int(moving_mass), 0, 0], dtype=np.int64)
     if method == k.PAPER:
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
+    # a rotor can be out (told, or a detector on) in a vehicle that allocates from the present state then
+    told = any(np.any(e[:, 2] == TOLD) for e in events)
+    if method == k.EXACT and np.any(P[:, k.V_FPRES * C:(k.V_FPRES + 1) * C] > 0.5) and (
+            told or np.any(P[:, k.V_FDET * C:(k.V_FDET + 1) * C] > 0.0)):
+        opt[k.PLUG_FAULTS] = plugins.address("faults", C, rotor_slots(N))
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
