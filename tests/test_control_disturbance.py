@@ -11,7 +11,7 @@ from tiltcopter.control.config import (AllocationConfig, ControllerConfig, Distu
                                        default_pid_arrays, thrust_max)
 from tiltcopter.control.controller import Controller, Reference
 from tiltcopter.engine import simulate
-from tiltcopter.model.kinematics import rotor_forces
+from tiltcopter.model.kinematics import rotor_forces, rotor_moments
 from tiltcopter.model.rotations import euler_to_quat, quat_to_rot
 from tiltcopter.plant.wind import Wind
 
@@ -25,45 +25,118 @@ def settling_steps(a: float, fraction: float = 0.02) -> int:
     return math.ceil(math.log(fraction) / math.log(a))
 
 
+def cascade_settling_steps(a: float, fraction: float = 0.02) -> int:
+    """Updates until two equal first-order stages on a constant (``1 - a^n - n (1 - a) a^n``) are within ``fraction``."""
+    n = 1
+    while a ** n + n * (1.0 - a) * a ** n > fraction:
+        n += 1
+    return n
+
+
+def hold_flight(ctl, n_steps, F_ext, M_ext, *, rng=None, servo_lag=0.0):
+    """A body held at a tilted hover pose under a constant external force (world) and torque
+    (body): the accelerometer reads ``(F_rot + R^T F_ext) / m`` and the gyro integrates
+    ``J dw/dt = M_rot + M_ext - w x J w``, the rotors' torque averaged over the step.  The
+    actuators reach each command at once, or with ``servo_lag`` (s) as a first-order lag.  With
+    ``rng`` the gyro and accelerometer carry the preset's white noise at its IMU rate and the
+    gyro its turn-on bias.  Returns the estimates ``d_W``, ``d_M`` per update (n_steps - 1, 3)."""
+    T = ctl.config.period
+    imu = V.sensors.imu
+    s_g, s_a = imu.gyro_noise_density * math.sqrt(imu.rate_hz), imu.accel_noise_density * math.sqrt(imu.rate_hz)
+    q = euler_to_quat(0.4, -0.2, 0.3)
+    R = quat_to_rot(q)
+    ref = Reference(np.zeros(3), q)
+    J, Jinv = V.arrays.J, V.arrays.J_inv
+    w = np.zeros(3)
+    bias = np.array([1.0, -1.0, 0.5]) * imu.gyro_turn_on_bias if rng is not None else np.zeros(3)
+    x = np.r_[np.zeros(3), q, np.zeros(3), w]
+    state = ctl.initial_state(x, ref)
+    alloc, state = ctl.step(state, x, ref)
+    act = (alloc.alpha, alloc.beta, alloc.omega)
+    k = 1.0 - math.exp(-T / servo_lag) if servo_lag > 0 else 1.0
+    M_act = rotor_moments(V, *act).sum(axis=0)
+    d_W, d_M = [], []
+    for _ in range(1, n_steps):
+        new = tuple(p + k * (c - p) for p, c in zip(act, (alloc.alpha, alloc.beta, alloc.omega)))
+        M_new = rotor_moments(V, *new).sum(axis=0)
+        w = w + T * (Jinv @ (0.5 * (M_act + M_new) + M_ext - np.cross(w, J @ w)))
+        act, M_act = new, M_new
+        f_B = (rotor_forces(V, *act).sum(axis=0) + R.T @ F_ext) / V.mass
+        gyro = w.copy()
+        if rng is not None:
+            gyro = gyro + bias + s_g * rng.standard_normal(3)
+            f_B = f_B + s_a * rng.standard_normal(3)
+        x = np.r_[np.zeros(3), q, np.zeros(3), gyro]
+        alloc, state = ctl.step(state, x, ref, actuators=act, specific_force=f_B)
+        d_W.append(state.dob[0:3].copy())
+        d_M.append(state.dob[3:6].copy())
+    return np.array(d_W), np.array(d_M)
+
+
+F_EXT, M_EXT = np.array([1.5, -2.0, 0.8]), np.array([0.03, -0.02, 0.01])
+
+
 def test_estimate_equals_a_constant_force_and_torque_within_its_settling_time():
-    """A body held at a tilted hover pose, with ideal actuators (the rotors make the allocated
-    forces) under a constant external force (world) and torque (body): the accelerometer reads
-    ``(F_rot + R^T F_ext) / m`` and the gyro integrates ``J dw/dt = M + M_ext - w x J w``.  The
-    force estimate follows the first-order filter's closed form ``(1 - a^n) F_ext`` exactly; both
-    estimates are within 2 % after the filter's settling time ``ceil(ln 0.02 / ln a)`` control
-    periods (0.204 s at 50 ms and 250 Hz), and the force estimate not a period earlier."""
+    """Without noise the force estimate follows the first-order filter's closed form
+    ``(1 - a^n) F_ext`` and the torque estimate the second-order one ``(1 - a^n - n (1 - a) a^n)
+    M_ext``; each is within 2 % after its settling time (force: ``ceil(ln 0.02 / ln a)`` periods,
+    0.204 s at 50 ms; torque: 0.304 s at 50 ms a stage, 250 Hz), and not a period earlier."""
     cfg = ControllerConfig.for_vehicle(V, allocation=EXACT,
                                        disturbance=DisturbanceConfig(force_time_constant=TAU, torque_time_constant=TAU))
     ctl = Controller(V, cfg)
     T = cfg.period
     a_F, a_M = cfg.disturbance.coefficients(T)
-    assert a_F == pytest.approx(TAU / (TAU + T))
-    n_settle = settling_steps(a_F)
-    assert n_settle * T == pytest.approx(0.204)
-    q = euler_to_quat(0.4, -0.2, 0.3)
-    R = quat_to_rot(q)
-    F_ext, M_ext = np.array([1.5, -2.0, 0.8]), np.array([0.03, -0.02, 0.01])
-    ref = Reference(np.zeros(3), q)
-    J, Jinv = V.arrays.J, V.arrays.J_inv
-    w = np.zeros(3)
-    x = np.r_[np.zeros(3), q, np.zeros(3), w]
-    state = ctl.initial_state(x, ref)
-    alloc, state = ctl.step(state, x, ref)
-    M_prev = state.dob[9:12]
-    errs_F, errs_M = [], []
-    for n in range(1, 3 * n_settle):
-        act = (alloc.alpha, alloc.beta, alloc.omega)
-        f_B = (rotor_forces(V, *act).sum(axis=0) + R.T @ F_ext) / V.mass
-        w = w + T * (Jinv @ (M_prev + M_ext - np.cross(w, J @ w)))
-        x = np.r_[np.zeros(3), q, np.zeros(3), w]
-        alloc, state = ctl.step(state, x, ref, actuators=act, specific_force=f_B)
-        d_W, d_M, M_prev = state.dob[0:3], state.dob[3:6], state.dob[9:12]
-        np.testing.assert_allclose(d_W, (1.0 - a_F ** n) * F_ext, rtol=1e-9, atol=1e-12)
-        errs_F.append(np.linalg.norm(d_W - F_ext) / np.linalg.norm(F_ext))
-        errs_M.append(np.linalg.norm(d_M - M_ext) / np.linalg.norm(M_ext))
-    assert errs_F[n_settle - 2] > 0.02 >= errs_F[n_settle - 1]
-    assert max(errs_F[n_settle - 1:]) <= 0.02 and max(errs_M[n_settle - 1:]) <= 0.02
+    assert a_F == pytest.approx(TAU / (TAU + T)) and a_M == a_F
+    n_F, n_M = settling_steps(a_F), cascade_settling_steps(a_M)
+    assert n_F * T == pytest.approx(0.204) and n_M * T == pytest.approx(0.304)
+    d_W, d_M = hold_flight(ctl, 3 * n_M, F_EXT, M_EXT)
+    n = np.arange(1, len(d_W) + 1)[:, None]
+    np.testing.assert_allclose(d_W, (1.0 - a_F ** n) * F_EXT, rtol=1e-9, atol=1e-12)
+    # the residual: the body's w x J w, taken at the step's end by the estimate and at its start by
+    # this plant
+    np.testing.assert_allclose(d_M, (1.0 - a_M ** n - n * (1.0 - a_M) * a_M ** n) * M_EXT, rtol=0, atol=5e-6)
+    errs_F = np.linalg.norm(d_W - F_EXT, axis=1) / np.linalg.norm(F_EXT)
+    errs_M = np.linalg.norm(d_M - M_EXT, axis=1) / np.linalg.norm(M_EXT)
+    assert errs_F[n_F - 2] > 0.02 >= errs_F[n_F - 1] and max(errs_F[n_F - 1:]) <= 0.02
+    assert errs_M[n_M - 2] > 0.02 >= errs_M[n_M - 1] and max(errs_M[n_M - 1:]) <= 0.02
     assert errs_M[-1] < 1e-3
+
+
+@pytest.mark.parametrize("servo_lag", [0.0, 1.0 / (2 * np.pi * 5.0)], ids=["ideal", "lagging"])
+def test_torque_estimate_holds_with_noisy_sensors_and_lagging_actuators(servo_lag):
+    """With the preset's gyro and accelerometer noise (and the gyro's turn-on bias), and the
+    actuators lagging as the preset's 5 Hz servos: once settled (0.128 s for the tuned torque
+    filter, 20 ms a stage) the torque estimate stays within 5 standard deviations of its filtered
+    noise (closed form below: about 1.1 mN m) of the applied torque, and its mean over 2 s within
+    2 %; the force estimate likewise.  Measured against the commanded torque instead (the
+    observer before), the actuators' lag closed a loop that integrated the gyro's noise."""
+    tau = 0.02
+    cfg = ControllerConfig.for_vehicle(V, allocation=EXACT,
+                                       disturbance=DisturbanceConfig(force_time_constant=tau, torque_time_constant=tau))
+    ctl = Controller(V, cfg)
+    T = cfg.period
+    a = tau / (tau + T)
+    n_M = cascade_settling_steps(a)
+    assert n_M * T == pytest.approx(0.128)
+    imu = V.sensors.imu
+    s_g, s_a = imu.gyro_noise_density * math.sqrt(imu.rate_hz), imu.accel_noise_density * math.sqrt(imu.rate_hz)
+    # the torque estimate's noise: the gyro's difference J (n_k - n_k-1) / T through both stages
+    h, m1, d = [], 0.0, 0.0
+    for u in [1.0, -1.0] + [0.0] * 2000:
+        m1 = a * m1 + (1.0 - a) * u
+        d = a * d + (1.0 - a) * m1
+        h.append(d)
+    sig_M = np.max(np.diag(V.arrays.J)) / T * s_g * math.sqrt(np.sum(np.square(h)))
+    sig_F = V.mass * s_a * math.sqrt((1.0 - a) / (1.0 + a))
+    assert 0.5e-3 < sig_M < 2e-3
+    d_W, d_M = hold_flight(ctl, n_M + 500, F_EXT, M_EXT, rng=np.random.default_rng(5), servo_lag=servo_lag)
+    late_M, late_F = d_M[n_M - 1:], d_W[n_M - 1:]
+    assert np.max(np.abs(late_M - M_EXT)) < 5 * sig_M + 0.02 * np.max(np.abs(M_EXT))
+    assert np.max(np.abs(late_F - F_EXT)) < 5 * sig_F + 0.02 * np.max(np.abs(F_EXT))
+    np.testing.assert_allclose(late_M.mean(axis=0), M_EXT, rtol=0, atol=0.02 * np.linalg.norm(M_EXT))
+    np.testing.assert_allclose(late_F.mean(axis=0), F_EXT, rtol=0, atol=0.02 * np.linalg.norm(F_EXT))
+    # not flat: the noise is there
+    assert np.std(late_M[:, 0]) > 0.2 * sig_M
 
 
 def test_observer_off_leaves_the_wrench_as_without_it():

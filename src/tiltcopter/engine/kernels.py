@@ -238,7 +238,7 @@ class _NoAliasCompiler(_Compiler):
 _LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
 
 NX = 13
-NPID = 30
+NPID = 33
 NREF = 19          # p (3), v (3), a (3), q (4), omega (3), domega (3)
 NWR = 6
 NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
@@ -1636,6 +1636,40 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
     return out
 
 
+@nb.njit(forceinline=True, **_LEAF)
+def _rotor_torques(N, NA, C, Z, P, W6):
+    """``W6[3..5]``: every vehicle's rotors' torque ``r x T n + spin b w|w| n`` at the plant's servo
+    angles and motor speeds (``_rotor``'s geometry; no gyroscopic, reaction or motor-acceleration term)."""
+    for j in range(3, 6):
+        for b in range(C):
+            W6[j * C + b] = 0.0
+    for i in range(NA):
+        Zi, Pi = _at(Z, i * C), _at(P, i * C)
+        for b in range(C):
+            def p(f):
+                return Pi[(NV + f * N) * C + b]
+            sa, ca = sincos(Zi[(13) * C + b])
+            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
+            w = Zi[(13 + 4 * N) * C + b]
+            r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+            gx, gy, gz = ca * p(R_RBA + 1) + sa * p(R_RBA + 2), ca * p(R_RBA + 4) + sa * p(R_RBA + 5), ca * p(R_RBA + 7) + sa * p(R_RBA + 8)
+            hx, hy, hz = sa * p(R_RBA + 1) - ca * p(R_RBA + 2), sa * p(R_RBA + 4) - ca * p(R_RBA + 5), sa * p(R_RBA + 7) - ca * p(R_RBA + 8)
+            Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
+            l0, l2 = p(R_LP), p(R_LP + 2)
+            ax = p(R_L) - (cb * l0 + sb * l2)
+            m1 = p(R_L + 1) + p(R_LP + 1)
+            m2 = p(R_L + 2) + (sb * l0 - cb * l2)
+            rx = p(R_OFF) + ax * r00 + m2 * gx + m1 * hx
+            ry = p(R_OFF + 1) + ax * r10 + m2 * gy + m1 * hy
+            rz = p(R_OFF + 2) + ax * r20 + m2 * gz + m1 * hz
+            ww = w * abs(w)
+            T = p(R_K) * ww
+            Q = p(R_SPIN) * p(R_B) * ww
+            W6[3 * C + b] += (ry * Dz - rz * Dy) * T + Q * Dx
+            W6[4 * C + b] += (rz * Dx - rx * Dz) * T + Q * Dy
+            W6[5 * C + b] += (rx * Dy - ry * Dx) * T + Q * Dz
+
+
 @nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
@@ -1672,6 +1706,13 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
             W6[b] += T * (sb * (ca * pr(R_RBA + 1) + sa * pr(R_RBA + 2)) - cb * pr(R_RBA))
             W6[C + b] += T * (sb * (ca * pr(R_RBA + 4) + sa * pr(R_RBA + 5)) - cb * pr(R_RBA + 3))
             W6[2 * C + b] += T * (sb * (ca * pr(R_RBA + 7) + sa * pr(R_RBA + 8)) - cb * pr(R_RBA + 6))
+    # the rotors' torque there too (``model.kinematics.rotor_moments`` summed), where a vehicle of the
+    # chunk estimates the torque (a_M < 1); in W6[3..5] until the vehicle's wrench is written
+    tq = False
+    for b in range(C):
+        tq |= (P[V_DOB * C + b] > 0.5) & (P[V_DOBM * C + b] < 1.0)
+    if tq:
+        _rotor_torques(N, NA, C, Z, P, W6)
     if k == 0:
         for j in range(6):
             for b in range(C):
@@ -1679,6 +1720,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 S[j * C + b] = 0.0 if run else S[j * C + b]
                 S[(12 + j) * C + b] = 0.0 if run else S[(12 + j) * C + b]
                 S[(18 + j) * C + b] = 0.0 if run else S[(18 + j) * C + b]
+        for j in range(3):
+            for b in range(C):
+                S[(30 + j) * C + b] = 0.0 if status[b] == RUNNING else S[(30 + j) * C + b]
     for b in range(C):
         run = status[b] == RUNNING
         def ref(f):
@@ -1755,13 +1799,19 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         dWx = aF * S[18 * C + b] + (1.0 - aF) * (R00 * sx + R01 * sy + R02 * sz)
         dWy = aF * S[19 * C + b] + (1.0 - aF) * (R10 * sx + R11 * sy + R12 * sz)
         dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
+        # the torque: the gyro's difference against the rotors' torque averaged over the step, through
+        # two equal first-order stages (m_1 in S[30..32]); the rotors' torque 0 without a torque estimate
+        Mrx, Mry, Mrz = (W6[3 * C + b], W6[4 * C + b], W6[5 * C + b]) if tq else (0.0, 0.0, 0.0)
         ax, ay, az = (wx - S[24 * C + b]) / dt, (wy - S[25 * C + b]) / dt, (wz - S[26 * C + b]) / dt
-        tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - S[27 * C + b]
-        ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - S[28 * C + b]
-        tz = (P[J + 6 * C] * ax + P[J + 7 * C] * ay + P[J + 8 * C] * az + (wx * Jwy - wy * Jwx)) - S[29 * C + b]
-        dMx = aM * S[21 * C + b] + (1.0 - aM) * tx
-        dMy = aM * S[22 * C + b] + (1.0 - aM) * ty
-        dMz = aM * S[23 * C + b] + (1.0 - aM) * tz
+        tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - 0.5 * (Mrx + S[27 * C + b])
+        ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - 0.5 * (Mry + S[28 * C + b])
+        tz = (P[J + 6 * C] * ax + P[J + 7 * C] * ay + P[J + 8 * C] * az + (wx * Jwy - wy * Jwx)) - 0.5 * (Mrz + S[29 * C + b])
+        m1x = aM * S[30 * C + b] + (1.0 - aM) * tx
+        m1y = aM * S[31 * C + b] + (1.0 - aM) * ty
+        m1z = aM * S[32 * C + b] + (1.0 - aM) * tz
+        dMx = aM * S[21 * C + b] + (1.0 - aM) * m1x
+        dMy = aM * S[22 * C + b] + (1.0 - aM) * m1y
+        dMz = aM * S[23 * C + b] + (1.0 - aM) * m1z
         dWx, dWy, dWz = (dWx, dWy, dWz) if upd else (S[18 * C + b], S[19 * C + b], S[20 * C + b])
         dMx, dMy, dMz = (dMx, dMy, dMz) if upd else (S[21 * C + b], S[22 * C + b], S[23 * C + b])
         FWx = (u0 + 0.0) + m * ref(6)
@@ -1789,8 +1839,12 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         S[24 * C + b] = wx if keep else S[24 * C + b]
         S[25 * C + b] = wy if keep else S[25 * C + b]
         S[26 * C + b] = wz if keep else S[26 * C + b]
-        for j in range(3):
-            S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
+        S[27 * C + b] = Mrx if keep else S[27 * C + b]
+        S[28 * C + b] = Mry if keep else S[28 * C + b]
+        S[29 * C + b] = Mrz if keep else S[29 * C + b]
+        S[30 * C + b] = m1x if upd else S[30 * C + b]
+        S[31 * C + b] = m1y if upd else S[31 * C + b]
+        S[32 * C + b] = m1z if upd else S[32 * C + b]
 
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
