@@ -107,7 +107,7 @@ def test_torque_estimate_holds_with_noisy_sensors_and_lagging_actuators(servo_la
     """With the preset's gyro and accelerometer noise (and the gyro's turn-on bias), and the
     actuators lagging as the preset's 5 Hz servos: once settled (0.128 s for the tuned torque
     filter, 20 ms a stage) the torque estimate stays within 5 standard deviations of its filtered
-    noise (closed form below: about 1.1 mN m) of the applied torque, and its mean over 2 s within
+    noise (closed form below: 1.8 mN m about z) of the applied torque, and its mean over 2 s within
     2 %; the force estimate likewise.  Measured against the commanded torque instead (the
     observer before), the actuators' lag closed a loop that integrated the gyro's noise."""
     tau = 0.02
@@ -206,3 +206,24 @@ def test_the_wind_set_up_is_the_observer_at_twice_the_position_bandwidth():
     ref = ControllerConfig.for_vehicle(V, allocation=EXACT, position_bandwidth=4.0)
     assert cfg.position == ref.position and cfg.attitude == ref.attitude
     assert not ControllerConfig.for_vehicle(V).disturbance.enabled
+
+
+def test_the_wind_set_up_with_a_torque_estimate_flies_the_manoeuvre_with_noisy_sensors():
+    """The compiled loop, noisy sensors, the paper's 55 deg manoeuvre, ``for_wind`` with the
+    torque estimate on (20 ms a stage), in calm air and in moderate turbulence (W20 = 30 kt):
+    every flight finishes within millimetres (benchmarks/wind.py has the 8 seeds of every
+    level); the torque estimate against the commanded torque ended such a flight metres off."""
+    from tiltcopter.metrics import attitude_error_angle
+    from tiltcopter.scenario import PaperManoeuvre
+
+    cfg = ControllerConfig.for_wind(V, allocation=EXACT,
+                                    disturbance=DisturbanceConfig(force_time_constant=0.008, torque_time_constant=0.02))
+    ref = PaperManoeuvre(np.radians(55.0)).sample(1e-3)
+    x0 = np.r_[ref.p_W[0], ref.q_WB[0], np.zeros(6)]
+    winds = [None, None, Wind(turbulence="dryden", intensity="moderate"), Wind(turbulence="dryden", intensity="moderate")]
+    r = simulate([V] * 4, float(ref.t[-1]), x0=x0, reference=[ref] * 4, gains=cfg, seeds=[0, 1, 2, 3], wind=winds)
+    assert list(r.status) == [1] * 4
+    for b in range(4):
+        e = np.linalg.norm(r.state[b, :, :3] - r.reference[b, :, :3], axis=1)
+        assert np.max(e) < 0.01
+        assert np.max(attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])) < 0.02

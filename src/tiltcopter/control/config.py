@@ -144,15 +144,18 @@ class DisturbanceConfig(_Frozen):
     body estimated from the sensors and subtracted from the wrench the allocator is given.
 
     Per control step (period ``T``), from the accelerometer's specific force ``f_B`` (less the
-    estimator's bias estimate), the rotors' force ``F_rot_B`` at the measured servo angles and
-    motor speeds, the body rate ``w`` and the torque ``M_B`` commanded at the step before (the
-    sensor-based increments of incremental nonlinear dynamic inversion, Smeur, Chu and de Croon,
-    J. Guid. Control Dyn. 39(3), 2016, as a disturbance observer)::
+    estimator's bias estimate), the rotors' force ``F_rot_B`` and torque ``M_rot_B`` at the
+    measured servo angles and motor speeds and the body rate ``w`` (the sensor-based increments
+    of incremental nonlinear dynamic inversion, Smeur, Chu and de Croon, J. Guid. Control Dyn.
+    39(3), 2016, as a disturbance observer)::
 
         d_W = a_F d_W + (1 - a_F) R_WB (m f_B - F_rot_B)
-        d_M = a_M d_M + (1 - a_M) (J (w - w_prev) / T + w x J w - M_B_prev)
+        m_1 = a_M m_1 + (1 - a_M) (J (w - w_prev) / T + w x J w - (M_rot_B + M_rot_B_prev) / 2)
+        d_M = a_M d_M + (1 - a_M) m_1
 
-    first-order low-pass filters, ``a = tau / (tau + T)``.  ``None``: that part not estimated.
+    ``a = tau / (tau + T)``: the force through one first-order low-pass filter, the torque
+    through two (the differentiated gyro's noise filtered at second order; the rotors' torque
+    through the same filter, so the two sides stay in step).  ``None``: that part not estimated.
     """
 
     force_time_constant: float | None = Field(default=None, gt=0)
@@ -174,9 +177,10 @@ class DisturbanceConfig(_Frozen):
     def tuned(cls) -> DisturbanceConfig:
         """The force estimate at 8 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
         and mean wind with noisy sensors (``benchmarks/wind.py``: at 50 and 15 ms gusts were
-        rejected less, calm air the same); no torque estimate: the wind's moments (the rotors'
-        drag at their hubs, ``plant.aero``) are left to the attitude integrators, as a torque
-        estimate at 20 ms lost every flight of that benchmark, calm air's too."""
+        rejected less, calm air the same); no torque estimate: with one at 20 ms a stage every
+        flight of that benchmark is kept and the position errors are the same, but calm air's
+        worst attitude error grows from 6.8 to 7.2 mrad (the wind's moments, ``double-tilt-aero``,
+        are left to the attitude integrators)."""
         return cls(force_time_constant=0.008, torque_time_constant=None)
 
 
