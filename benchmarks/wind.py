@@ -11,8 +11,11 @@ worst of the flights' maximum position error (mm) and attitude error (mrad); the
 one JSON object of the same numbers.
 ``--old-limits`` caps the integrators as before the authority-based limits (position m g / 4,
 attitude m g lever / 20): with ``--disturbance off`` the controller as it was.
-Run: ``python benchmarks/wind.py [--disturbance default|on|off] [--start settled|step] [--tau S] [--torque-tau S]
-[--old-limits] [--position-bandwidth W] [--preset NAME]`` (``ControllerConfig.for_wind``: ``--disturbance on --position-bandwidth 4``).
+``--setup wind`` flies ``ControllerConfig.for_wind`` (the observer, 4 rad/s, the estimator's
+accelerometer-bias gain decaying), with ``--tau``, ``--torque-tau``, ``--actuator-tau`` and
+``--position-bandwidth`` overriding its values when given.
+Run: ``python benchmarks/wind.py [--setup vehicle|wind] [--disturbance default|on|off] [--start settled|step] [--tau S]
+[--torque-tau S] [--actuator-tau S] [--old-limits] [--position-bandwidth W] [--preset NAME]``.
 """
 
 import argparse
@@ -93,8 +96,13 @@ def main():
     ap.add_argument("--tau", type=float, default=None, help="the force estimate's time constant, s (with --disturbance on)")
     ap.add_argument("--torque-tau", type=float, default=None,
                     help="the torque estimate's time constant, s (with --disturbance on; default: none)")
+    ap.add_argument("--actuator-tau", type=float, default=None,
+                    help="the actuators' shortfall's time constant, s (with --setup wind or --disturbance on; default: the set-up's)")
     ap.add_argument("--old-limits", action="store_true")
-    ap.add_argument("--position-bandwidth", type=float, default=2.0, help="rad/s (ControllerConfig.for_vehicle)")
+    ap.add_argument("--position-bandwidth", type=float, default=None,
+                    help="rad/s (default: ControllerConfig.for_vehicle's 2, for_wind's 4)")
+    ap.add_argument("--setup", choices=("vehicle", "wind"), default="vehicle",
+                    help="ControllerConfig.for_vehicle (with --disturbance) or for_wind")
     ap.add_argument("--preset", default="double-tilt", help="double-tilt-aero: with the rotors' drag and its moments")
     args = ap.parse_args()
     pre = PRE if args.start == "settled" else 0.0
@@ -105,12 +113,23 @@ def main():
     if args.disturbance != "default":
         from tiltcopter.control.config import DisturbanceConfig
         dist = DisturbanceConfig.tuned() if args.disturbance == "on" else DisturbanceConfig()
-        if args.disturbance == "on" and (args.tau is not None or args.torque_tau is not None):
+        if args.disturbance == "on" and (args.tau is not None or args.torque_tau is not None or args.actuator_tau is not None):
             dist = DisturbanceConfig(force_time_constant=args.tau if args.tau is not None else dist.force_time_constant,
-                                     torque_time_constant=args.torque_tau)
+                                     torque_time_constant=args.torque_tau, actuator_time_constant=args.actuator_tau)
         kw["disturbance"] = dist
-    gains = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method=AllocationMethod.EXACT),
-                                         position_bandwidth=args.position_bandwidth, **kw)
+    exact = AllocationConfig(method=AllocationMethod.EXACT)
+    if args.setup == "wind":
+        from tiltcopter.control.config import DisturbanceConfig
+        d = DisturbanceConfig.tuned()
+        kw = {"disturbance": DisturbanceConfig(
+            force_time_constant=args.tau if args.tau is not None else d.force_time_constant,
+            torque_time_constant=args.torque_tau if args.torque_tau is not None else d.torque_time_constant,
+            actuator_time_constant=args.actuator_tau if args.actuator_tau is not None else d.actuator_time_constant)}
+        if args.position_bandwidth is not None:
+            kw["position_bandwidth"] = args.position_bandwidth
+        gains = ControllerConfig.for_wind(v, allocation=exact, **kw)
+    else:
+        gains = ControllerConfig.for_vehicle(v, allocation=exact, position_bandwidth=args.position_bandwidth or 2.0, **kw)
     if args.old_limits:
         from tiltcopter.control.config import mean_lever
         lever = mean_lever(v)
@@ -158,7 +177,7 @@ def main():
             bound[f"{kt} kt"] = least_step_drift(D * kt * KT, v.gravity, rate, np.arccos(v.weight / t_max)) * 1e3
         print("least peak drift in a step of mean wind at the servos' rate limit (mm): "
               + ", ".join(f"{k} {x:.1f}" for k, x in bound.items()))
-    print(json.dumps({"preset": args.preset, "least_step_drift_mm": bound, "disturbance": args.disturbance, "start": args.start, "tau": args.tau, "torque_tau": args.torque_tau,
+    print(json.dumps({"preset": args.preset, "setup": args.setup, "least_step_drift_mm": bound, "disturbance": args.disturbance, "start": args.start, "tau": args.tau, "torque_tau": args.torque_tau, "actuator_tau": args.actuator_tau,
                       "old_limits": args.old_limits, "position_bandwidth": args.position_bandwidth, "levels": table}))
 
 

@@ -139,6 +139,28 @@ def test_torque_estimate_holds_with_noisy_sensors_and_lagging_actuators(servo_la
     assert np.std(late_M[:, 0]) > 0.2 * sig_M
 
 
+def test_actuator_shortfall_is_the_rotors_torque_at_the_actuators_against_the_last_command():
+    """``actuator_time_constant``: one update from a zero estimate gives ``(1 - a_A) (M_rot(actuators)
+    - M_rot(last commands))``, added to the torque subtracted from the wrench; a rotor that lags
+    its command (here at 80 % of the commanded speed) is seen as that torque."""
+    cfg = ControllerConfig.for_vehicle(V, allocation=EXACT, disturbance=DisturbanceConfig(actuator_time_constant=0.2))
+    assert cfg.disturbance.enabled and cfg.disturbance.actuator_coefficient(cfg.period) == pytest.approx(0.2 / 0.204)
+    ctl = Controller(V, cfg)
+    q = euler_to_quat(0.2, 0.1, 0.0)
+    x = np.r_[np.zeros(3), q, np.zeros(6)]
+    ref = Reference(np.zeros(3), q)
+    _, s0 = ctl.step(ctl.initial_state(x, ref), x, ref)
+    act = (s0.alpha, s0.beta, s0.omega * np.array([1.0, 0.8, 1.0, 1.0]))
+    f_B = rotor_forces(V, *act).sum(axis=0) / V.mass
+    _, s1 = ctl.step(s0, x, ref, actuators=act, specific_force=f_B)
+    a_A = cfg.disturbance.actuator_coefficient(cfg.period)
+    short = (1.0 - a_A) * (rotor_moments(V, *act).sum(axis=0) - rotor_moments(V, s0.alpha, s0.beta, s0.omega).sum(axis=0))
+    np.testing.assert_allclose(s1.dob[15:18], short, rtol=1e-12, atol=1e-15)
+    assert np.linalg.norm(short) > 1e-4 and np.all(s1.dob[3:6] == 0.0)       # no torque estimate
+    d_W, d_M = ctl.disturbance(s0, x, ref, f_B, act)
+    np.testing.assert_allclose(d_M, short, rtol=1e-12, atol=1e-15)
+
+
 def test_observer_off_leaves_the_wrench_as_without_it():
     """``DisturbanceConfig()`` (the bare default) estimates nothing: the same commands as a
     controller given no specific force at all."""
@@ -201,23 +223,31 @@ def test_observer_peak_in_the_wind_step_is_below_the_integrators():
 
 
 def test_the_wind_set_up_is_the_observer_at_twice_the_position_bandwidth():
+    from tiltcopter.control.config import WIND_ACCEL_BIAS_GAIN, EstimatorConfig
+
     cfg = ControllerConfig.for_wind(V, allocation=EXACT)
     assert cfg.disturbance == DisturbanceConfig.tuned() and cfg.disturbance.enabled
+    tuned = EstimatorConfig.tuned()
+    assert cfg.estimator.accel_bias_gain == tuned.accel_bias_gain
+    assert cfg.estimator.accel_bias_schedule == (WIND_ACCEL_BIAS_GAIN, 1.0) and WIND_ACCEL_BIAS_GAIN < tuned.accel_bias_gain
+    assert ControllerConfig.for_vehicle(V).estimator == tuned and cfg.estimator == EstimatorConfig.for_wind()
+    from tiltcopter.sweep import wind_setup
+    assert wind_setup().config(V) == cfg
     ref = ControllerConfig.for_vehicle(V, allocation=EXACT, position_bandwidth=4.0)
     assert cfg.position == ref.position and cfg.attitude == ref.attitude
     assert not ControllerConfig.for_vehicle(V).disturbance.enabled
 
 
 def test_the_wind_set_up_with_a_torque_estimate_flies_the_manoeuvre_with_noisy_sensors():
-    """The compiled loop, noisy sensors, the paper's 55 deg manoeuvre, ``for_wind`` with the
-    torque estimate on (20 ms a stage), in calm air and in moderate turbulence (W20 = 30 kt):
-    every flight finishes within millimetres (benchmarks/wind.py has the 8 seeds of every
-    level); the torque estimate against the commanded torque ended such a flight metres off."""
+    """The compiled loop, noisy sensors, the paper's 55 deg manoeuvre, ``for_wind`` (its torque
+    estimate on, 20 ms a stage), in calm air and in moderate turbulence (W20 = 30 kt): every
+    flight finishes within millimetres (benchmarks/wind.py has the 8 seeds of every level); the
+    torque estimate against the commanded torque ended such a flight metres off."""
     from tiltcopter.metrics import attitude_error_angle
     from tiltcopter.scenario import PaperManoeuvre
 
-    cfg = ControllerConfig.for_wind(V, allocation=EXACT,
-                                    disturbance=DisturbanceConfig(force_time_constant=0.008, torque_time_constant=0.02))
+    cfg = ControllerConfig.for_wind(V, allocation=EXACT)
+    assert cfg.disturbance.torque_time_constant == 0.02
     ref = PaperManoeuvre(np.radians(55.0)).sample(1e-3)
     x0 = np.r_[ref.p_W[0], ref.q_WB[0], np.zeros(6)]
     winds = [None, None, Wind(turbulence="dryden", intensity="moderate"), Wind(turbulence="dryden", intensity="moderate")]

@@ -36,9 +36,9 @@ def close(a, b):
 
 
 def compare(vehicle, t_final, ref, *, method="exact", sensors=True, noise=True, wind=None, seed=5, ctl_rate=250.0,
-            gyroscopic=True, servo_reaction=True, x0=X0, disturbance=None, moving_mass=False):
+            gyroscopic=True, servo_reaction=True, x0=X0, disturbance=None, moving_mass=False, estimator=None):
     cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), rate=ctl_rate,
-                                       disturbance=disturbance)
+                                       disturbance=disturbance, estimator=estimator)
     r = simulate(vehicle, t_final, reference=ref, gains=cfg, sensors=sensors, noise=noise, wind=wind, seeds=seed,
                  log_rate=1000, gyroscopic=gyroscopic, servo_reaction=servo_reaction, x0=x0, moving_mass=moving_mass)
     n = int(round(t_final / DT))
@@ -133,6 +133,21 @@ def test_disturbance_observer_force_and_torque_in_a_ramping_wind_equal_reference
     r = compare(V, 0.2, tilted_ref(0.2), wind=wind, seed=11,
                 disturbance=DisturbanceConfig(force_time_constant=0.02, torque_time_constant=0.03))
     assert np.max(np.abs(r.commands[0, -1] - r.commands[0, 0])) > 0.01
+
+
+def test_accelerometer_bias_schedule_and_torque_estimate_equal_reference():
+    """The estimator's accelerometer-bias gain decaying (over 0.05 s here, so that it moves within
+    the flight) and every observer part (the actuators' shortfall at 50 ms, so that it moves too),
+    noisy sensors and turbulence on the aerodynamic preset (wind torques): the engine equals the
+    reference step by step."""
+    from tiltcopter.control.config import DisturbanceConfig, EstimatorConfig
+
+    est = EstimatorConfig(**{**EstimatorConfig.tuned().model_dump(), "accel_bias_settled_gain": 5e-3,
+                             "accel_bias_settle_time": 0.05})
+    wind = Wind(mean_W=(6.0, -3.0, 0.0), turbulence="dryden", ramp_time=0.1)
+    compare(Vehicle.from_preset("double-tilt-aero"), 0.2, tilted_ref(0.2), wind=wind, seed=13, estimator=est,
+            disturbance=DisturbanceConfig(force_time_constant=0.008, torque_time_constant=0.02,
+                                          actuator_time_constant=0.05))
 
 
 def test_paper_allocator_loop_equals_reference_along_the_manoeuvre():

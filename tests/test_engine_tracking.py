@@ -107,6 +107,42 @@ def test_estimator_removes_a_gyro_bias_and_settles_on_the_pose():
     np.testing.assert_allclose(v, 0.0, atol=1e-6)
 
 
+def test_accelerometer_bias_gain_decays_to_its_settled_value():
+    """With ``accel_bias_settled_gain`` the bias step at a pose sample at time t is the constant-gain
+    filter's with ``K_s + (K_ba - K_s) exp(-t / t_s)``: the same estimator state stepped once by
+    both gives the same bias; without a schedule the gain is ``K_ba`` bit for bit; and an
+    accelerometer bias is still found at rest."""
+    import copy
+
+    tuned = EstimatorConfig.tuned()
+    sched = EstimatorConfig(**{**tuned.model_dump(), "accel_bias_settled_gain": 5e-3, "accel_bias_settle_time": 0.3})
+    assert tuned.accel_bias_schedule == (tuned.accel_bias_gain, 1.0)
+    bias = np.array([0.15, -0.1, 0.05])
+    q0 = euler_to_quat(0.3, -0.2, 0.5)
+    f = quat_to_rot(q0).T @ np.array([0.0, 0.0, G]) + bias
+    rng = np.random.default_rng(3)
+    est = DelayEstimator(sched, 1e-3, 10, 10, G)
+    plain = DelayEstimator(tuned, 1e-3, 10, 10, G)
+    for k in range(6000):
+        pose = (np.ones(3) + 5e-5 * rng.standard_normal(3), q0) if k % 10 == 0 else None
+        if k % 10 == 0 and k in (10, 300, 900, 3000):
+            gain = 5e-3 + (tuned.accel_bias_gain - 5e-3) * math.exp(-(k * 1e-3) / 0.3)
+            twin = copy.deepcopy(est)
+            twin.config = EstimatorConfig(**{**tuned.model_dump(), "accel_bias_gain": gain})
+            twin.update(k, np.zeros(3), f, pose)
+            est.update(k, np.zeros(3), f, pose)
+            np.testing.assert_allclose(est.b_a, twin.b_a, rtol=1e-14, atol=1e-15)
+        else:
+            est.update(k, np.zeros(3), f, pose)
+        plain.update(k, np.zeros(3), f, pose)
+    np.testing.assert_allclose(est.b_a, bias, atol=0.01)
+    ref = DelayEstimator(tuned.model_copy(update={"accel_bias_settled_gain": tuned.accel_bias_gain}), 1e-3, 10, 10, G)
+    rng = np.random.default_rng(3)
+    for k in range(6000):
+        ref.update(k, np.zeros(3), f, (np.ones(3) + 5e-5 * rng.standard_normal(3), q0) if k % 10 == 0 else None)
+    assert np.array_equal(ref.b_a, plain.b_a) and not np.array_equal(est.b_a, plain.b_a)
+
+
 def test_engine_estimate_tracks_the_true_state_in_the_manoeuvre_and_raw_samples_lag():
     """Closed loop, noise off: what the controller sees (logged measurement) against the truth."""
     ref = PaperManoeuvre(math.radians(55)).sample(1e-3)

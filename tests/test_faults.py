@@ -119,7 +119,7 @@ def test_bad_faults_are_refused_with_a_message():
 
 def test_one_rotor_lost_untold_at_55_deg_is_held_by_the_feedback_and_the_observer():
     """Rotor 1 coasting from 2.5 s of the 55 deg manoeuvre (the hold), never told: with the
-    disturbance observer (force and torque, 0.2 s each) the vehicle keeps flying, its attitude
+    disturbance observer (force, torque and the actuators' shortfall, 0.2 s each) the vehicle keeps flying, its attitude
     error within 0.1 rad (benchmarks/faults.py gives the table over rotors and times); without a
     fault the same controller tracks within 10 mrad."""
     from tiltcopter.control.config import DisturbanceConfig
@@ -129,7 +129,8 @@ def test_one_rotor_lost_untold_at_55_deg_is_held_by_the_feedback_and_the_observe
     ref = PaperManoeuvre(np.radians(55.0)).sample(DT)
     x0 = np.r_[ref.p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
     cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"),
-                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2))
+                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2,
+                                                                     actuator_time_constant=0.2))
     r = simulate([V, V], 4.0, reference=[ref, ref], x0=x0, gains=cfg, ground_z=0.0, seeds=[1, 2],
                  faults=[[Fault(1, 2.5, "coast")], []])
     att = [attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13]) for b in range(2)]

@@ -67,14 +67,16 @@ class SweepSetup:
     """Give the controller the trajectory's derivatives (velocity, acceleration, rates) for its
     feed-forward; ``False`` gives it the pose set-points only, as plain PIDs see them."""
     disturbance: bool = False
-    """The disturbance observer (``DisturbanceConfig.tuned()``): the set-up for wind."""
+    """The disturbance observer (``DisturbanceConfig.tuned()``) and the estimator it needs
+    (``EstimatorConfig.for_wind()``): the set-up for wind."""
 
     def config(self, vehicle) -> ControllerConfig:
-        from .control.config import DisturbanceConfig
+        from .control.config import DisturbanceConfig, EstimatorConfig
 
         extra = {} if self.model_terms else {"lead_time": 0.0, "drag_feedforward": False}
         if self.disturbance:
             extra["disturbance"] = DisturbanceConfig.tuned()
+            extra["estimator"] = EstimatorConfig.for_wind()
         return ControllerConfig.for_vehicle(vehicle, position_bandwidth=self.position_bandwidth,
                                             attitude_bandwidth=self.attitude_bandwidth, rate=self.rate,
                                             allocation=AllocationConfig(method=AllocationMethod(self.allocator)),

@@ -13,9 +13,9 @@ feed-forward ``drag_feedforward`` and the latency-compensating estimator ``estim
 ``disturbance`` (``DisturbanceConfig``) is off in both: at the default position bandwidth of
 2 rad/s it costs calm air on the paper's manoeuvre with noisy sensors 1.6 mm (the
 accelerometer's bias estimate enters the force estimate).  ``ControllerConfig.for_wind`` is the
-set-up for wind: the observer with a position bandwidth of 4 rad/s, as accurate in calm air
-once the bias estimate has settled and an order of magnitude better in wind
-(``benchmarks/wind.py``).
+set-up for wind: the observer with a position bandwidth of 4 rad/s and the estimator's
+accelerometer-bias gain decaying once the turn-on bias is found (``EstimatorConfig.for_wind``),
+as accurate in calm air and an order of magnitude better in wind (``benchmarks/wind.py``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from ..validation import RefusingModel
 
 __all__ = [
     "AllocationMethod", "AllocationConfig", "PIDGains", "EstimatorConfig", "DisturbanceConfig", "ControllerConfig",
-    "TrimConfig", "DEFAULT_SERVO_RATE", "servo_lag", "thrust_max",
+    "TrimConfig", "DEFAULT_SERVO_RATE", "WIND_ACCEL_BIAS_GAIN", "servo_lag", "thrust_max",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -126,6 +126,17 @@ class EstimatorConfig(_Frozen):
     velocity_gain: float = Field(default=0.0, ge=0, lt=2)
     gyro_bias_gain: float = Field(default=0.0, ge=0, lt=1)
     accel_bias_gain: float = Field(default=0.0, ge=0, lt=1)
+    accel_bias_settled_gain: float | None = Field(default=None, ge=0, lt=1)
+    """The accelerometer-bias gain decays from ``accel_bias_gain`` (the turn-on bias found fast) to this
+    one, ``K(t) = K_s + (K_ba - K_s) exp(-t / accel_bias_settle_time)`` (``None``: constant)."""
+    accel_bias_settle_time: float = Field(default=1.0, gt=0)
+    """s: the time constant of that decay."""
+
+    @property
+    def accel_bias_schedule(self) -> tuple[float, float]:
+        """``(K_s, t_s)`` of the accelerometer-bias gain's decay; ``K_s = accel_bias_gain`` without one."""
+        ks = self.accel_bias_gain if self.accel_bias_settled_gain is None else self.accel_bias_settled_gain
+        return float(ks), float(self.accel_bias_settle_time)
 
     @classmethod
     def tuned(cls) -> EstimatorConfig:
@@ -137,6 +148,13 @@ class EstimatorConfig(_Frozen):
         in the estimate long enough to cost millimetres."""
         return cls(enabled=True, attitude_gain=0.2, position_gain=0.5, velocity_gain=0.15, gyro_bias_gain=5e-3,
                    accel_bias_gain=2e-2)
+
+    @classmethod
+    def for_wind(cls) -> EstimatorConfig:
+        """``tuned()`` with the accelerometer-bias gain decaying to ``WIND_ACCEL_BIAS_GAIN`` over 1 s,
+        for the disturbance observer (``ControllerConfig.for_wind`` says why)."""
+        return cls(**{**cls.tuned().model_dump(), "accel_bias_settled_gain": WIND_ACCEL_BIAS_GAIN,
+                      "accel_bias_settle_time": 1.0})
 
 
 class DisturbanceConfig(_Frozen):
@@ -152,8 +170,9 @@ class DisturbanceConfig(_Frozen):
         d_W = a_F d_W + (1 - a_F) R_WB (m f_B - F_rot_B)
         m_1 = a_M m_1 + (1 - a_M) (J (w - w_prev) / T + w x J w - (M_rot_B + M_rot_B_prev) / 2)
         d_M = a_M d_M + (1 - a_M) m_1
+        e_A = a_A e_A + (1 - a_A) (M_rot_B - M_alloc_B)     (added to d_M where it is used)
 
-    ``a = tau / (tau + T)``: the force through one first-order low-pass filter, the torque
+    (``M_alloc_B`` the rotors' torque at the last allocation's commands), ``a = tau / (tau + T)``: the force through one first-order low-pass filter, the torque
     through two (the differentiated gyro's noise filtered at second order; the rotors' torque
     through the same filter, so the two sides stay in step).  ``None``: that part not estimated.
     """
@@ -162,10 +181,22 @@ class DisturbanceConfig(_Frozen):
     """s: the force estimate's filter (``None``: no force estimate)."""
     torque_time_constant: float | None = Field(default=None, gt=0)
     """s: the torque estimate's filter (``None``: no torque estimate)."""
+    actuator_time_constant: float | None = Field(default=None, gt=0)
+    """s: the actuators' shortfall, added to the torque estimate: the rotors' torque at the measured
+    actuators against the torque of the last allocation's commands, first-order filtered, so
+    that a rotor failed without the allocator knowing is made up (``None``: not estimated).
+    Slow only: against the servos' lag this loop integrates the gyro's noise at high frequency
+    (0.2 s holds, the commanded-torque estimate at 50 ms lost every flight)."""
 
     @property
     def enabled(self) -> bool:
-        return self.force_time_constant is not None or self.torque_time_constant is not None
+        return (self.force_time_constant is not None or self.torque_time_constant is not None
+                or self.actuator_time_constant is not None)
+
+    def actuator_coefficient(self, period: float) -> float:
+        """``a_A`` of the shortfall's filter for the control period (s); 1 without it."""
+        t = self.actuator_time_constant
+        return 1.0 if t is None else t / (t + period)
 
     def coefficients(self, period: float) -> tuple[float, float]:
         """``(a_F, a_M)`` for the control period ``period`` (s); 1 for a part not estimated (its
@@ -175,13 +206,18 @@ class DisturbanceConfig(_Frozen):
 
     @classmethod
     def tuned(cls) -> DisturbanceConfig:
-        """The force estimate at 8 ms, chosen on the paper's 55 deg manoeuvre in Dryden turbulence
-        and mean wind with noisy sensors (``benchmarks/wind.py``: at 50 and 15 ms gusts were
-        rejected less, calm air the same); no torque estimate: with one at 20 ms a stage every
-        flight of that benchmark is kept and the position errors are the same, but calm air's
-        worst attitude error grows from 6.8 to 7.2 mrad (the wind's moments, ``double-tilt-aero``,
-        are left to the attitude integrators)."""
-        return cls(force_time_constant=0.008, torque_time_constant=None)
+        """The force estimate at 8 ms and the torque estimate at 20 ms a stage (settled to 2 % in
+        0.128 s), chosen on the paper's 55 deg manoeuvre in Dryden turbulence and mean wind with
+        noisy sensors (``benchmarks/wind.py --setup wind``: at 50 and 15 ms gusts were rejected
+        less, calm air the same; with the torque estimate the position errors are the same, and
+        where wind makes moments, ``double-tilt-aero``, the worst attitude error in turbulence with
+        45 kt of mean wind falls from 15.5 to 10.0 mrad, calm air's 4.8 -> 5.0 mrad)."""
+        return cls(force_time_constant=0.008, torque_time_constant=0.02)
+
+
+WIND_ACCEL_BIAS_GAIN = 5e-3
+"""``ControllerConfig.for_wind``'s settled accelerometer-bias gain, a quarter of the tuned one
+(``benchmarks/wind.py``; as constant gains there, 2e-3 flies the same and 1e-2 costs calm air 0.3 mm)."""
 
 
 def thrust_max(vehicle) -> float:
@@ -302,10 +338,18 @@ class ControllerConfig(_Frozen):
 
     @classmethod
     def for_wind(cls, vehicle, **kwargs) -> ControllerConfig:
-        """``for_vehicle`` with the disturbance observer (``DisturbanceConfig.tuned()``) and a
-        position bandwidth of 4 rad/s (module docstring); ``kwargs`` as ``for_vehicle``'s."""
+        """``for_vehicle`` with the disturbance observer (``DisturbanceConfig.tuned()``), a
+        position bandwidth of 4 rad/s (module docstring) and ``EstimatorConfig.tuned()`` whose
+        accelerometer-bias gain decays to ``WIND_ACCEL_BIAS_GAIN`` over 1 s; ``kwargs`` as ``for_vehicle``'s.
+
+        Why the decay: the observer puts the estimator's bias estimate straight into the force
+        command, and at the tuned gain that estimate follows the pose sensor's noise (on the 55 deg
+        manoeuvre with noisy sensors, settled: worst attitude error 6.8 mrad, 4.9 with the decay;
+        without the pose's position noise 4.6); the tuned gain over the first second still finds the
+        turn-on bias (from t = 0: 3.7 mm, against 6.3 mm at the settled gain throughout)."""
         kwargs.setdefault("position_bandwidth", 4.0)
         kwargs.setdefault("disturbance", DisturbanceConfig.tuned())
+        kwargs.setdefault("estimator", EstimatorConfig.for_wind())
         return cls.for_vehicle(vehicle, **kwargs)
 
 

@@ -42,10 +42,11 @@ body rate ``w`` of ``x``::
     d_W = a_F d_W + (1 - a_F) R_WB (m f_B - F_rot_B + d)
     u   = J (w - w_prev) / dt + w x J w - (M_rot_B + M_rot_B_prev) / 2
     m_1 = a_M m_1 + (1 - a_M) u,   d_M = a_M d_M + (1 - a_M) m_1
+    e_A = a_A e_A + (1 - a_A) (M_rot_B - M_alloc_B)
 
 (``d`` the drag feed-forward of this step, 0 without it: the observer estimates what the
 feed-forward does not already cancel), and they are subtracted from the wrench: ``F_W -= d_W`` (before the lead rotation),
-``M_B -= d_M``; the allocator so makes the rotors cancel the disturbance.  The estimates stay
+``M_B -= d_M + e_A``; the allocator so makes the rotors cancel the disturbance.  The estimates stay
 where they are at a step without ``f_B``.  The torque estimate is incremental nonlinear dynamic
 inversion's: the gyro's difference over the step against the rotors' torque ``M_rot_B``
 (``model.kinematics.rotor_moments``, summed: thrust and drag torque, without the gyroscopic
@@ -53,7 +54,10 @@ and reaction terms, which it estimates) at the actuators the allocator starts fr
 over the step the difference spans, through one second-order filter (two equal first-order
 stages), so that the differentiated gyro noise is filtered and both sides are equally delayed.
 Against the commanded torque instead, lagging actuators close a loop with a pole at 1 at high
-frequency, which integrates the gyro's noise into the command.
+frequency, which integrates the gyro's noise into the command.  That comparison is kept, slow,
+as its own part ``e_A`` (``DisturbanceConfig.actuator_time_constant``): the rotors' torque at the
+actuators against ``M_alloc_B``, the rotors' torque at the last allocation's commands, which
+makes up a rotor that fails without the allocator being told.
 """
 
 from __future__ import annotations
@@ -109,8 +113,9 @@ class Reference:
 @dataclass(frozen=True)
 class ControllerState:
     """PID state (18,) (pid module layout) and the last command, per rotor (N,); ``dob`` the
-    disturbance observer's ``d_W``, ``d_M``, body rate and rotors' torque of the last step and the
-    torque filter's first stage ``m_1`` (15,), ``None`` before the first step."""
+    disturbance observer's ``d_W``, ``d_M``, body rate and rotors' torque of the last step, the
+    torque filter's first stage ``m_1`` and the actuators' shortfall ``e_A`` (18,), ``None``
+    before the first step."""
 
     pid: np.ndarray
     alpha: np.ndarray
@@ -125,7 +130,7 @@ _REF = Arg("type", types=(Reference,), fields=(("p_W", VEC3(ndim=1)), ("q_WB", Q
                                                ("a_W", _V), ("omega_B", _V), ("domega_B", _V)))
 _ONE = ROTORS(ndim=1, scalar=True)
 _CS = Arg("type", types=(ControllerState,), fields=(("pid", Arg(last=18, ndim=1)), ("alpha", _ONE), ("beta", _ONE),
-                                                     ("omega", _ONE), ("dob", Arg(last=15, ndim=1, optional=True))))
+                                                     ("omega", _ONE), ("dob", Arg(last=18, ndim=1, optional=True))))
 
 
 class Controller:
@@ -221,22 +226,26 @@ class Controller:
                     ) -> tuple[np.ndarray, np.ndarray]:
         """The disturbance observer's update (module docstring): ``(d_W (3,) N, d_M (3,) N m)``
         from the state ``x``, the specific force (m/s^2) and the actuators ``(alpha, beta, omega)``."""
-        return self._disturbance(state, x, reference, specific_force, actuators, self._rotor_torque(actuators))[:2]
+        d_W, d_M, _, e_A = self._disturbance(state, x, reference, specific_force, actuators,
+                                             self._rotor_torque(actuators))
+        return d_W, d_M + e_A
 
     def _rotor_torque(self, actuators) -> np.ndarray:
-        """The rotors' torque (3,) N m at ``actuators`` for the torque estimate, 0 without one."""
-        if self.config.disturbance.torque_time_constant is None:
+        """The rotors' torque (3,) N m at ``actuators`` for the torque estimate or the actuators'
+        shortfall, 0 without either."""
+        d = self.config.disturbance
+        if d.torque_time_constant is None and d.actuator_time_constant is None:
             return np.zeros(3)
         return rotor_moments(self.vehicle, *actuators).sum(axis=0)
 
     def _disturbance(self, state, x, reference, specific_force, actuators, M_rot):
-        """``(d_W, d_M, m_1)`` of ``disturbance``, the last the torque filter's first stage; ``M_rot``
-        the rotors' torque at ``actuators`` (``_rotor_torque``)."""
+        """``(d_W, d_M, m_1, e_A)`` of ``disturbance``, ``m_1`` the torque filter's first stage and
+        ``e_A`` the actuators' shortfall; ``M_rot`` the rotors' torque at ``actuators`` (``_rotor_torque``)."""
         if state.dob is None:
-            return np.zeros(3), np.zeros(3), np.zeros(3)
+            return np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
         s = state.dob
         if specific_force is None:
-            return s[0:3].copy(), s[3:6].copy(), s[12:15].copy()
+            return s[0:3].copy(), s[3:6].copy(), s[12:15].copy(), s[15:18].copy()
         x = np.asarray(x, dtype=float)
         a_F, a_M = self.config.disturbance.coefficients(self.config.period)
         m, J = self.vehicle.mass, self.vehicle.arrays.J
@@ -248,7 +257,10 @@ class Controller:
         d_W = a_F * s[0:3] + (1.0 - a_F) * (quat_to_rot(x[3:7]) @ f)
         u = (J @ ((w - s[6:9]) / self.config.period) + np.cross(w, J @ w)) - 0.5 * (M_rot + s[9:12])
         m1 = a_M * s[12:15] + (1.0 - a_M) * u
-        return d_W, a_M * s[3:6] + (1.0 - a_M) * m1, m1
+        a_A = self.config.disturbance.actuator_coefficient(self.config.period)
+        M_alloc = self._rotor_torque((state.alpha, state.beta, state.omega))
+        e_A = a_A * s[15:18] + (1.0 - a_A) * (M_rot - M_alloc)
+        return d_W, a_M * s[3:6] + (1.0 - a_M) * m1, m1, e_A
 
     @checked("self.vehicle", state=_CS, x=_X, reference=_REF, specific_force=VEC3(ndim=1, optional=True))
     def step(self, state: ControllerState, x, reference: Reference, *, actuators=None, specific_force=None
@@ -264,10 +276,11 @@ class Controller:
         on = self.config.disturbance.enabled
         M_rot = self._rotor_torque((a0, b0, w0)) if on else None
         dist = self._disturbance(state, x, reference, specific_force, (a0, b0, w0), M_rot) if on else None
-        F_B, M_B, pid = self.wrench(state, x, reference, None if dist is None else dist[:2], (a0, b0, w0))
+        F_B, M_B, pid = self.wrench(state, x, reference, None if dist is None else (dist[0], dist[1] + dist[3]),
+                                    (a0, b0, w0))
         alloc = self.allocator.allocate(F_B, M_B, a0, b0, w0, active=self.active,
                                         up_B=quat_to_rot(x[3:7])[2, :])
-        dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_rot, dist[2]])
+        dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_rot, dist[2], dist[3]])
         return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob)
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState

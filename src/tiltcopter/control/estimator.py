@@ -25,7 +25,9 @@ with the ring's estimate ``(p_c, q_c)`` at ``c``::
         v_s = v_s + K_v e_p / T
     b_g = b_g - K_bg R(q)^T e_th / T,   b_a = b_a - K_ba R(q)^T e_p / T^2
 
-(``q`` the corrected present attitude): the correction is made at the capture time and
+(``q`` the corrected present attitude; ``K_ba`` at step ``k``'s time ``t``,
+``K_s + (K_ba - K_s) exp(-t / t_s)`` with ``EstimatorConfig.accel_bias_schedule``'s ``(K_s, t_s)``,
+the constant ``K_ba`` without a schedule): the correction is made at the capture time and
 carried to the present, so the estimate leads the delayed sample by the latency.  At
 ``k = 0``: ``p, q`` the first sample, ``v = 0``, biases 0.  Gains: ``EstimatorConfig``.
 """
@@ -127,5 +129,7 @@ class DelayEstimator:
                                       self.ring[k % n, 7:10].copy())
             Rt = quat_to_rot(self.q).T
             self.b_g = self.b_g - cfg.gyro_bias_gain / self.T * (Rt @ e_th)
-            self.b_a = self.b_a - cfg.accel_bias_gain / self.T ** 2 * (Rt @ e_p)
+            ks, ts = cfg.accel_bias_schedule
+            ka = ks + (cfg.accel_bias_gain - ks) * math.exp(-(k * dt) / ts)
+            self.b_a = self.b_a - ka / self.T ** 2 * (Rt @ e_p)
         return self.p.copy(), self.q.copy(), self.v.copy()

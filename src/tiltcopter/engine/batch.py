@@ -216,10 +216,12 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         dob = config.disturbance
         r[k.V_DOB] = float(dob.enabled)
         r[k.V_DOBF], r[k.V_DOBM] = dob.coefficients(config.period)
+        r[k.V_DOBA] = dob.actuator_coefficient(config.period)
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,
                               est.gyro_bias_gain, est.accel_bias_gain)
+    r[k.V_KBAS], r[k.V_KBAT] = est.accel_bias_schedule
     if sensors:
         imu = ImuParams.of(vehicle.sensors.imu)
         pose = vehicle.sensors.pose

@@ -238,7 +238,7 @@ class _NoAliasCompiler(_Compiler):
 _LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
 
 NX = 13
-NPID = 33
+NPID = 36
 NREF = 19          # p (3), v (3), a (3), q (4), omega (3), domega (3)
 NWR = 6
 NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
@@ -292,7 +292,11 @@ V_RDRAG, V_RROLL, V_CP = 149, 150, 151
 # moving mass distribution (model.mass): the body's own part's first moment S_0 (3, kg m) and the
 # moving parts' inertia about O at rest (6: xx, yy, zz, xy, xz, yz; J less it is the body part's)
 V_S0, V_JPR = 154, 157
-NV = 163
+# the estimator's accelerometer-bias gain K_ba(t) = K_s + (K_ba - K_s) exp(-t / t_s): the settled
+# gain K_s and t_s (s) (control.config.EstimatorConfig; K_s = K_ba without a schedule)
+V_KBAS, V_KBAT = 163, 164
+V_DOBA = 165       # the disturbance observer's actuator-shortfall filter coefficient a_A (1: none)
+NV = 166
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -1495,14 +1499,15 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _correct_biases(C, P, Y, T, ES, b0, b1):
+def _correct_biases(C, P, Y, T, ES, b0, b1, t):
     """The bias step of ``estimate``'s correction for vehicles ``b0 <= b < b1``, from
-    ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude."""
+    ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude, at time ``t`` (s)."""
     for b in range(b0, b1):
         t0, t1, t2 = ES[28 * C + b], ES[29 * C + b], ES[30 * C + b]
         ep0, ep1, ep2 = ES[31 * C + b], ES[32 * C + b], ES[33 * C + b]
         kg = P[V_KBG * C + b] / T
-        ka = P[V_KBA * C + b] / (T * T)
+        ks = P[V_KBAS * C + b]
+        ka = (ks + (P[V_KBA * C + b] - ks) * math.exp(-t / P[V_KBAT * C + b])) / (T * T)
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Y[Y_EQ * C + b], Y[(Y_EQ + 1) * C + b],
                                                            Y[(Y_EQ + 2) * C + b], Y[(Y_EQ + 3) * C + b])
         Y[Y_EBG * C + b] -= kg * (R00 * t0 + R10 * t1 + R20 * t2)
@@ -1553,7 +1558,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
             if pose:
-                _correct_biases(C, P, Y, T, ES, 0, C)
+                _correct_biases(C, P, Y, T, ES, 0, C, k * dt)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
@@ -1598,7 +1603,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(3):
             Y[(13 + f) * C + b] = Y[ring(slot, 7 + f)]
         if pose:
-            _correct_biases(C, P, Y, T, ES, b, b + 1)
+            _correct_biases(C, P, Y, T, ES, b, b + 1, k * dt)
 
 
 @nb.njit(forceinline=True, **_OPT)
@@ -1637,37 +1642,38 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _rotor_torques(N, NA, C, Z, P, W6):
-    """``W6[3..5]``: every vehicle's rotors' torque ``r x T n + spin b w|w| n`` at the plant's servo
-    angles and motor speeds (``_rotor``'s geometry; no gyroscopic, reaction or motor-acceleration term)."""
-    for j in range(3, 6):
-        for b in range(C):
-            W6[j * C + b] = 0.0
+def _rotor_torque(N, NA, C, b, X, fa, fb, fw, P):
+    """Vehicle ``b``'s rotors' torque ``r x T n + spin b w|w| n`` (``model.kinematics.rotor_moments``
+    summed; no gyroscopic, reaction or motor-acceleration term) at the angles and speeds in ``X``'s
+    fields ``fa + i``, ``fb + i``, ``fw + i`` (the plant's ``Z``: 13, 13 + 2N, 13 + 4N; the held
+    commands ``U``: 0, N, 2N); ``_rotor``'s geometry."""
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
     for i in range(NA):
-        Zi, Pi = _at(Z, i * C), _at(P, i * C)
-        for b in range(C):
-            def p(f):
-                return Pi[(NV + f * N) * C + b]
-            sa, ca = sincos(Zi[(13) * C + b])
-            sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
-            w = Zi[(13 + 4 * N) * C + b]
-            r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
-            gx, gy, gz = ca * p(R_RBA + 1) + sa * p(R_RBA + 2), ca * p(R_RBA + 4) + sa * p(R_RBA + 5), ca * p(R_RBA + 7) + sa * p(R_RBA + 8)
-            hx, hy, hz = sa * p(R_RBA + 1) - ca * p(R_RBA + 2), sa * p(R_RBA + 4) - ca * p(R_RBA + 5), sa * p(R_RBA + 7) - ca * p(R_RBA + 8)
-            Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
-            l0, l2 = p(R_LP), p(R_LP + 2)
-            ax = p(R_L) - (cb * l0 + sb * l2)
-            m1 = p(R_L + 1) + p(R_LP + 1)
-            m2 = p(R_L + 2) + (sb * l0 - cb * l2)
-            rx = p(R_OFF) + ax * r00 + m2 * gx + m1 * hx
-            ry = p(R_OFF + 1) + ax * r10 + m2 * gy + m1 * hy
-            rz = p(R_OFF + 2) + ax * r20 + m2 * gz + m1 * hz
-            ww = w * abs(w)
-            T = p(R_K) * ww
-            Q = p(R_SPIN) * p(R_B) * ww
-            W6[3 * C + b] += (ry * Dz - rz * Dy) * T + Q * Dx
-            W6[4 * C + b] += (rz * Dx - rx * Dz) * T + Q * Dy
-            W6[5 * C + b] += (rx * Dy - ry * Dx) * T + Q * Dz
+        def p(f):
+            return P[(NV + f * N) * C + i * C + b]
+        sa, ca = sincos(X[(fa + i) * C + b])
+        sb, cb = sincos(X[(fb + i) * C + b])
+        w = X[(fw + i) * C + b]
+        r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+        gx, gy, gz = ca * p(R_RBA + 1) + sa * p(R_RBA + 2), ca * p(R_RBA + 4) + sa * p(R_RBA + 5), ca * p(R_RBA + 7) + sa * p(R_RBA + 8)
+        hx, hy, hz = sa * p(R_RBA + 1) - ca * p(R_RBA + 2), sa * p(R_RBA + 4) - ca * p(R_RBA + 5), sa * p(R_RBA + 7) - ca * p(R_RBA + 8)
+        Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
+        l0, l2 = p(R_LP), p(R_LP + 2)
+        ax = p(R_L) - (cb * l0 + sb * l2)
+        m1 = p(R_L + 1) + p(R_LP + 1)
+        m2 = p(R_L + 2) + (sb * l0 - cb * l2)
+        rx = p(R_OFF) + ax * r00 + m2 * gx + m1 * hx
+        ry = p(R_OFF + 1) + ax * r10 + m2 * gy + m1 * hy
+        rz = p(R_OFF + 2) + ax * r20 + m2 * gz + m1 * hz
+        ww = w * abs(w)
+        T = p(R_K) * ww
+        Q = p(R_SPIN) * p(R_B) * ww
+        mx += (ry * Dz - rz * Dy) * T + Q * Dx
+        my += (rz * Dx - rx * Dz) * T + Q * Dy
+        mz += (rx * Dy - ry * Dx) * T + Q * Dz
+    return mx, my, mz
 
 
 @nb.njit(**_LEAF)
@@ -1706,13 +1712,11 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
             W6[b] += T * (sb * (ca * pr(R_RBA + 1) + sa * pr(R_RBA + 2)) - cb * pr(R_RBA))
             W6[C + b] += T * (sb * (ca * pr(R_RBA + 4) + sa * pr(R_RBA + 5)) - cb * pr(R_RBA + 3))
             W6[2 * C + b] += T * (sb * (ca * pr(R_RBA + 7) + sa * pr(R_RBA + 8)) - cb * pr(R_RBA + 6))
-    # the rotors' torque there too (``model.kinematics.rotor_moments`` summed), where a vehicle of the
-    # chunk estimates the torque (a_M < 1); in W6[3..5] until the vehicle's wrench is written
+    # the rotors' torque there too (``_rotor_torque``), where a vehicle of the chunk estimates the
+    # torque or the actuators' shortfall (a_M or a_A < 1)
     tq = False
     for b in range(C):
-        tq |= (P[V_DOB * C + b] > 0.5) & (P[V_DOBM * C + b] < 1.0)
-    if tq:
-        _rotor_torques(N, NA, C, Z, P, W6)
+        tq |= (P[V_DOB * C + b] > 0.5) & ((P[V_DOBM * C + b] < 1.0) | (P[V_DOBA * C + b] < 1.0))
     if k == 0:
         for j in range(6):
             for b in range(C):
@@ -1720,7 +1724,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 S[j * C + b] = 0.0 if run else S[j * C + b]
                 S[(12 + j) * C + b] = 0.0 if run else S[(12 + j) * C + b]
                 S[(18 + j) * C + b] = 0.0 if run else S[(18 + j) * C + b]
-        for j in range(3):
+        for j in range(6):
             for b in range(C):
                 S[(30 + j) * C + b] = 0.0 if status[b] == RUNNING else S[(30 + j) * C + b]
     for b in range(C):
@@ -1801,7 +1805,12 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
         # the torque: the gyro's difference against the rotors' torque averaged over the step, through
         # two equal first-order stages (m_1 in S[30..32]); the rotors' torque 0 without a torque estimate
-        Mrx, Mry, Mrz = (W6[3 * C + b], W6[4 * C + b], W6[5 * C + b]) if tq else (0.0, 0.0, 0.0)
+        Mrx, Mry, Mrz = 0.0, 0.0, 0.0
+        Max, May, Maz = 0.0, 0.0, 0.0
+        if tq:
+            Mrx, Mry, Mrz = _rotor_torque(N, NA, C, b, Z, 13, 13 + 2 * N, 13 + 4 * N, P)
+            # the torque the last allocation commanded: its held commands
+            Max, May, Maz = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
         ax, ay, az = (wx - S[24 * C + b]) / dt, (wy - S[25 * C + b]) / dt, (wz - S[26 * C + b]) / dt
         tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - 0.5 * (Mrx + S[27 * C + b])
         ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - 0.5 * (Mry + S[28 * C + b])
@@ -1812,6 +1821,12 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         dMx = aM * S[21 * C + b] + (1.0 - aM) * m1x
         dMy = aM * S[22 * C + b] + (1.0 - aM) * m1y
         dMz = aM * S[23 * C + b] + (1.0 - aM) * m1z
+        # the actuators' shortfall: their torque against the one last commanded, first order (S[33..35])
+        aA = P[V_DOBA * C + b]
+        ex = aA * S[33 * C + b] + (1.0 - aA) * (Mrx - Max)
+        ey = aA * S[34 * C + b] + (1.0 - aA) * (Mry - May)
+        ez = aA * S[35 * C + b] + (1.0 - aA) * (Mrz - Maz)
+        ex, ey, ez = (ex, ey, ez) if upd else (S[33 * C + b], S[34 * C + b], S[35 * C + b])
         dWx, dWy, dWz = (dWx, dWy, dWz) if upd else (S[18 * C + b], S[19 * C + b], S[20 * C + b])
         dMx, dMy, dMz = (dMx, dMy, dMz) if upd else (S[21 * C + b], S[22 * C + b], S[23 * C + b])
         FWx = (u0 + 0.0) + m * ref(6)
@@ -1826,9 +1841,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
-        W6[3 * C + b] = W6[3 * C + b] - dMx if dob else W6[3 * C + b]
-        W6[4 * C + b] = W6[4 * C + b] - dMy if dob else W6[4 * C + b]
-        W6[5 * C + b] = W6[5 * C + b] - dMz if dob else W6[5 * C + b]
+        W6[3 * C + b] = W6[3 * C + b] - (dMx + ex) if dob else W6[3 * C + b]
+        W6[4 * C + b] = W6[4 * C + b] - (dMy + ey) if dob else W6[4 * C + b]
+        W6[5 * C + b] = W6[5 * C + b] - (dMz + ez) if dob else W6[5 * C + b]
         keep = run & dob
         S[18 * C + b] = dWx if keep else S[18 * C + b]
         S[19 * C + b] = dWy if keep else S[19 * C + b]
@@ -1845,6 +1860,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         S[30 * C + b] = m1x if upd else S[30 * C + b]
         S[31 * C + b] = m1y if upd else S[31 * C + b]
         S[32 * C + b] = m1z if upd else S[32 * C + b]
+        S[33 * C + b] = ex if keep else S[33 * C + b]
+        S[34 * C + b] = ey if keep else S[34 * C + b]
+        S[35 * C + b] = ez if keep else S[35 * C + b]
 
     if method == PAPER:
         return      # paper_update allocates (it cannot run without reference counting)
