@@ -4,11 +4,12 @@ Every vehicle of the batch flies the paper's manoeuvre (roll to 0 or 55 deg, hol
 line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (exact allocation,
 sensors with noise); in each, one rotor's ESC switches off (coasting) at one time, and the allocator
 is told after a latency (``--told``, s) or never (``none``, the default: the controller's feedback,
-with ``--observer`` the disturbance observer, absorbs the lost rotor).  Prints per roll, failed rotor and failure
+with ``--observer TAU_F TAU_M TAU_A`` the disturbance observer, whose actuators' shortfall part makes up the lost
+rotor, absorbs it).  Prints per roll, failed rotor and failure
 time the largest attitude error after the failure (mrad), the largest position error (mm) and the
 exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is one
 JSON object.
-Run: ``python benchmarks/faults.py [--told none|0.05] [--observer 0.02 0.03] [--times 0.5 1.5 ...]
+Run: ``python benchmarks/faults.py [--told none|0.05] [--observer 0.2 0.2 [0.2]] [--times 0.5 1.5 ...]
 [--rolls 0 55] [--kind coast|brake]``.
 """
 
@@ -35,8 +36,9 @@ def main(argv=None) -> dict:
                     help="failure times, s (the manoeuvre: roll 0-2 s, hold 2-3 s, line 3-7 s, hold 7-9 s)")
     ap.add_argument("--told", default="none", help="delay before the allocator is told, s, or 'none' (default)")
     ap.add_argument("--kind", default="coast", choices=["coast", "brake"])
-    ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
-                    help="the disturbance observer's force and torque time constants, s (default: off)")
+    ap.add_argument("--observer", type=float, nargs="+", default=None, metavar="TAU",
+                    help="the disturbance observer's force, torque and (optional) actuators' shortfall time "
+                         "constants, s (default: off; the shortfall makes up an untold rotor)")
     ap.add_argument("--attitude-bandwidth", type=float, default=10.0, help="the controller's, rad/s (default 10)")
     args = ap.parse_args(argv)
     told = None if args.told == "none" else float(args.told)
@@ -55,8 +57,11 @@ def main(argv=None) -> dict:
     t_final = round(refs[0].t[-1], 6)
     t0 = time.perf_counter()
     x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
-    dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
-                                                                              torque_time_constant=args.observer[1])
+    if args.observer is not None and len(args.observer) not in (2, 3):
+        ap.error("--observer takes 2 or 3 time constants (force, torque[, shortfall]), s")
+    dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(
+        force_time_constant=args.observer[0], torque_time_constant=args.observer[1],
+        actuator_time_constant=args.observer[2] if len(args.observer) == 3 else None)
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,
