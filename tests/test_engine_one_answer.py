@@ -151,7 +151,8 @@ def test_the_compile_helper_compiles_what_flights_call():
         # the features of plug-ins (engine.plugins) are not in the loop's own code
         ir = fresh.inspect_llvm(sig)
         assert "control_update" in ir
-        for name in ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass", "aero_add"):
+        for name in ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass", "aero_add",
+                     "rotor_torques", "_rotor_torque"):
             assert name not in ir, name
 
 

@@ -317,7 +317,8 @@ NR = 123
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
 PLUG_PAPER = 11     # opt: the address of the paper allocator's plug-in (engine.plugins)
-TAB_PLUGS = 3       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
+TAB_PLUGS = 4       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
+                    # and the rotors' torques' (``rotor_torques``, for the torque estimate)
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / TWO_PI
@@ -1683,8 +1684,7 @@ def _rotor_torque(N, NA, C, b, X, fa, fb, fw, P):
     """Vehicle ``b``'s rotors' torque ``r x T n + spin b w|w| n`` (``model.kinematics.rotor_moments``
     summed; no gyroscopic, reaction or motor-acceleration term) at the angles and speeds in ``X``'s
     fields ``fa + i``, ``fb + i``, ``fw + i`` (the plant's ``Z``: 13, 13 + 2N, 13 + 4N; the held
-    commands ``U``: 0, N, 2N); ``_rotor``'s geometry.  Not inlined: compiled once for both calls,
-    off the default path."""
+    commands ``U``: 0, N, 2N); ``_rotor``'s geometry."""
     mx = 0.0
     my = 0.0
     mz = 0.0
@@ -1715,14 +1715,29 @@ def _rotor_torque(N, NA, C, b, X, fa, fb, fw, P):
 
 
 @nb.njit(**_LEAF)
+def rotor_torques(tag, Z, P, U, TQ):
+    """``TQ`` (6 C) for ``control_update``'s torque estimate and actuators' shortfall: every vehicle's
+    rotors' torque at the plant's servo angles and motor speeds, then at the last allocation's held
+    commands (``_rotor_torque``); a plug-in (``TAB[3]``), before each control update of a flight
+    with either."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    for b in range(C):
+        TQ[b], TQ[C + b], TQ[2 * C + b] = _rotor_torque(N, NA, C, b, Z, 13, 13 + 2 * N, 13 + 4 * N, P)
+        TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
+
+
+@nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT, TQ):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run, and so are the
     chunk's wrenches ``W6`` (6 C), rotor-drag matrices ``DA`` (6 C) and allocation flags ``FAST``
     (C) and ``SAT`` (N C, per rotor: one flag per vehicle written by every rotor would be carried
-    across one vehicle's loop over rotors and keep it scalar) and the rotors' torques ``TQ`` (6 C: at the
-    plant's actuators, at the held commands): arrays of their own, not slices of one, so that LLVM knows the loops
+    across one vehicle's loop over rotors and keep it scalar), and it reads the rotors' torques ``TQ``
+    (6 C: at the plant's actuators, at the held commands; ``rotor_torques``, 0 without a torque estimate):
+    arrays of their own, not slices of one, so that LLVM knows the loops
     across a chunk's vehicles free of overlaps (a loop of a few iterations that would need a run-time
     overlap check stays scalar: the fast allocation across 8 vehicles cost 7 times more).  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
@@ -1775,17 +1790,6 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 DA[3 * C + b] -= aw * (nx * ny)
                 DA[4 * C + b] -= aw * (nx * nz)
                 DA[5 * C + b] -= aw * (ny * nz)
-    # the rotors' torque there too and at the last allocation's held commands (``_rotor_torque``), for
-    # a chunk where a vehicle estimates the torque or the actuators' shortfall (a_M or a_A < 1); 0 else
-    tq = False
-    for b in range(C):
-        tq |= (P[V_DOB * C + b] > 0.5) & ((P[V_DOBM * C + b] < 1.0) | (P[V_DOBA * C + b] < 1.0))
-    for j in range(6 * C):
-        TQ[j] = 0.0
-    if tq:
-        for b in range(C):
-            TQ[b], TQ[C + b], TQ[2 * C + b] = _rotor_torque(N, NA, C, b, Z, 13, 13 + 2 * N, 13 + 4 * N, P)
-            TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
     if k == 0:
         for j in range(6):
             for b in range(C):
@@ -2368,7 +2372,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     FW = np.zeros(NWR * N * C)
     CW = np.empty(cw_fields(N, C))
     W6, DA, FAST, SAT = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C)
-    TQ = np.empty(6 * C)
+    TQ = np.zeros(6 * C)    # the rotors' torques: 0 unless the plug-in fills them
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
@@ -2389,6 +2393,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
             sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
             estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
+            _plug(int(TAB[3]), NA, Z, P, U, TQ, TQ, TQ)                 # rotor_torques
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
                            W6, DA, FAST, SAT, TQ)
             if method == PAPER:

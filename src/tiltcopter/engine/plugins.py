@@ -67,11 +67,21 @@ def _aero(C: int, NM: int):
     return plug
 
 
-_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass, "aero": _aero}
+def _torque(C: int, NM: int):
+    tag0, slots = (0,) * C, (0,) * NM
+
+    @nb.cfunc(_SIG, cache=True, error_model="numpy", boundscheck=False)
+    def plug(NA, z, nz, p, n_p, u, nu, tq, ntq, _x, _nx, _y, _ny):
+        k.rotor_torques((tag0, slots, NA), nb.carray(z, nz, np.float64), nb.carray(p, n_p, np.float64),
+                        nb.carray(u, nu, np.float64), nb.carray(tq, ntq, np.float64))
+    return plug
+
+
+_MAKERS = {"paper": _paper, "tables": _tables, "mass": _mass, "aero": _aero, "torque": _torque}
 
 
 def address(name: str, C: int, NM: int) -> int:
-    """The address of plug-in ``name`` ("paper", "tables", "mass", "aero") for chunk width ``C`` and ``NM`` rotor
+    """The address of plug-in ``name`` ("paper", "tables", "mass", "aero", "torque") for chunk width ``C`` and ``NM`` rotor
     slots, compiled (or loaded from the cache) on first use, with the compile notice."""
     key = (name, C, NM)
     if key not in _DONE:
@@ -87,7 +97,8 @@ def compiled() -> int:
     return len(_DONE)
 
 
-def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False, aero: bool = False) -> np.ndarray:
+def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False, aero: bool = False,
+               torque: bool = False) -> np.ndarray:
     """``TAB``'s head (``kernels.TAB_PLUGS`` addresses) for a call of the kernels outside
     ``simulate`` (tests, benchmarks): the plug-ins asked for compiled, the others 0."""
     head = np.zeros(k.TAB_PLUGS)
@@ -97,4 +108,6 @@ def table_head(C: int, NM: int, *, tables: bool = False, mass: bool = False, aer
         head[1] = float(address("mass", C, NM))
     if aero:
         head[2] = float(address("aero", C, NM))
+    if torque:
+        head[3] = float(address("torque", C, NM))
     return head

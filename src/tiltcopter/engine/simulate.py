@@ -538,6 +538,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         TAB[1] = float(plugins.address("mass", C, rotor_slots(N)))
     if np.any(P[:, k.V_RDRAG * C:(k.V_CP + 3) * C] != 0.0):     # chunk_mode's MODE_AERO
         TAB[2] = float(plugins.address("aero", C, rotor_slots(N)))
+    dob = P[:, k.V_DOB * C:(k.V_DOB + 1) * C] > 0.5
+    if np.any(dob & ((P[:, k.V_DOBM * C:(k.V_DOBM + 1) * C] < 1.0) | (P[:, k.V_DOBA * C:(k.V_DOBA + 1) * C] < 1.0))):
+        TAB[3] = float(plugins.address("torque", C, rotor_slots(N)))    # the torque estimate's rotors' torques
     if any(f is not filt for f in filts):
         _wind_rows(P, C, filts)
     z0, held = initial_states(vs, X0, groups, bodies[0])
