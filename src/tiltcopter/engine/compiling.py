@@ -250,7 +250,7 @@ def _warm_width(C: int) -> None:
     simulate([table] * C, 0.01, reference=ref)
     simulate(vs, 0.01, reference=ref, moving_mass=True)
     simulate([Vehicle.from_preset("double-tilt-aero")] * C, 0.01, reference=ref)
-    simulate(vs, 0.01, reference=ref, gains=ControllerConfig.for_wind(v))
+    simulate(vs, 0.01, reference=ref, gains=ControllerConfig.for_wind(v, allocation=AllocationConfig(method="exact")))
     simulate(vs, 0.01, controller=lambda t, y: hover, control_rate=250)
     # on threads, a Python controller's commands are held by py_command (two chunks at least)
     simulate([v] * (2 * C), 0.01, controller=lambda t, y: hover, control_rate=250, parallel=True)
