@@ -7,13 +7,13 @@ takes the rotor out when its detector fires (``--detect``, rad/s of speed defici
 ``none``: no detector) or when it is told (``--told``, s after the failure; ``none``, the default:
 never), and then allocates from the present state with the attitude gains slowed
 (``control.config.FaultConfig``; ``--no-present``: the exact allocation of the demand instead);
-with neither, its feedback (and with ``--observer`` the disturbance observer) absorbs the lost
-rotor.  Prints per roll, failed rotor and failure time the largest attitude error after the
-failure (mrad), the largest position error (mm), when the rotor was out (its speed command 0,
-ms after the failure, at the log's 100 Hz) and the exit status (the ground at z = 0: a crash is
-HIT_GROUND), then the worst per roll and the fault-free flights beside them; the last line is
-one JSON object.
-Run: ``python benchmarks/faults.py [--observer 0.2 0.2] [--detect 30|none] [--told none|0.05]
+with neither, its feedback (and with ``--observer TAU_F TAU_M [TAU_A]`` the disturbance observer,
+whose actuators' shortfall part makes up the lost rotor) absorbs it.  Prints per roll, failed
+rotor and failure time the largest attitude error after the failure (mrad), the largest position
+error (mm), when the rotor was out (its speed command 0, ms after the failure, at the log's
+100 Hz) and the exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll
+and the fault-free flights beside them; the last line is one JSON object.
+Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
 [--no-present] [--attitude-slowdown 0.6] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake]``.
 """
 
@@ -40,8 +40,9 @@ def main(argv=None) -> dict:
                     help="failure times, s (the manoeuvre: roll 0-2 s, hold 2-3 s, line 3-7 s, hold 7-9 s)")
     ap.add_argument("--told", default="none", help="delay before the allocator is told, s, or 'none' (default)")
     ap.add_argument("--kind", default="coast", choices=["coast", "brake"])
-    ap.add_argument("--observer", type=float, nargs=2, default=None, metavar=("TAU_F", "TAU_M"),
-                    help="the disturbance observer's force and torque time constants, s (default: off)")
+    ap.add_argument("--observer", type=float, nargs="+", default=None, metavar="TAU",
+                    help="the disturbance observer's force, torque and (optional) actuators' shortfall time "
+                         "constants, s (0: that part off; default: off; the shortfall makes up an untold rotor)")
     ap.add_argument("--attitude-bandwidth", type=float, default=10.0, help="the controller's, rad/s (default 10)")
     ap.add_argument("--detect", default="30", metavar="RAD_S",
                     help="the failed-rotor detector's speed deficit, rad/s (FaultConfig.speed_deficit; default 30), "
@@ -69,8 +70,11 @@ def main(argv=None) -> dict:
     t_final = round(refs[0].t[-1], 6)
     t0 = time.perf_counter()
     x0 = np.r_[refs[0].p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]     # at rest, level, at the start (1 m up)
-    dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(force_time_constant=args.observer[0],
-                                                                              torque_time_constant=args.observer[1])
+    if args.observer is not None and len(args.observer) not in (2, 3):
+        ap.error("--observer takes 2 or 3 time constants (force, torque[, shortfall]), s")
+    dob = DisturbanceConfig() if args.observer is None else DisturbanceConfig(
+        force_time_constant=args.observer[0] or None, torque_time_constant=args.observer[1] or None,
+        actuator_time_constant=args.observer[2] if len(args.observer) == 3 else None)
     detect = None if args.detect == "none" else float(args.detect)
     fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority,
                      attitude_slowdown=args.attitude_slowdown)

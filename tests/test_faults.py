@@ -119,7 +119,7 @@ def test_bad_faults_are_refused_with_a_message():
 
 def test_one_rotor_lost_untold_at_55_deg_is_held_by_the_feedback_and_the_observer():
     """Rotor 1 coasting from 2.5 s of the 55 deg manoeuvre (the hold), never told: with the
-    disturbance observer (force and torque, 0.2 s each) the vehicle keeps flying, its attitude
+    disturbance observer (force, torque and the actuators' shortfall, 0.2 s each) the vehicle keeps flying, its attitude
     error within 0.1 rad (benchmarks/faults.py gives the table over rotors and times); without a
     fault the same controller tracks within 10 mrad."""
     from tiltcopter.control.config import DisturbanceConfig
@@ -129,7 +129,8 @@ def test_one_rotor_lost_untold_at_55_deg_is_held_by_the_feedback_and_the_observe
     ref = PaperManoeuvre(np.radians(55.0)).sample(DT)
     x0 = np.r_[ref.p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
     cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"),
-                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2))
+                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2,
+                                                                     actuator_time_constant=0.2))
     r = simulate([V, V], 4.0, reference=[ref, ref], x0=x0, gains=cfg, ground_z=0.0, seeds=[1, 2],
                  faults=[[Fault(1, 2.5, "coast")], []])
     att = [attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13]) for b in range(2)]
@@ -227,11 +228,13 @@ def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoe
         assert 0.0 < r.t[k] - t <= (told if told is not None else 0.04) + 1e-9
 
 
-def test_one_rotor_lost_is_held_within_50_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
+def test_one_rotor_lost_is_held_within_60_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
     """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
     told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
-    after the failure within 50 mrad and its position error within 30 mm; with the exact
-    allocation of the demand and the healthy gains once the rotor is out, some are lost."""
+    after the failure within 60 mrad and its position error within 30 mm; with the exact
+    allocation of the demand and the healthy gains once the rotor is out, some are lost.  (Within
+    50 mrad while the observer's torque estimate compared the gyro with the commanded torque; with
+    the estimate against the measured actuators, 54 mrad at worst here.)"""
     from tiltcopter.metrics import attitude_error_angle
 
     rows, r, on = manoeuvre_batch
@@ -241,7 +244,7 @@ def test_one_rotor_lost_is_held_within_50_mrad_where_the_exact_allocation_loses_
             continue
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         pos = np.linalg.norm(r.state[b, :, 0:3] - r.reference[b, :, 0:3], axis=1)
-        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.05
+        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.06
         (held if f is on else other).append((ok, np.nanmax(pos)))
         if f is on:
             assert ok and np.nanmax(pos) < 0.03, (roll, i, t, np.nanmax(att[r.t >= t]))

@@ -223,10 +223,12 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
             r[off:off + 3] = arr[3:]
         r[k.V_FDET] = 0.0 if fc.speed_deficit is None else fc.speed_deficit
         r[k.V_FPRES], r[k.V_FPW], r[k.V_FTURN] = float(fc.present_state), fc.priority_weight, fc.turn_weight
+        r[k.V_DOBA] = dob.actuator_coefficient(config.period)
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,
                               est.gyro_bias_gain, est.accel_bias_gain)
+    r[k.V_KBAS], r[k.V_KBAT] = est.accel_bias_schedule
     if sensors:
         imu = ImuParams.of(vehicle.sensors.imu)
         pose = vehicle.sensors.pose

@@ -238,7 +238,7 @@ class _NoAliasCompiler(_Compiler):
 _LEAF = dict(_OPT, _nrt=False, pipeline_class=_NoAliasCompiler)
 
 NX = 13
-NPID = 30
+NPID = 36
 NREF = 19          # p (3), v (3), a (3), q (4), omega (3), domega (3)
 NWR = 6
 NY = 19            # p_m 3, q_m 4, gyro 3, accel 3, v_hat_W 3, p_prev 3
@@ -299,7 +299,11 @@ V_PFF = 163
 V_FDET, V_FPRES, V_FPW, V_FTURN = 164, 165, 166, 167
 # and the attitude PIDs' kp, ki, kd and integral bound (3 each) once a rotor is out (control.pid.out_gain_arrays)
 V_FKP, V_FKI, V_FKD, V_FIMAX = 168, 171, 174, 177
-NV = 180
+# the estimator's accelerometer-bias gain K_ba(t) = K_s + (K_ba - K_s) exp(-t / t_s): the settled
+# gain K_s and t_s (s) (control.config.EstimatorConfig; K_s = K_ba without a schedule)
+V_KBAS, V_KBAT = 180, 181
+V_DOBA = 182       # the disturbance observer's actuator-shortfall filter coefficient a_A (1: none)
+NV = 183
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -321,7 +325,8 @@ KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
 EXACT, PAPER = 0, 1
 PLUG_PAPER = 11     # opt: the address of the paper allocator's plug-in (engine.plugins)
 PLUG_FAULTS = 12    # opt: the address of the present-state allocation's plug-in (faults_update), 0: none
-TAB_PLUGS = 3       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
+TAB_PLUGS = 4       # TAB's head: the addresses of the tables', the moving mass's and the aerodynamic moments' plug-ins
+                    # and the rotors' torques' (``rotor_torques``, for the torque estimate)
 RUNNING, FINISHED, DIVERGED, NON_FINITE, HIT_GROUND, LEFT_BOUNDS = 0, 1, 2, 3, 4, 5
 TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / TWO_PI
@@ -1741,14 +1746,15 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _correct_biases(C, P, Y, T, ES, b0, b1):
+def _correct_biases(C, P, Y, T, ES, b0, b1, t):
     """The bias step of ``estimate``'s correction for vehicles ``b0 <= b < b1``, from
-    ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude."""
+    ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude, at time ``t`` (s)."""
     for b in range(b0, b1):
         t0, t1, t2 = ES[28 * C + b], ES[29 * C + b], ES[30 * C + b]
         ep0, ep1, ep2 = ES[31 * C + b], ES[32 * C + b], ES[33 * C + b]
         kg = P[V_KBG * C + b] / T
-        ka = P[V_KBA * C + b] / (T * T)
+        ks = P[V_KBAS * C + b]
+        ka = (ks + (P[V_KBA * C + b] - ks) * math.exp(-t / P[V_KBAT * C + b])) / (T * T)
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rot(Y[Y_EQ * C + b], Y[(Y_EQ + 1) * C + b],
                                                            Y[(Y_EQ + 2) * C + b], Y[(Y_EQ + 3) * C + b])
         Y[Y_EBG * C + b] -= kg * (R00 * t0 + R10 * t1 + R20 * t2)
@@ -1799,7 +1805,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
             if pose:
-                _correct_biases(C, P, Y, T, ES, 0, C)
+                _correct_biases(C, P, Y, T, ES, 0, C, k * dt)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
@@ -1844,7 +1850,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(3):
             Y[(13 + f) * C + b] = Y[ring(slot, 7 + f)]
         if pose:
-            _correct_biases(C, P, Y, T, ES, b, b + 1)
+            _correct_biases(C, P, Y, T, ES, b, b + 1, k * dt)
 
 
 @nb.njit(forceinline=True, **_OPT)
@@ -1888,14 +1894,65 @@ def _pid(j, b, C, P, S, e, rate, dt, run):
 
 
 @nb.njit(**_LEAF)
-def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT,
+def _rotor_torque(N, NA, C, b, X, fa, fb, fw, P):
+    """Vehicle ``b``'s rotors' torque ``r x T n + spin b w|w| n`` (``model.kinematics.rotor_moments``
+    summed; no gyroscopic, reaction or motor-acceleration term) at the angles and speeds in ``X``'s
+    fields ``fa + i``, ``fb + i``, ``fw + i`` (the plant's ``Z``: 13, 13 + 2N, 13 + 4N; the held
+    commands ``U``: 0, N, 2N); ``_rotor``'s geometry."""
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    for i in range(NA):
+        def p(f):
+            return P[(NV + f * N) * C + i * C + b]
+        sa, ca = sincos(X[(fa + i) * C + b])
+        sb, cb = sincos(X[(fb + i) * C + b])
+        w = X[(fw + i) * C + b]
+        r00, r10, r20 = p(R_RBA), p(R_RBA + 3), p(R_RBA + 6)
+        gx, gy, gz = ca * p(R_RBA + 1) + sa * p(R_RBA + 2), ca * p(R_RBA + 4) + sa * p(R_RBA + 5), ca * p(R_RBA + 7) + sa * p(R_RBA + 8)
+        hx, hy, hz = sa * p(R_RBA + 1) - ca * p(R_RBA + 2), sa * p(R_RBA + 4) - ca * p(R_RBA + 5), sa * p(R_RBA + 7) - ca * p(R_RBA + 8)
+        Dx, Dy, Dz = sb * gx - cb * r00, sb * gy - cb * r10, sb * gz - cb * r20
+        l0, l2 = p(R_LP), p(R_LP + 2)
+        ax = p(R_L) - (cb * l0 + sb * l2)
+        m1 = p(R_L + 1) + p(R_LP + 1)
+        m2 = p(R_L + 2) + (sb * l0 - cb * l2)
+        rx = p(R_OFF) + ax * r00 + m2 * gx + m1 * hx
+        ry = p(R_OFF + 1) + ax * r10 + m2 * gy + m1 * hy
+        rz = p(R_OFF + 2) + ax * r20 + m2 * gz + m1 * hz
+        ww = w * abs(w)
+        T = p(R_K) * ww
+        Q = p(R_SPIN) * p(R_B) * ww
+        mx += (ry * Dz - rz * Dy) * T + Q * Dx
+        my += (rz * Dx - rx * Dz) * T + Q * Dy
+        mz += (rx * Dy - ry * Dx) * T + Q * Dz
+    return mx, my, mz
+
+
+@nb.njit(**_LEAF)
+def rotor_torques(tag, Z, P, U, TQ):
+    """``TQ`` (6 C) for ``control_update``'s torque estimate and actuators' shortfall: every vehicle's
+    rotors' torque at the plant's servo angles and motor speeds, then at the last allocation's held
+    commands (``_rotor_torque``); a plug-in (``TAB[3]``), before each control update of a flight
+    with either."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    for b in range(C):
+        TQ[b], TQ[C + b], TQ[2 * C + b] = _rotor_torque(N, NA, C, b, Z, 13, 13 + 2 * N, 13 + 4 * N, P)
+        TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
+
+
+@nb.njit(**_LEAF)
+def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT, TQ,
                    mass_plug):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run, and so are the
     chunk's wrenches ``W6`` (6 C), rotor-drag matrices ``DA`` (6 C) and allocation flags ``FAST``
     (C) and ``SAT`` (N C, per rotor: one flag per vehicle written by every rotor would be carried
-    across one vehicle's loop over rotors and keep it scalar): arrays of their own, not slices of one, so that LLVM knows the loops
+    across one vehicle's loop over rotors and keep it scalar), and it reads the rotors' torques ``TQ``
+    (6 C: at the plant's actuators, at the held commands; ``rotor_torques``, 0 without a torque estimate):
+    arrays of their own, not slices of one, so that LLVM knows the loops
     across a chunk's vehicles free of overlaps (a loop of a few iterations that would need a run-time
     overlap check stays scalar: the fast allocation across 8 vehicles cost 7 times more).  Every
     vehicle's wrench first, in a branch-free loop across the chunk (it vectorises; a vehicle
@@ -1957,6 +2014,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
                 S[j * C + b] = 0.0 if run else S[j * C + b]
                 S[(12 + j) * C + b] = 0.0 if run else S[(12 + j) * C + b]
                 S[(18 + j) * C + b] = 0.0 if run else S[(18 + j) * C + b]
+        for j in range(6):
+            for b in range(C):
+                S[(30 + j) * C + b] = 0.0 if status[b] == RUNNING else S[(30 + j) * C + b]
     for b in range(C):
         run = status[b] == RUNNING
         def ref(f):
@@ -2020,13 +2080,26 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         dWx = aF * S[18 * C + b] + (1.0 - aF) * (R00 * sx + R01 * sy + R02 * sz)
         dWy = aF * S[19 * C + b] + (1.0 - aF) * (R10 * sx + R11 * sy + R12 * sz)
         dWz = aF * S[20 * C + b] + (1.0 - aF) * (R20 * sx + R21 * sy + R22 * sz)
+        # the torque: the gyro's difference against the rotors' torque averaged over the step, through
+        # two equal first-order stages (m_1 in S[30..32]); the rotors' torque 0 without a torque estimate
+        Mrx, Mry, Mrz = TQ[b], TQ[C + b], TQ[2 * C + b]
+        Max, May, Maz = TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b]
         ax, ay, az = (wx - S[24 * C + b]) / dt, (wy - S[25 * C + b]) / dt, (wz - S[26 * C + b]) / dt
-        tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - S[27 * C + b]
-        ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - S[28 * C + b]
-        tz = (P[J + 6 * C] * ax + P[J + 7 * C] * ay + P[J + 8 * C] * az + (wx * Jwy - wy * Jwx)) - S[29 * C + b]
-        dMx = aM * S[21 * C + b] + (1.0 - aM) * tx
-        dMy = aM * S[22 * C + b] + (1.0 - aM) * ty
-        dMz = aM * S[23 * C + b] + (1.0 - aM) * tz
+        tx = (P[J] * ax + P[J + C] * ay + P[J + 2 * C] * az + (wy * Jwz - wz * Jwy)) - 0.5 * (Mrx + S[27 * C + b])
+        ty = (P[J + 3 * C] * ax + P[J + 4 * C] * ay + P[J + 5 * C] * az + (wz * Jwx - wx * Jwz)) - 0.5 * (Mry + S[28 * C + b])
+        tz = (P[J + 6 * C] * ax + P[J + 7 * C] * ay + P[J + 8 * C] * az + (wx * Jwy - wy * Jwx)) - 0.5 * (Mrz + S[29 * C + b])
+        m1x = aM * S[30 * C + b] + (1.0 - aM) * tx
+        m1y = aM * S[31 * C + b] + (1.0 - aM) * ty
+        m1z = aM * S[32 * C + b] + (1.0 - aM) * tz
+        dMx = aM * S[21 * C + b] + (1.0 - aM) * m1x
+        dMy = aM * S[22 * C + b] + (1.0 - aM) * m1y
+        dMz = aM * S[23 * C + b] + (1.0 - aM) * m1z
+        # the actuators' shortfall: their torque against the one last commanded, first order (S[33..35])
+        aA = P[V_DOBA * C + b]
+        sax = aA * S[33 * C + b] + (1.0 - aA) * (Mrx - Max)
+        say = aA * S[34 * C + b] + (1.0 - aA) * (Mry - May)
+        saz = aA * S[35 * C + b] + (1.0 - aA) * (Mrz - Maz)
+        sax, say, saz = (sax, say, saz) if upd else (S[33 * C + b], S[34 * C + b], S[35 * C + b])
         dWx, dWy, dWz = (dWx, dWy, dWz) if upd else (S[18 * C + b], S[19 * C + b], S[20 * C + b])
         dMx, dMy, dMz = (dMx, dMy, dMz) if upd else (S[21 * C + b], S[22 * C + b], S[23 * C + b])
         FWx = (u0 + 0.0) + m * ref(6)
@@ -2041,9 +2114,9 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         W6[3 * C + b] = (u3 + (P[J] * d0 + P[J + C] * d1 + P[J + 2 * C] * d2)) + (wy * Jwz - wz * Jwy)
         W6[4 * C + b] = (u4 + (P[J + 3 * C] * d0 + P[J + 4 * C] * d1 + P[J + 5 * C] * d2)) + (wz * Jwx - wx * Jwz)
         W6[5 * C + b] = (u5 + (P[J + 6 * C] * d0 + P[J + 7 * C] * d1 + P[J + 8 * C] * d2)) + (wx * Jwy - wy * Jwx)
-        W6[3 * C + b] = W6[3 * C + b] - dMx if dob else W6[3 * C + b]
-        W6[4 * C + b] = W6[4 * C + b] - dMy if dob else W6[4 * C + b]
-        W6[5 * C + b] = W6[5 * C + b] - dMz if dob else W6[5 * C + b]
+        W6[3 * C + b] = W6[3 * C + b] - (dMx + sax) if dob else W6[3 * C + b]
+        W6[4 * C + b] = W6[4 * C + b] - (dMy + say) if dob else W6[4 * C + b]
+        W6[5 * C + b] = W6[5 * C + b] - (dMz + saz) if dob else W6[5 * C + b]
         keep = run & dob
         S[18 * C + b] = dWx if keep else S[18 * C + b]
         S[19 * C + b] = dWy if keep else S[19 * C + b]
@@ -2054,8 +2127,15 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         S[24 * C + b] = wx if keep else S[24 * C + b]
         S[25 * C + b] = wy if keep else S[25 * C + b]
         S[26 * C + b] = wz if keep else S[26 * C + b]
-        for j in range(3):
-            S[(27 + j) * C + b] = W6[(3 + j) * C + b] if keep else S[(27 + j) * C + b]
+        S[27 * C + b] = Mrx if keep else S[27 * C + b]
+        S[28 * C + b] = Mry if keep else S[28 * C + b]
+        S[29 * C + b] = Mrz if keep else S[29 * C + b]
+        S[30 * C + b] = m1x if upd else S[30 * C + b]
+        S[31 * C + b] = m1y if upd else S[31 * C + b]
+        S[32 * C + b] = m1z if upd else S[32 * C + b]
+        S[33 * C + b] = sax if keep else S[33 * C + b]
+        S[34 * C + b] = say if keep else S[34 * C + b]
+        S[35 * C + b] = saz if keep else S[35 * C + b]
 
     if mass_plug != 0:
         # the moving parts' feed-forward (the limits' scratch free until the allocation): the body rate it sees
@@ -2592,6 +2672,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     FW = np.zeros(fw_fields(N, C))
     CW = np.empty(cw_fields(N, C))
     W6, DA, FAST, SAT = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C)
+    TQ = np.zeros(6 * C)    # the rotors' torques: 0 unless the plug-in fills them
     WS = np.empty(10)
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
@@ -2620,8 +2701,9 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             if detect:
                 detect_faults(tag, Z, P, U, status)
+            _plug(int(TAB[3]), NA, Z, P, U, TQ, TQ, TQ)                 # rotor_torques
             control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
-                           W6, DA, FAST, SAT, mass_ff)
+                           W6, DA, FAST, SAT, TQ, mass_ff)
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
             elif opt[PLUG_FAULTS] != 0:
