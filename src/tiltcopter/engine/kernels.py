@@ -1943,6 +1943,79 @@ def rotor_torques(tag, Z, P, U, TQ):
 
 
 @nb.njit(**_LEAF)
+def allocate_chunk(tag, Z, P, U, status, CW, W6, FAST, SAT):
+    """``control_update``'s exact allocation of the chunk's wrenches ``W6`` into the held commands,
+    then the E block: a kernel of its own, as the two in one function took LLVM more than twice
+    as long to compile as each alone (the first flight compiles it in the helper process, beside
+    ``control_update``)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    NA = tag[2]
+    w6, am, bm = CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
+    oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
+    SW = CW[6 + 5 * N + 6 * C:6 + 5 * N + 6 * C + sw_fields(N)]
+    # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
+    # loop across rotors and vehicles (``_recover_both``), any other by ``allocate_exact``: decided
+    # per vehicle, so that its allocation does not depend on the other vehicles of its chunk
+    for j in range(NA * C):
+        SAT[j] = 0.0
+    n_fast = 0
+    for b in range(C):
+        ok = 1.0
+        for i in range(NA):
+            j = i * C + b
+            ok = ok if (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
+                      and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5) else 0.0
+        FAST[b] = ok
+        n_fast += 1 if ok > 0.5 else 0
+    if n_fast > 0:
+        for i in range(NA):
+            Zi, Pi, Ui, i0 = _at(Z, i * C), _at(P, i * C), _at(U, i * C), i * C  # the rotor's slot (``_rotor``)
+            for b in range(C):
+                def p(f):
+                    return Pi[(NV + f * N) * C + b]
+                f0 = 0.0
+                f1 = 0.0
+                f2 = 0.0
+                for j in range(6):
+                    f0 += p(R_Y + j) * W6[j * C + b]
+                    f1 += p(R_Y + 6 + j) * W6[j * C + b]
+                    f2 += p(R_Y + 12 + j) * W6[j * C + b]
+                a, bb, T = _recover_both(Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b], f0, f1, f2,
+                                         p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
+                omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
+                # outside the travel or the cap, or switched off: the vehicle takes ``allocate_exact``'s limits
+                out = ((a < p(R_AMIN) - ANGLE_TOL) | (a > p(R_AMAX) + ANGLE_TOL) | (bb < p(R_BMIN) - ANGLE_TOL)
+                       | (bb > p(R_BMAX) + ANGLE_TOL) | (T > p(R_TMAX) * (1.0 + 1e-12)) | (p(R_WCOL) == 0.0))
+                _st(SAT, i0 + b, 1.0 if out else 0.0)
+                run = (status[b] == RUNNING) & (FAST[b] > 0.5)
+                _st(U, i0 + b, a if run else Ui[b])
+                _st(U, i0 + (N) * C + b, bb if run else Ui[(N) * C + b])
+                _st(U, i0 + (2 * N) * C + b, omega if run else Ui[(2 * N) * C + b])
+    n_sat = 0
+    for b in range(C):
+        for i in range(1, NA):
+            SAT[b] = max(SAT[b], SAT[i * C + b])
+        n_sat += 1 if SAT[b] > 0.5 else 0
+    if n_fast < C or n_sat > 0:
+        for b in range(C):
+            if status[b] != RUNNING or (FAST[b] > 0.5 and SAT[b] < 0.5):
+                continue
+            out = False
+            for i in range(NA):
+                out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
+            if out and P[V_FPRES * C + b] > 0.5:
+                # a rotor out: the present-state allocation's plug-in allocates (faults_update)
+                for j in range(6):
+                    CW[6 + 5 * N + j * C + b] = W6[j * C + b]
+                continue
+            _gather(N, NA, C, b, Z, W6, w6, am, bm)
+            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
+            _hold(N, NA, C, b, P, U, oa, ob, oT)
+    esc(tag, Z, P, U)
+
+
+@nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT, TQ,
                    mass_plug):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
@@ -1968,8 +2041,6 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     # the chunk's wrenches for the paper allocator (6 C), the limits' scratch (sw_fields(N)); sliced
     # in each kernel, as a helper compiled without reference counting must not return arrays to one
     # that counts them
-    w6, am, bm = CW[0:6], CW[6:6 + N], CW[6 + N:6 + 2 * N]
-    oa, ob, oT = CW[6 + 2 * N:6 + 3 * N], CW[6 + 3 * N:6 + 4 * N], CW[6 + 4 * N:6 + 5 * N]
     SW = CW[6 + 5 * N + 6 * C:6 + 5 * N + 6 * C + sw_fields(N)]
     # at the plant's servo angles and motor speeds, for a chunk with a disturbance observer or
     # rotor drag only (two sines and cosines a rotor): the rotors' force (``model.kinematics.rotor_forces``
@@ -2148,65 +2219,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(6 * C):
             CW[6 + 5 * N + j] = W6[j]
         return      # paper_update allocates (it cannot run without reference counting)
-    # a vehicle whose rotors all have two tilting joints and a one-way motor is allocated in the
-    # loop across rotors and vehicles (``_recover_both``), any other by ``allocate_exact``: decided
-    # per vehicle, so that its allocation does not depend on the other vehicles of its chunk
-    for j in range(NA * C):
-        SAT[j] = 0.0
-    n_fast = 0
-    for b in range(C):
-        ok = 1.0
-        for i in range(NA):
-            j = i * C + b
-            ok = ok if (P[(NV + R_AK * N) * C + j] == KIND_BOTH and P[(NV + R_BIDIR * N) * C + j] < 0.5
-                      and P[(NV + R_ATILT * N) * C + j] > 0.5 and P[(NV + R_BTILT * N) * C + j] > 0.5) else 0.0
-        FAST[b] = ok
-        n_fast += 1 if ok > 0.5 else 0
-    if n_fast > 0:
-        for i in range(NA):
-            Zi, Pi, Ui, i0 = _at(Z, i * C), _at(P, i * C), _at(U, i * C), i * C  # the rotor's slot (``_rotor``)
-            for b in range(C):
-                def p(f):
-                    return Pi[(NV + f * N) * C + b]
-                f0 = 0.0
-                f1 = 0.0
-                f2 = 0.0
-                for j in range(6):
-                    f0 += p(R_Y + j) * W6[j * C + b]
-                    f1 += p(R_Y + 6 + j) * W6[j * C + b]
-                    f2 += p(R_Y + 12 + j) * W6[j * C + b]
-                a, bb, T = _recover_both(Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b], f0, f1, f2,
-                                         p(R_AMIN), p(R_AMAX), p(R_BMIN), p(R_BMAX))
-                omega = (1.0 if T > 0 else 0.0) * math.sqrt(T / p(R_K))
-                # outside the travel or the cap, or switched off: the vehicle takes ``allocate_exact``'s limits
-                out = ((a < p(R_AMIN) - ANGLE_TOL) | (a > p(R_AMAX) + ANGLE_TOL) | (bb < p(R_BMIN) - ANGLE_TOL)
-                       | (bb > p(R_BMAX) + ANGLE_TOL) | (T > p(R_TMAX) * (1.0 + 1e-12)) | (p(R_WCOL) == 0.0))
-                _st(SAT, i0 + b, 1.0 if out else 0.0)
-                run = (status[b] == RUNNING) & (FAST[b] > 0.5)
-                _st(U, i0 + b, a if run else Ui[b])
-                _st(U, i0 + (N) * C + b, bb if run else Ui[(N) * C + b])
-                _st(U, i0 + (2 * N) * C + b, omega if run else Ui[(2 * N) * C + b])
-    n_sat = 0
-    for b in range(C):
-        for i in range(1, NA):
-            SAT[b] = max(SAT[b], SAT[i * C + b])
-        n_sat += 1 if SAT[b] > 0.5 else 0
-    if n_fast < C or n_sat > 0:
-        for b in range(C):
-            if status[b] != RUNNING or (FAST[b] > 0.5 and SAT[b] < 0.5):
-                continue
-            out = False
-            for i in range(NA):
-                out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
-            if out and P[V_FPRES * C + b] > 0.5:
-                # a rotor out: the present-state allocation's plug-in allocates (faults_update)
-                for j in range(6):
-                    CW[6 + 5 * N + j * C + b] = W6[j * C + b]
-                continue
-            _gather(N, NA, C, b, Z, W6, w6, am, bm)
-            allocate_exact(P, N, NA, C, b, w6, am, bm, oa, ob, oT, SW)
-            _hold(N, NA, C, b, P, U, oa, ob, oT)
-    esc(tag, Z, P, U)
+    allocate_chunk(tag, Z, P, U, status, CW, W6, FAST, SAT)
 
 
 @nb.njit(**_OPT)
