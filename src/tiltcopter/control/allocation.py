@@ -383,6 +383,33 @@ def _limit_column(g, o, ex, ey, ez, s, v, j) -> None:
     v[j + 5] = s * (rx * By - ry * Bx + c * Bz)
 
 
+def _solve6(W, r, tol) -> None:
+    """``y = M^-1 r`` into ``W[36:42]`` for the symmetric 6x6 ``M`` in ``W``'s lower triangle
+    (rows of 6), by Cholesky in place; a pivot at or below ``tol`` (round-off: that direction out
+    of the rotors' reach, the rank lost) gives ``y``'s entry 0."""
+    for j in range(6):
+        d = W[7 * j]
+        for k in range(j):
+            d -= W[6 * j + k] * W[6 * j + k]
+        d = math.sqrt(d) if d > tol else 0.0
+        W[7 * j] = d
+        for p in range(j + 1, 6):
+            x = W[6 * p + j]
+            for k in range(j):
+                x -= W[6 * p + k] * W[6 * j + k]
+            W[6 * p + j] = x / d if d > 0.0 else 0.0
+    for j in range(6):
+        x = r[j]
+        for k in range(j):
+            x -= W[6 * j + k] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    for j in range(5, -1, -1):
+        x = W[36 + j]
+        for k in range(j + 1, 6):
+            x -= W[6 * k + j] * W[36 + k]
+        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+
+
 def limit_solve(g, n, fixed, pin, wc2, s, r, W, F) -> None:
     """Weighted minimum-norm forces ``F`` (3 n, arm frame) of the rotors not fixed (``fixed`` 0, or 2:
     in the plane of their pinned alpha ``pin``) for the scaled residual ``r``: ``z_i = wc2_i A_i^T y``
@@ -409,29 +436,7 @@ def limit_solve(g, n, fixed, pin, wc2, s, r, W, F) -> None:
             F[3 * i], F[3 * i + 1], F[3 * i + 2] = 0.0, 0.0, 0.0
     if not big > 0.0:
         return
-    tol = LIMIT_TOL * big
-    for j in range(6):
-        d = W[7 * j]
-        for k in range(j):
-            d -= W[6 * j + k] * W[6 * j + k]
-        # a pivot at round-off: that direction is out of the rotors' reach (rank lost); y's entry 0
-        d = math.sqrt(d) if d > tol else 0.0
-        W[7 * j] = d
-        for p in range(j + 1, 6):
-            x = W[6 * p + j]
-            for k in range(j):
-                x -= W[6 * p + k] * W[6 * j + k]
-            W[6 * p + j] = x / d if d > 0.0 else 0.0
-    for j in range(6):
-        x = r[j]
-        for k in range(j):
-            x -= W[6 * j + k] * W[36 + k]
-        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
-    for j in range(5, -1, -1):
-        x = W[36 + j]
-        for k in range(j + 1, 6):
-            x -= W[6 * k + j] * W[36 + k]
-        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    _solve6(W, r, LIMIT_TOL * big)
     for i in range(n):
         if fixed[i] == 1.0 or wc2[i] == 0.0:
             continue
@@ -568,28 +573,7 @@ def present_solve(g, n, wc2, a, b, turn, s, r, W, F) -> None:
         big = max(big, W[7 * j])
     if not big > 0.0:
         return
-    tol = LIMIT_TOL * big
-    for j in range(6):
-        d = W[7 * j]
-        for k in range(j):
-            d -= W[6 * j + k] * W[6 * j + k]
-        d = math.sqrt(d) if d > tol else 0.0
-        W[7 * j] = d
-        for p in range(j + 1, 6):
-            x = W[6 * p + j]
-            for k in range(j):
-                x -= W[6 * p + k] * W[6 * j + k]
-            W[6 * p + j] = x / d if d > 0.0 else 0.0
-    for j in range(6):
-        x = r[j]
-        for k in range(j):
-            x -= W[6 * j + k] * W[36 + k]
-        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
-    for j in range(5, -1, -1):
-        x = W[36 + j]
-        for k in range(j + 1, 6):
-            x -= W[6 * k + j] * W[36 + k]
-        W[36 + j] = x / W[7 * j] if W[7 * j] > 0.0 else 0.0
+    _solve6(W, r, LIMIT_TOL * big)
     for i in range(n):
         if wc2[i] == 0.0:
             continue

@@ -1439,13 +1439,15 @@ _limit_clip = _twin(_alloc.limit_clip)
 _limit_axis = _twin(_alloc._limit_axis)
 _limit_column = _twin(_alloc._limit_column)
 _limit_residual = _twin(_alloc.limit_residual)
-_limit_solve = _twin(_alloc.limit_solve, _limit_axis=_limit_axis, _limit_column=_limit_column)
+_solve6 = _twin(_alloc._solve6)
+_limit_solve = _twin(_alloc.limit_solve, _limit_axis=_limit_axis, _limit_column=_limit_column, _solve6=_solve6)
 _limit_check = _twin(_alloc.limit_check, limit_violation=_limit_violation, limit_clip=_limit_clip)
 _limit_start = _twin(_alloc.limit_start, limit_check=_limit_check)
 _coast_wrench = _twin(_alloc.coast_wrench)
 _present_fit = _twin(_alloc.present_fit, _limit_column=_limit_column)
 _present_axis = _twin(_alloc._present_axis)
-_present_solve = _twin(_alloc.present_solve, _present_axis=_present_axis, _limit_column=_limit_column)
+_present_solve = _twin(_alloc.present_solve, _present_axis=_present_axis, _limit_column=_limit_column,
+                       _solve6=_solve6)
 
 
 @nb.njit(forceinline=True, cache=True)
