@@ -317,7 +317,6 @@ def leaf_kernels(C: int, N: int) -> list:
              (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
              (k.detect_faults, (tag, Z, P, U, status)),
              (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR, WR, i)),
-             (k.allocate_chunk, (tag, Z, P, U, status, CW, WR, WR, WR)),
              (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
              (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
              (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),
