@@ -53,6 +53,11 @@ def main(argv=None) -> dict:
                     help="FaultConfig.attitude_slowdown once a rotor is out (default %(default)g; 1: the healthy gains)")
     ap.add_argument("--priority", type=float, default=FaultConfig().priority_weight,
                     help="FaultConfig.priority_weight (default %(default)g)")
+    ap.add_argument("--turn", type=float, default=FaultConfig().turn_weight,
+                    help="FaultConfig.turn_weight (default %(default)g)")
+    ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant), metavar="TAU",
+                    help="FaultConfig.shortfall_time_constant once a rotor is out, s (default %(default)s; 'none': "
+                         "the observer's own)")
     args = ap.parse_args(argv)
     told = None if args.told == "none" else float(args.told)
     v = Vehicle.from_preset("double-tilt")
@@ -76,8 +81,9 @@ def main(argv=None) -> dict:
         force_time_constant=args.observer[0] or None, torque_time_constant=args.observer[1] or None,
         actuator_time_constant=args.observer[2] if len(args.observer) == 3 else None)
     detect = None if args.detect == "none" else float(args.detect)
-    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority,
-                     attitude_slowdown=args.attitude_slowdown)
+    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority, turn_weight=args.turn,
+                     attitude_slowdown=args.attitude_slowdown,
+                     shortfall_time_constant=None if args.shortfall == "none" else float(args.shortfall))
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)
     r = simulate([v] * len(refs), t_final, reference=refs, faults=faults, seeds=list(range(len(refs))), x0=x0,

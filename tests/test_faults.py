@@ -29,8 +29,10 @@ def close(a, b):
     np.testing.assert_allclose(a / scale, b / scale, rtol=0, atol=RTOL)
 
 
-def compare(vehicle, t_final, faults, *, method="exact", sensors=True, seed=5, faults_config=None, reference=REF):
-    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), faults=faults_config)
+def compare(vehicle, t_final, faults, *, method="exact", sensors=True, seed=5, faults_config=None, reference=REF,
+            disturbance=None):
+    cfg = ControllerConfig.for_vehicle(vehicle, allocation=AllocationConfig(method=method), faults=faults_config,
+                                       disturbance=disturbance)
     r = simulate(vehicle, t_final, reference=reference, gains=cfg, sensors=sensors, seeds=seed, log_rate=1000,
                  faults=faults)
     n = int(round(t_final / DT))
@@ -159,19 +161,55 @@ def test_scenario_file_faults_fly_as_simulate_with_them():
 
 
 # ---- a failed rotor detected and held (control.config.FaultConfig) -------------------------------
-def test_detected_failure_and_the_present_state_allocation_equal_reference():
+@pytest.mark.parametrize("observer", [False, True], ids=["no-observer", "observer"])
+def test_detected_failure_and_the_present_state_allocation_equal_reference(observer):
     """Rotor 2 coasting from 0.05 s of a hover, never told, the detector on (30 rad/s): the loop
     equals the reference step by step with sensors and noise (the detector, the slowed attitude
-    gains and the allocation from the present state alike); the detector takes out rotor 2 alone,
-    whose speed command is 0 from then on, within 40 ms."""
-    from tiltcopter.control.config import FaultConfig
+    gains and the allocation from the present state alike; with the observer, its torque estimate
+    and the actuators' shortfall once out, against the torque the allocation was asked for); the
+    detector takes out rotor 2 alone, whose speed command is 0 from then on, within 40 ms."""
+    from tiltcopter.control.config import DisturbanceConfig, FaultConfig
 
-    r = compare(V, 0.25, [Fault(2, 0.05, "coast")], faults_config=FaultConfig(speed_deficit=30.0),
-                reference=np.r_[X0[:7]])
+    dob = DisturbanceConfig(force_time_constant=0.05, torque_time_constant=0.02) if observer else None
+    r = compare(V, 0.25, [Fault(2, 0.05, "coast")], faults_config=FaultConfig(speed_deficit=30.0,
+                                                                              shortfall_time_constant=0.05),
+                reference=np.r_[X0[:7]], disturbance=dob)
     N = V.n_arms
     zero = r.commands[0, :, 2 * N:3 * N] == 0.0
     k_out = int(np.argmax(zero[:, 2]))
     assert 50 < k_out <= 90 and np.all(zero[k_out:, 2]) and not np.any(zero[:, [0, 1, 3]])
+
+
+def test_actuator_shortfall_once_out_is_against_the_torque_the_allocation_was_asked_for():
+    """A rotor out (told) with the observer: the shortfall filters at ``FaultConfig.shortfall_time_constant``
+    and, from the step after the first present-state allocation, compares the rotors' torque at the
+    actuators with the torque that allocation was asked for (``ControllerState.demand``), not with
+    its commands, which hold the out rotor at speed 0 while it still coasts (its share, taken
+    from the demand, would be counted twice)."""
+    from tiltcopter.control.config import DisturbanceConfig, FaultConfig
+    from tiltcopter.control.controller import Controller, Reference
+    from tiltcopter.model.kinematics import rotor_forces, rotor_moments
+
+    cfg = ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"),
+                                       disturbance=DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2),
+                                       faults=FaultConfig(shortfall_time_constant=0.1))
+    ctl = Controller(V, cfg, active=[True, False, True, True])
+    q = euler_to_quat(0.2, 0.1, 0.0)
+    x = np.r_[np.zeros(3), q, np.zeros(6)]
+    ref = Reference(np.zeros(3), q)
+    s = ctl.initial_state(x, ref, omega=np.full(4, 400.0))
+    act = (s.alpha, s.beta, s.omega)
+    _, s0 = ctl.step(s, x, ref, actuators=act)
+    assert s0.demand is not None and s0.omega[1] == 0.0
+    act = (s0.alpha, s0.beta, np.array([s0.omega[0], 380.0, s0.omega[2], 0.9 * s0.omega[3]]))   # rotor 1 coasting
+    f_B = rotor_forces(V, *act).sum(axis=0) / V.mass
+    _, s1 = ctl.step(s0, x, ref, actuators=act, specific_force=f_B)
+    a_A = cfg.faults.shortfall_coefficient(cfg.period)
+    assert a_A == pytest.approx(0.1 / 0.104) and cfg.disturbance.actuator_coefficient(cfg.period) == 1.0
+    M_rot = rotor_moments(V, *act).sum(axis=0)
+    np.testing.assert_allclose(s1.dob[15:18], (1.0 - a_A) * (M_rot - s0.demand), rtol=1e-12, atol=1e-15)
+    wrong = (1.0 - a_A) * (M_rot - rotor_moments(V, s0.alpha, s0.beta, s0.omega).sum(axis=0))
+    assert np.linalg.norm(s1.dob[15:18] - wrong) > 1e-3        # the coasting rotor's torque, not counted again
 
 
 def _manoeuvre_batch():
@@ -228,13 +266,12 @@ def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoe
         assert 0.0 < r.t[k] - t <= (told if told is not None else 0.04) + 1e-9
 
 
-def test_one_rotor_lost_is_held_within_60_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
+def test_one_rotor_lost_is_held_within_45_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
     """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
     told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
-    after the failure within 60 mrad and its position error within 30 mm; with the exact
-    allocation of the demand and the healthy gains once the rotor is out, some are lost.  (Within
-    50 mrad while the observer's torque estimate compared the gyro with the commanded torque; with
-    the estimate against the measured actuators, 54 mrad at worst here.)"""
+    after the failure within 45 mrad (36 mrad at worst here; benchmarks/faults.py's 64 failures,
+    detected or told after 50 ms, 42 mrad) and its position error within 30 mm; with the exact
+    allocation of the demand and the healthy gains once the rotor is out, some are lost."""
     from tiltcopter.metrics import attitude_error_angle
 
     rows, r, on = manoeuvre_batch
@@ -244,7 +281,7 @@ def test_one_rotor_lost_is_held_within_60_mrad_where_the_exact_allocation_loses_
             continue
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         pos = np.linalg.norm(r.state[b, :, 0:3] - r.reference[b, :, 0:3], axis=1)
-        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.06
+        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.045
         (held if f is on else other).append((ok, np.nanmax(pos)))
         if f is on:
             assert ok and np.nanmax(pos) < 0.03, (roll, i, t, np.nanmax(att[r.t >= t]))

@@ -251,13 +251,28 @@ class FaultConfig(_Frozen):
     bandwidth (``kp r^2``, ``ki r^3``, ``kd r``; the integral limit kept): with a rotor lost some
     torques come from tilting, through the servos' lag and rate limit, and the healthy gains
     oscillate there (the double-tilt preset at 55 deg roll, 10 rad/s: lost; 6 rad/s: held)."""
-    turn_weight: float = Field(default=30.0, ge=1.0)
+    turn_weight: float = Field(default=3.0, ge=1.0)
     """Cost of a rotor's force across its present direction over the cost along it, in the
-    allocation of the angles (the servos must travel for it)."""
+    allocation of the angles (the servos must travel for it; ``benchmarks/faults.py``: 30 held the
+    55 deg failures within 55 mrad, 3 within 38, 1 lost some with the gains slowed less)."""
+    shortfall_time_constant: float | None = Field(default=0.4, gt=0)
+    """s: with the disturbance observer on, once a rotor is out its actuators' shortfall part
+    (``DisturbanceConfig.actuator_time_constant``) filters at this time constant (``None``: the
+    observer's own, none without one).  Against the measured actuators the torque estimate does not
+    see what the three rotors fall short of while their servos turn; this part makes it up.  With
+    the present-state allocation the shortfall compares the rotors' torque at the actuators against
+    the torque that allocation was asked for, from its second step on (its commands hold the out
+    rotor at speed 0 while it coasts, and its coasting share, taken from the demand, would count
+    twice)."""
+
+    def shortfall_coefficient(self, period: float) -> float:
+        """The shortfall filter's coefficient once a rotor is out at control period ``period`` (1: none of its own)."""
+        t = self.shortfall_time_constant
+        return 1.0 if t is None else t / (t + period)
 
     @model_validator(mode="after")
     def _finite(self) -> FaultConfig:
-        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown"):
+        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown", "shortfall_time_constant"):
             v = getattr(self, name)
             if v is not None and not math.isfinite(v):
                 raise InputError(f"faults.{name} must be finite, got {v}")

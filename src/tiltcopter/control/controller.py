@@ -70,8 +70,11 @@ makes up a rotor that fails without the allocator being told.
 A failed rotor (``config.faults``, ``FaultConfig``): a rotor is out once the controller is told
 (``active``) or its detector takes it out (``ControllerState.out``: at the start of a step, while
 no rotor is out, the rotor whose measured speed is farthest below the previous step's command,
-by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed)
-and the exact allocator allocates from the present state (``ExactAllocator.allocate_present``).
+by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed),
+the exact allocator allocates from the present state (``ExactAllocator.allocate_present``), and
+the actuators' shortfall ``e_A`` filters at ``FaultConfig.shortfall_time_constant`` with
+``M_alloc_B`` the torque the present-state allocation was last asked for
+(``ControllerState.demand``; its commands would count the coasting rotor's share twice).
 """
 
 from __future__ import annotations
@@ -140,6 +143,9 @@ class ControllerState:
     dob: np.ndarray | None = None
     out: np.ndarray | None = None
     """Rotors the failed-rotor detector took out (N,) booleans (``config.faults``), ``None``: none yet."""
+    demand: np.ndarray | None = None
+    """The torque (3,) N m the last present-state allocation was asked for (a rotor out), which the
+    actuators' shortfall compares against; ``None`` before one."""
 
 
 _X = Arg(last=13, ndim=1, what="one rigid-body state")
@@ -257,13 +263,16 @@ class Controller:
         """The rotors' torque (3,) N m at ``actuators`` for the torque estimate or the actuators'
         shortfall, 0 without either."""
         d = self.config.disturbance
-        if d.torque_time_constant is None and d.actuator_time_constant is None:
+        if (d.torque_time_constant is None and d.actuator_time_constant is None
+                and self.config.faults.shortfall_time_constant is None):
             return np.zeros(3)
         return rotor_moments(self.vehicle, *actuators).sum(axis=0)
 
-    def _disturbance(self, state, x, reference, specific_force, actuators, M_rot):
+    def _disturbance(self, state, x, reference, specific_force, actuators, M_rot, lost=False):
         """``(d_W, d_M, m_1, e_A)`` of ``disturbance``, ``m_1`` the torque filter's first stage and
-        ``e_A`` the actuators' shortfall; ``M_rot`` the rotors' torque at ``actuators`` (``_rotor_torque``)."""
+        ``e_A`` the actuators' shortfall; ``M_rot`` the rotors' torque at ``actuators`` (``_rotor_torque``);
+        ``lost``: a rotor is out (the shortfall at ``FaultConfig.shortfall_time_constant``, against
+        ``state.demand`` once there is one)."""
         if state.dob is None:
             return np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
         s = state.dob
@@ -280,8 +289,11 @@ class Controller:
         d_W = a_F * s[0:3] + (1.0 - a_F) * (quat_to_rot(x[3:7]) @ f)
         u = (J @ ((w - s[6:9]) / self.config.period) + np.cross(w, J @ w)) - 0.5 * (M_rot + s[9:12])
         m1 = a_M * s[12:15] + (1.0 - a_M) * u
-        a_A = self.config.disturbance.actuator_coefficient(self.config.period)
-        M_alloc = self._rotor_torque((state.alpha, state.beta, state.omega))
+        fc = self.config.faults
+        a_A = (fc.shortfall_coefficient(self.config.period) if lost and fc.shortfall_time_constant is not None
+               else self.config.disturbance.actuator_coefficient(self.config.period))
+        M_alloc = (self._rotor_torque((state.alpha, state.beta, state.omega)) if state.demand is None
+                   else state.demand)
         e_A = a_A * s[15:18] + (1.0 - a_A) * (M_rot - M_alloc)
         return d_W, a_M * s[3:6] + (1.0 - a_M) * m1, m1, e_A
 
@@ -314,9 +326,6 @@ class Controller:
         """
         x = np.asarray(x, dtype=float)
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
-        on = self.config.disturbance.enabled
-        M_rot = self._rotor_torque((a0, b0, w0)) if on else None
-        dist = self._disturbance(state, x, reference, specific_force, (a0, b0, w0), M_rot) if on else None
         fc = self.config.faults
         out = state.out
         lost = (self.active is not None and not np.all(self.active)) or (out is not None and bool(np.any(out)))
@@ -329,6 +338,9 @@ class Controller:
                 out = np.zeros(d.shape, dtype=bool)
                 out[i] = True
                 lost = True
+        on = self.config.disturbance.enabled
+        M_rot = self._rotor_torque((a0, b0, w0)) if on else None
+        dist = self._disturbance(state, x, reference, specific_force, (a0, b0, w0), M_rot, lost) if on else None
         F_B, M_B, pid = self.wrench(state, x, reference, None if dist is None else (dist[0], dist[1] + dist[3]),
                                     (a0, b0, w0), self.out_gains if lost else None)
         F_a, M_a = F_B, M_B
@@ -339,14 +351,16 @@ class Controller:
         if out is not None and np.any(out):
             active = ~out if active is None else (active & ~out)
         up_B = quat_to_rot(x[3:7])[2, :]
+        demand = state.demand
         if (active is not None and not np.all(active) and fc.present_state
                 and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant):
             alloc = self.allocator.allocate_present(F_a, M_a, a0, b0, w0, active, up_B, fc.priority_weight,
                                                     fc.turn_weight)
+            demand = np.array(M_a, dtype=float)
         else:
             alloc = self.allocator.allocate(F_a, M_a, a0, b0, w0, active=active, up_B=up_B)
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_rot, dist[2], dist[3]])
-        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out)
+        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out, demand)
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState
                     ) -> Callable[[float, np.ndarray], RotorInputs]:

@@ -303,7 +303,10 @@ V_FKP, V_FKI, V_FKD, V_FIMAX = 168, 171, 174, 177
 # gain K_s and t_s (s) (control.config.EstimatorConfig; K_s = K_ba without a schedule)
 V_KBAS, V_KBAT = 180, 181
 V_DOBA = 182       # the disturbance observer's actuator-shortfall filter coefficient a_A (1: none)
-NV = 183
+# once a rotor is out (control.config.FaultConfig.shortfall_time_constant): the shortfall's coefficient
+# (1: V_DOBA kept), the torque the last present-state allocation was asked for (3) and its flag
+V_FDOBA, V_FMD, V_FMDON = 183, 184, 187
+NV = 188
 # rotor fields
 R_RBA, R_OFF, R_L, R_LP = 0, 9, 12, 15
 R_K, R_B, R_IP, R_SPIN = 18, 19, 20, 21    # R_IP: the spinning inertia I_p + I_m (Rotor.spinning_inertia)
@@ -1941,7 +1944,13 @@ def rotor_torques(tag, Z, P, U, TQ):
     NA = tag[2]
     for b in range(C):
         TQ[b], TQ[C + b], TQ[2 * C + b] = _rotor_torque(N, NA, C, b, Z, 13, 13 + 2 * N, 13 + 4 * N, P)
-        TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
+        if P[V_FMDON * C + b] > 0.5:
+            # a rotor out: against the torque the present-state allocation was asked for (faults_update),
+            # which counts the out rotor's coasting share; its commands (speed 0, angles it cannot reach
+            # at once) would count that share a second time
+            TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = P[V_FMD * C + b], P[(V_FMD + 1) * C + b], P[(V_FMD + 2) * C + b]
+        else:
+            TQ[3 * C + b], TQ[4 * C + b], TQ[5 * C + b] = _rotor_torque(N, NA, C, b, U, 0, N, 2 * N, P)
 
 
 @nb.njit(**_LEAF)
@@ -2247,6 +2256,9 @@ def faults_update(tag, Z, P, U, status, CW, Q):
         if not out:
             continue
         _gather(N, NA, C, b, Z, W6, w6, am, bm)
+        for j in range(3):      # the actuators' shortfall compares against it from the next update on
+            P[(V_FMD + j) * C + b] = w6[3 + j]
+        P[V_FMDON * C + b] = 1.0
         _, _, _, _, _, _, R20, R21, R22 = _rot(Q[3 * C + b], Q[4 * C + b], Q[5 * C + b], Q[6 * C + b])
         _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, R20, R21, R22)
         _hold(N, NA, C, b, P, U, oa, ob, oT)
@@ -2521,7 +2533,10 @@ OPEN_R = 1e300      # ohm: the resistance of an open bridge, so the recorded cur
 
 @nb.njit(forceinline=True, **_LEAF)
 def _out_gains(P, C, b):
-    """Vehicle ``b``'s attitude PIDs from here on: the gains for a rotor out (``V_FKP`` ...)."""
+    """Vehicle ``b``'s attitude PIDs from here on: the gains for a rotor out (``V_FKP`` ...), and
+    the actuators' shortfall's coefficient for a rotor out (``V_FDOBA``, where it has one)."""
+    if P[V_FDOBA * C + b] < 1.0:
+        P[V_DOBA * C + b] = P[V_FDOBA * C + b]
     for j in range(3):
         P[(V_KP + 3 + j) * C + b] = P[(V_FKP + j) * C + b]
         P[(V_KI + 3 + j) * C + b] = P[(V_FKI + j) * C + b]

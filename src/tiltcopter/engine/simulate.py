@@ -589,9 +589,11 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     # a rotor can be out (told, or a detector on) in a vehicle that allocates from the present state then
     told = any(np.any(e[:, 2] == TOLD) for e in events)
-    if method == k.EXACT and np.any(P[:, k.V_FPRES * C:(k.V_FPRES + 1) * C] > 0.5) and (
-            told or np.any(P[:, k.V_FDET * C:(k.V_FDET + 1) * C] > 0.0)):
+    can_out = told or np.any(P[:, k.V_FDET * C:(k.V_FDET + 1) * C] > 0.0)
+    if method == k.EXACT and np.any(P[:, k.V_FPRES * C:(k.V_FPRES + 1) * C] > 0.5) and can_out:
         opt[k.PLUG_FAULTS] = plugins.address("faults", C, rotor_slots(N))
+    if can_out and TAB[3] == 0.0 and np.any(dob & (P[:, k.V_FDOBA * C:(k.V_FDOBA + 1) * C] < 1.0)):
+        TAB[3] = float(plugins.address("torque", C, rotor_slots(N)))    # the shortfall once out needs them
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
