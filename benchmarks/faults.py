@@ -55,7 +55,7 @@ def main(argv=None) -> dict:
                     help="FaultConfig.priority_weight (default %(default)g)")
     ap.add_argument("--turn", type=float, default=FaultConfig().turn_weight,
                     help="FaultConfig.turn_weight (default %(default)g)")
-    ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant), metavar="TAU",
+    ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant).lower(), metavar="TAU",
                     help="FaultConfig.shortfall_time_constant once a rotor is out, s (default %(default)s; 'none': "
                          "the observer's own)")
     args = ap.parse_args(argv)

@@ -269,8 +269,8 @@ def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoe
 def test_one_rotor_lost_is_held_within_45_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
     """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
     told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
-    after the failure within 45 mrad (36 mrad at worst here; benchmarks/faults.py's 64 failures,
-    detected or told after 50 ms, 42 mrad) and its position error within 30 mm; with the exact
+    after the failure within 45 mrad (39 mrad at worst here; benchmarks/faults.py's 64 failures,
+    detected or told after 50 ms, 43 mrad) and its position error within 30 mm; with the exact
     allocation of the demand and the healthy gains once the rotor is out, some are lost."""
     from tiltcopter.metrics import attitude_error_angle
 

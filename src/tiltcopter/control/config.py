@@ -254,13 +254,15 @@ class FaultConfig(_Frozen):
     turn_weight: float = Field(default=3.0, ge=1.0)
     """Cost of a rotor's force across its present direction over the cost along it, in the
     allocation of the angles (the servos must travel for it; ``benchmarks/faults.py``: 30 held the
-    55 deg failures within 55 mrad, 3 within 38, 1 lost some with the gains slowed less)."""
-    shortfall_time_constant: float | None = Field(default=0.4, gt=0)
+    55 deg failures within 55 mrad, 3 within 42, 1 lost some with the gains slowed less)."""
+    shortfall_time_constant: float | None = Field(default=None, gt=0)
     """s: with the disturbance observer on, once a rotor is out its actuators' shortfall part
-    (``DisturbanceConfig.actuator_time_constant``) filters at this time constant (``None``: the
-    observer's own, none without one).  Against the measured actuators the torque estimate does not
-    see what the three rotors fall short of while their servos turn; this part makes it up.  With
-    the present-state allocation the shortfall compares the rotors' torque at the actuators against
+    (``DisturbanceConfig.actuator_time_constant``) filters at this time constant (``None``, the
+    default: the observer's own, none without one).  Against the measured actuators the torque
+    estimate does not see what the three rotors fall short of while their servos turn; this part
+    makes it up (``benchmarks/faults.py --observer 0.2 0.2``: at 0.4 s the worst coasting failure
+    at 55 deg 37 mrad instead of 42, but 25 of 32 braking failures flown instead of 30).  With the
+    present-state allocation the shortfall compares the rotors' torque at the actuators against
     the torque that allocation was asked for, from its second step on (its commands hold the out
     rotor at speed 0 while it coasts, and its coasting share, taken from the demand, would count
     twice)."""

@@ -72,7 +72,7 @@ A failed rotor (``config.faults``, ``FaultConfig``): a rotor is out once the con
 no rotor is out, the rotor whose measured speed is farthest below the previous step's command,
 by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed),
 the exact allocator allocates from the present state (``ExactAllocator.allocate_present``), and
-the actuators' shortfall ``e_A`` filters at ``FaultConfig.shortfall_time_constant`` with
+the actuators' shortfall ``e_A`` filters at ``FaultConfig.shortfall_time_constant`` (where set) with
 ``M_alloc_B`` the torque the present-state allocation was last asked for
 (``ControllerState.demand``; its commands would count the coasting rotor's share twice).
 """
