@@ -1,11 +1,11 @@
 """Where the engine's compiled kernels are kept, the notice while they compile, and warming them.
 
 The kernels compile once per machine (per CPU kind and source version) and are cached on disk.
-The first flight of a kind (one vehicle or a chunked batch) starts a helper process that compiles
-the loop's leaf kernels from the other end (the main process types them from the first one on,
-and loads from the cache what the helper has done), then the other chunk width's whole set: on
-two cores the first flight compiles in about half the time, and a later batch finds its kernels
-cached.  Where they are cached:
+The first flight of a kind (one vehicle or a chunked batch) starts a helper process, and the
+two compile the loop's leaf kernels between them, each kernel once (``compile_leaves``: a lock
+per kernel in the cache folder; the helper starts with the controller, the longest), before the
+main process compiles the loop itself; the helper then compiles the other chunk width's whole
+set, so that a later batch finds its kernels cached.  Where they are cached:
 
 * ``$TILTCOPTER_CACHE_DIR`` if set (a folder shared by the nodes of a cluster, say);
 * else, if ``$NUMBA_CACHE_DIR`` is set, Numba's own place under it;
@@ -29,7 +29,7 @@ import time
 from numba.core import event
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
-__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "start_helper", "mark_ready"]
+__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "start_helper", "mark_ready"]
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -324,14 +324,63 @@ def leaf_kernels(C: int, N: int) -> list:
     return [(d, tuple(numba.typeof(a) for a in args)) for d, args in calls]
 
 
-def _helper(C: int, N: int, wait_s: float = 120.0) -> None:
-    """The helper process: chunk width ``C``'s leaf kernels from the last, then, once the flight
-    that started it has flown (its ready marker; the loop's own compile is the main process's
-    alone, and two cores are not shared with a third job), the other width's set."""
+def _lock(name: str):
+    """An open file in the cache folder whose exclusive ``flock`` says "being compiled" (None
+    where there are no such locks: each process then compiles what it needs)."""
+    try:
+        import fcntl  # noqa: F401
+        os.makedirs(_folder(), exist_ok=True)
+        return open(os.path.join(_folder(), f".compiling-{_stamp()}-{name}"), "a")
+    except (ImportError, OSError):
+        return None
+
+
+def compile_leaves(C: int, N: int, helper: bool = False) -> None:
+    """Compile (or load) the loop's leaf kernels for chunk width ``C`` beside the other process
+    of a first flight, each once: a process takes a kernel's lock before compiling it, and one
+    the other holds waits until the end, when it loads from the cache what the other has compiled.
+    The helper starts with the controller, the longest compile (``allocate_chunk`` within it),
+    then takes the others from the last; the main process takes them from the first."""
     from .batch import rotor_slots
 
-    for disp, sig in reversed(leaf_kernels(C, N)):
-        disp.compile(sig)
+    try:
+        import fcntl
+    except ImportError:         # not POSIX: no locks, each process compiles what it needs
+        fcntl = None
+    leaves = leaf_kernels(C, N)
+    if helper:
+        first = [x for x in leaves if x[0].py_func.__name__ == "control_update"]
+        leaves = first + [x for x in reversed(leaves) if x not in first]
+    later = []
+    for disp, sig in leaves:
+        if sig in disp.overloads:
+            continue
+        f = _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") if fcntl else None
+        if f is not None:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                later.append((disp, sig))
+                continue
+        try:
+            disp.compile(sig)
+        finally:
+            if f is not None:
+                f.close()
+    for disp, sig in later:
+        with _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
+            disp.compile(sig)
+
+
+def _helper(C: int, N: int, wait_s: float = 120.0) -> None:
+    """The helper process: chunk width ``C``'s leaf kernels (``compile_leaves``), then, once the
+    flight that started it has flown (its ready marker; the loop's own compile is the main
+    process's alone, and two cores are not shared with a third job), the other width's set."""
+    from .batch import rotor_slots
+
+    compile_leaves(C, N, helper=True)
     t0 = time.perf_counter()
     while not os.path.exists(_marker(C, rotor_slots(N))) and time.perf_counter() - t0 < wait_s:
         time.sleep(0.2)

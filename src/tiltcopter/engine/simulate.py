@@ -872,7 +872,7 @@ def _wind_rows(P: np.ndarray, C: int, filts) -> None:
 @wraps(_simulate)
 def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     from ..vehicle import Vehicle
-    from .compiling import compile_notice, mark_ready, start_helper
+    from .compiling import compile_leaves, compile_notice, mark_ready, start_helper
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else vehicles
     try:
@@ -881,8 +881,10 @@ def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
         key = None
     if key is None or key in _FLOWN:
         return _simulate(vehicles, t_final, *args, **kwargs)
-    start_helper(key[0], vs[0].n_arms)
+    helped = start_helper(key[0], vs[0].n_arms)
     with compile_notice():
+        if helped:
+            compile_leaves(key[0], vs[0].n_arms)
         out = _simulate(vehicles, t_final, *args, **kwargs)
     _FLOWN.add(key)
     mark_ready(key[0], key[1])
