@@ -113,11 +113,13 @@ def test_no_compile_after_the_first_calls():
     assert _signatures() == before
 
 
-def test_the_compile_helper_compiles_what_flights_call():
-    """``leaf_kernels`` (what the first flight's helper process compiles ahead) names exactly the
-    signatures the loop calls: a stale one would compile a useless specialisation, or fail in the
-    helper (whose errors go nowhere) and leave the main process to compile everything.  The loop
-    is compiled afresh (uncached) on a real flight's arguments, so that it types its calls."""
+def test_the_loop_calls_by_address_exactly_the_leaf_signatures_it_is_given():
+    """``leaf_kernels`` (what ``leaf_addresses`` compiles and the first flight's helper process
+    compiles ahead) names exactly the signatures the loop calls by address: the loop calls the
+    code at the address it is given as compiled for the types it passes, so a stale signature
+    would call a kernel with arguments it does not read as passed.  The loop and the controller
+    are compiled afresh (uncached) on a real flight's arguments, so that they type their calls;
+    no leaf's code is linked into the loop's (each compiles once, on its own)."""
     import inspect
 
     import numba as nb
@@ -139,21 +141,28 @@ def test_the_compile_helper_compiles_what_flights_call():
     finally:
         k.run_serial = orig
     names = list(inspect.signature(orig.py_func).parameters)
+    k.TYPED.clear()
     fresh = nb.njit(**dict(k._OPT, cache=False))(k.run_chunk.py_func)
+    fresh_ctl = nb.njit(**dict(k._LEAF, cache=False))(k.control_update.py_func)
     for a in seen:
         args = [x[0] if isinstance(x, np.ndarray) and names[i] not in ("ref_idx", "opt", "limits", "TAB")
                 else x for i, x in enumerate(a)]
         sig = tuple(nb.typeof(x) for x in args)
         fresh.compile(sig)
         C = len(a[0][0])
-        for disp, leaf_sig in leaf_kernels(C, V.n_arms):
-            assert leaf_sig in disp.signatures, (C, disp.py_func.__name__, disp.signatures)
-        # the features of plug-ins (engine.plugins) are not in the loop's own code
-        ir = fresh.inspect_llvm(sig)
-        assert "control_update" in ir
-        for name in ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass", "aero_add",
-                     "rotor_torques", "_rotor_torque"):
-            assert name not in ir, name
+        leaves = leaf_kernels(C, V.n_arms)
+        assert [d.py_func.__name__ for d, _ in leaves] == list(k.LEAVES)
+        fresh_ctl.compile(dict((d.py_func.__name__, s) for d, s in leaves)["control_update"])
+        for disp, leaf_sig in leaves:
+            assert leaf_sig in k.TYPED[disp.py_func.__name__], (C, disp.py_func.__name__, k.TYPED)
+        # neither the leaves nor the features of plug-ins (engine.plugins) are in the loop's own code
+        defined = [line for line in fresh.inspect_llvm(sig).splitlines() if line.startswith("define")]
+        for name in k.LEAVES + ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass",
+                                "aero_add", "rotor_torques", "_rotor_torque", "_rotor", "allocate_exact"):
+            assert not any(f"{len(name)}{name}" in line for line in defined), name     # mangled: length, name
+    # every call typed is one of the signatures given: one per chunk width and rotor slots
+    for name, sigs in k.TYPED.items():
+        assert sigs <= {s for C in (1, 8) for d, s in leaf_kernels(C, V.n_arms) if d.py_func.__name__ == name}, name
 
 
 def test_importing_and_flying_leave_numba_and_the_environment_alone():

@@ -29,7 +29,7 @@ import time
 from numba.core import event
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
-__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "start_helper", "mark_ready"]
+__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "leaf_addresses", "start_helper", "mark_ready"]
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -296,8 +296,9 @@ def start_helper(C: int, N: int) -> bool:
 
 
 def leaf_kernels(C: int, N: int) -> list:
-    """``(dispatcher, signature)`` of every kernel ``run_chunk`` calls, in the order it calls them,
-    with the argument types it passes (1-D C-contiguous arrays, int64, float64, booleans)."""
+    """``(dispatcher, signature)`` of every kernel the loop calls by address (``kernels.LEAVES``,
+    in that order), with the argument types it passes (1-D C-contiguous arrays, int64, float64,
+    booleans)."""
     import numba
     import numpy as np
 
@@ -312,15 +313,15 @@ def leaf_kernels(C: int, N: int) -> list:
     KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
     WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(k.fw_fields(NM, C)), z(k.cw_fields(NM, C)), z(4)
     i, x, b = 1, 1.0, True
-    calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
-             (k.wind_set, (tag, P, U, XW, x)),
-             (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
-             (k.detect_faults, (tag, Z, P, U, status)),
-             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR, WR, i)),
-             (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
-             (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
-             (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),
-             (k.wind_advance, (tag, i, P, XW, KEY, z(10))), (k._check_exit, (tag, Z, Z, status, z(C), x, lim))]
+    calls = {"chunk_mode": (tag, P, b, b, x), "apply_faults": (tag, i, Z, P, z((0, 3 * C))),
+             "wind_set": (tag, P, U, XW, x), "sense": (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x),
+             "estimate": (tag, i, P, Y, i, i, x, BIAS), "detect_faults": (tag, Z, P, U, status),
+             "allocate_chunk": (tag, Z, P, U, status, CW, WR, WR, WR),
+             "control_update": (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR, WR, i, i),
+             "derivative": (tag, Z, P, U, Z, WR, FR, FW, i, TAB), "sense_after": (tag, i, Z, P, Z, Y, BIAS, KEY, i),
+             "true_measurement": (tag, Z, Z, P, Y), "rk4_step": (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB),
+             "wind_advance": (tag, i, P, XW, KEY, z(10)), "_check_exit": (tag, Z, Z, status, z(C), x, lim)}
+    calls = [(getattr(k, name), calls[name]) for name in k.LEAVES]
     return [(d, tuple(numba.typeof(a) for a in args)) for d, args in calls]
 
 
@@ -339,8 +340,9 @@ def compile_leaves(C: int, N: int, helper: bool = False) -> None:
     """Compile (or load) the loop's leaf kernels for chunk width ``C`` beside the other process
     of a first flight, each once: a process takes a kernel's lock before compiling it, and one
     the other holds waits until the end, when it loads from the cache what the other has compiled.
-    The helper starts with the controller, the longest compile (``allocate_chunk`` within it),
-    then takes the others from the last; the main process takes them from the first."""
+    The helper starts with the controller, the longest compile (``allocate_chunk``, then
+    ``control_update``, which types it), then takes the others from the last; the main process
+    takes them from the first, the controller last."""
     from .batch import rotor_slots
 
     try:
@@ -348,9 +350,9 @@ def compile_leaves(C: int, N: int, helper: bool = False) -> None:
     except ImportError:         # not POSIX: no locks, each process compiles what it needs
         fcntl = None
     leaves = leaf_kernels(C, N)
-    if helper:
-        first = [x for x in leaves if x[0].py_func.__name__ == "control_update"]
-        leaves = first + [x for x in reversed(leaves) if x not in first]
+    ctl = [x for x in leaves if x[0].py_func.__name__ in ("allocate_chunk", "control_update")]
+    rest = [x for x in leaves if x not in ctl]
+    leaves = ctl + rest[::-1] if helper else rest + ctl
     later = []
     for disp, sig in leaves:
         if sig in disp.overloads:
@@ -372,6 +374,28 @@ def compile_leaves(C: int, N: int, helper: bool = False) -> None:
         with _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") as f:
             fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
             disp.compile(sig)
+
+
+_ADDRESSES: dict = {}
+
+
+def leaf_addresses(C: int, N: int):
+    """The addresses of the loop's leaf kernels (``kernels.LEAVES``' order; ``opt``'s entries from
+    ``kernels.OPT_LEAF``) for chunk width ``C`` and ``N`` arms, compiled or loaded first
+    (``compile_leaves``)."""
+    import numpy as np
+
+    from .batch import rotor_slots
+
+    key = (C, rotor_slots(N))
+    if key not in _ADDRESSES:
+        compile_leaves(C, N)
+        out = []
+        for disp, sig in leaf_kernels(C, N):
+            cres = disp.overloads[sig]
+            out.append(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
+        _ADDRESSES[key] = np.array(out, dtype=np.int64)
+    return _ADDRESSES[key]
 
 
 def _helper(C: int, N: int, wait_s: float = 120.0) -> None:

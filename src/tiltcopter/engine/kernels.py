@@ -210,6 +210,62 @@ def _plug(typingctx, addr, na, a1, a2, a3, a4, a5, a6):
     return types.none(addr, na, *arrs), codegen
 
 
+# The loop's leaf kernels, called by the address of their compiled code (``opt[OPT_LEAF + j]``
+# for the j-th name; ``engine.compiling.leaf_addresses``), in this order
+LEAVES = ("chunk_mode", "apply_faults", "wind_set", "sense", "estimate", "detect_faults", "allocate_chunk",
+          "control_update", "derivative", "sense_after", "true_measurement", "rk4_step", "wind_advance",
+          "_check_exit")
+OPT_LEAF = 13
+L_CHUNK_MODE = OPT_LEAF + 0
+L_APPLY_FAULTS = OPT_LEAF + 1
+L_WIND_SET = OPT_LEAF + 2
+L_SENSE = OPT_LEAF + 3
+L_ESTIMATE = OPT_LEAF + 4
+L_DETECT_FAULTS = OPT_LEAF + 5
+L_ALLOCATE_CHUNK = OPT_LEAF + 6
+L_CONTROL_UPDATE = OPT_LEAF + 7
+L_DERIVATIVE = OPT_LEAF + 8
+L_SENSE_AFTER = OPT_LEAF + 9
+L_TRUE_MEASUREMENT = OPT_LEAF + 10
+L_RK4_STEP = OPT_LEAF + 11
+L_WIND_ADVANCE = OPT_LEAF + 12
+L_CHECK_EXIT = OPT_LEAF + 13
+TYPED: dict = {}    # leaf name -> the argument types its callers passed (each a compiled signature)
+
+
+def _by_address(disp):
+    """An intrinsic ``call(addr, args)`` that calls the compiled ``disp`` for the types of the
+    tuple ``args`` at address ``addr`` (Numba's calling convention, an error status passed on),
+    instead of a call that links ``disp``'s code into the caller: Numba links a callee's whole
+    module into each caller and optimises and generates machine code for it again there, and the
+    loop's two levels above the leaves did so for all of them (11 of a first flight's 29 s).
+    Typing the call compiles (or loads) ``disp`` for those types, and they are recorded in
+    ``TYPED``; the address must be that compiled signature's (``compiling.leaf_addresses``)."""
+    name = disp.py_func.__name__
+
+    @intrinsic
+    def call(typingctx, addr, args):
+        if not (isinstance(addr, types.Integer) and isinstance(args, types.BaseTuple)):
+            return None
+        sig = typingctx.resolve_function_type(types.Dispatcher(disp), tuple(args), {})
+        if sig is None:
+            return None
+        TYPED.setdefault(name, set()).add(tuple(sig.args))
+
+        def codegen(context, builder, signature, cargs):
+            fnty = context.call_conv.get_function_type(sig.return_type, sig.args)
+            fn = builder.inttoptr(cargs[0], fnty.as_pointer())
+            vals = [context.cast(builder, builder.extract_value(cargs[1], i), args[i], sig.args[i])
+                    for i in range(len(sig.args))]
+            status, out = context.call_conv.call_function(builder, fn, sig.return_type, sig.args, vals)
+            with cgutils.if_unlikely(builder, status.is_error):
+                context.call_conv.return_status_propagate(builder, status)
+            return out
+        return sig.return_type(addr, args), codegen
+    call.__name__ = f"call_{name}"
+    return call
+
+
 # IEEE arithmetic, no fast-math licence at all (not even contraction into FMAs): a lane of a
 # vectorised loop then computes exactly what the scalar code computes for the same vehicle, so a
 # vehicle's results are the same bits alone (C = 1) and in a chunk (C = 8), whatever LLVM's
@@ -2017,9 +2073,12 @@ def allocate_chunk(tag, Z, P, U, status, CW, W6, FAST, SAT):
     esc(tag, Z, P, U)
 
 
+_via_allocate_chunk = _by_address(allocate_chunk)
+
+
 @nb.njit(**_LEAF)
 def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, status, CW, W6, DA, FAST, SAT, TQ,
-                   mass_plug):
+                   mass_plug, alloc):
     """The built-in controller (twin of ``Controller.step`` with every feed-forward term, then
     the E block ``plant.esc.speed_to_voltage``), from the measurement (or the true state).
     ``CW`` (``cw_fields(N, C)``) is scratch, allocated by the caller once per run, and so are the
@@ -2035,7 +2094,8 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
     when every rotor of the chunk has two tilting joints and a one-way motor
     (``_recover_both``), else vehicle by vehicle (``allocate_exact``).  ``mass_plug``: the moving
     mass distribution's plug-in (``moving_mass``, 0: none), whose feed-forward of the moving parts
-    the wrench of a vehicle with ``V_PFF`` takes before the allocation."""
+    the wrench of a vehicle with ``V_PFF`` takes before the allocation; ``alloc`` the address of
+    ``allocate_chunk``."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -2221,7 +2281,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(6 * C):
             CW[6 + 5 * N + j] = W6[j]
         return      # paper_update allocates (it cannot run without reference counting)
-    allocate_chunk(tag, Z, P, U, status, CW, W6, FAST, SAT)
+    _via_allocate_chunk(alloc, (tag, Z, P, U, status, CW, W6, FAST, SAT))
 
 
 @nb.njit(**_OPT)
@@ -2657,6 +2717,21 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     return alive
 
 
+_via_chunk_mode = _by_address(chunk_mode)
+_via_apply_faults = _by_address(apply_faults)
+_via_wind_set = _by_address(wind_set)
+_via_sense = _by_address(sense)
+_via_estimate = _by_address(estimate)
+_via_detect_faults = _by_address(detect_faults)
+_via_control_update = _by_address(control_update)
+_via_derivative = _by_address(derivative)
+_via_sense_after = _by_address(sense_after)
+_via_true_measurement = _by_address(true_measurement)
+_via_rk4_step = _by_address(rk4_step)
+_via_wind_advance = _by_address(wind_advance)
+_via_check_exit = _by_address(_check_exit)
+
+
 @nb.njit(**_OPT)
 def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt,
               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV):
@@ -2692,7 +2767,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
-    mode = chunk_mode(tag, P, gyro_on, react_on, dt)
+    mode = _via_chunk_mode(opt[L_CHUNK_MODE], (tag, P, gyro_on, react_on, dt))
     mass_ff = 0
     if opt[10] != 0:     # moving_mass: the parts' terms replace the servo reaction
         mode = (mode | MODE_MASS) & ~MODE_REACT
@@ -2707,27 +2782,28 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     for k in range(k0, kend):
         ref_row = ref_idx[k]
         if faults:
-            apply_faults(tag, k, Z, P, EV)
+            _via_apply_faults(opt[L_APPLY_FAULTS], (tag, k, Z, P, EV))
         if wind_on:
-            wind_set(tag, P, U, XW, k * dt)
+            _via_wind_set(opt[L_WIND_SET], (tag, P, U, XW, k * dt))
         if sensors and not (presensed and k == k0):
-            sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
-            estimate(tag, k, P, Y, D, pose_every, dt, BIAS)
+            _via_sense(opt[L_SENSE], (tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt))
+            _via_estimate(opt[L_ESTIMATE], (tag, k, P, Y, D, pose_every, dt, BIAS))
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             if detect:
-                detect_faults(tag, Z, P, U, status)
+                _via_detect_faults(opt[L_DETECT_FAULTS], (tag, Z, P, U, status))
             _plug(int(TAB[3]), NA, Z, P, U, TQ, TQ, TQ)                 # rotor_torques
-            control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors, method, status, CW,
-                           W6, DA, FAST, SAT, TQ, mass_ff)
+            _via_control_update(opt[L_CONTROL_UPDATE], (tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors,
+                                                        method, status, CW, W6, DA, FAST, SAT, TQ, mass_ff,
+                                                        opt[L_ALLOCATE_CHUNK]))
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
             elif opt[PLUG_FAULTS] != 0:
                 _plug(opt[PLUG_FAULTS], NA, Z, P, U, status, CW, Y if sensors else Z)     # faults_update
-        derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
+        _via_derivative(opt[L_DERIVATIVE], (tag, Z, P, U, K1, WR, FR, FW, mode, TAB))
         if sensors:
-            sense_after(tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
+            _via_sense_after(opt[L_SENSE_AFTER], (tag, k, Z, P, K1, Y, BIAS, KEY, imu_every))
         else:
-            true_measurement(tag, Z, K1, P, Y)
+            _via_true_measurement(opt[L_TRUE_MEASUREMENT], (tag, Z, K1, P, Y))
         row, phase = _every(k, log_every)
         if phase == 0:
             # vehicle-major rows: the result is the logs reshaped, without a transposing copy
@@ -2748,10 +2824,10 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                     LW[b, row, f] = WR[f * C + b]
         if k == n_steps:
             break
-        rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
+        _via_rk4_step(opt[L_RK4_STEP], (tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB))
         if wind_on:
-            wind_advance(tag, k, P, XW, KEY, WS)
-        alive = _check_exit(tag, Z, X0, status, t_exit, (k + 1) * dt, limits)
+            _via_wind_advance(opt[L_WIND_ADVANCE], (tag, k, P, XW, KEY, WS))
+        alive = _via_check_exit(opt[L_CHECK_EXIT], (tag, Z, X0, status, t_exit, (k + 1) * dt, limits))
         if alive == 0:
             break
     return alive

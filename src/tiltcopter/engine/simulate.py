@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
+from .compiling import leaf_addresses
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_keys
@@ -585,6 +586,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
                     method, int(servo_reaction), int(moving_mass), 0, 0], dtype=np.int64)
+    opt = np.concatenate([opt, leaf_addresses(C, N)])
     if method == k.PAPER:
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     # a rotor can be out (told, or a detector on) in a vehicle that allocates from the present state then
@@ -872,7 +874,7 @@ def _wind_rows(P: np.ndarray, C: int, filts) -> None:
 @wraps(_simulate)
 def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
     from ..vehicle import Vehicle
-    from .compiling import compile_leaves, compile_notice, mark_ready, start_helper
+    from .compiling import compile_notice, mark_ready, start_helper
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else vehicles
     try:
@@ -881,10 +883,8 @@ def simulate(vehicles, t_final, *args, **kwargs) -> SimulationResult:
         key = None
     if key is None or key in _FLOWN:
         return _simulate(vehicles, t_final, *args, **kwargs)
-    helped = start_helper(key[0], vs[0].n_arms)
+    start_helper(key[0], vs[0].n_arms)
     with compile_notice():
-        if helped:
-            compile_leaves(key[0], vs[0].n_arms)
         out = _simulate(vehicles, t_final, *args, **kwargs)
     _FLOWN.add(key)
     mark_ready(key[0], key[1])
