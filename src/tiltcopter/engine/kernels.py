@@ -234,8 +234,8 @@ TYPED: dict = {}    # leaf name -> the argument types its callers passed (each a
 
 
 def _by_address(disp):
-    """An intrinsic ``call(addr, args)`` that calls the compiled ``disp`` for the types of the
-    tuple ``args`` at address ``addr`` (Numba's calling convention, an error status passed on),
+    """An intrinsic ``call(addr, *args)`` that calls the compiled ``disp`` for the types of
+    ``args`` at address ``addr`` (Numba's calling convention, an error status passed on),
     instead of a call that links ``disp``'s code into the caller: Numba links a callee's whole
     module into each caller and optimises and generates machine code for it again there, and the
     loop's two levels above the leaves did so for all of them (11 of a first flight's 29 s).
@@ -244,10 +244,10 @@ def _by_address(disp):
     name = disp.py_func.__name__
 
     @intrinsic
-    def call(typingctx, addr, args):
-        if not (isinstance(addr, types.Integer) and isinstance(args, types.BaseTuple)):
+    def call(typingctx, addr, *args):
+        if not isinstance(addr, types.Integer):
             return None
-        sig = typingctx.resolve_function_type(types.Dispatcher(disp), tuple(args), {})
+        sig = typingctx.resolve_function_type(types.Dispatcher(disp), args, {})
         if sig is None:
             return None
         TYPED.setdefault(name, set()).add(tuple(sig.args))
@@ -255,13 +255,15 @@ def _by_address(disp):
         def codegen(context, builder, signature, cargs):
             fnty = context.call_conv.get_function_type(sig.return_type, sig.args)
             fn = builder.inttoptr(cargs[0], fnty.as_pointer())
-            vals = [context.cast(builder, builder.extract_value(cargs[1], i), args[i], sig.args[i])
-                    for i in range(len(sig.args))]
+            vals = [context.cast(builder, v, a, t)
+                    for v, a, t in zip(cgutils.unpack_tuple(builder, cargs[1]), args, sig.args)]
             status, out = context.call_conv.call_function(builder, fn, sig.return_type, sig.args, vals)
             with cgutils.if_unlikely(builder, status.is_error):
                 context.call_conv.return_status_propagate(builder, status)
             return out
-        return sig.return_type(addr, args), codegen
+        # star arguments arrive as one tuple that counts no references (a tuple written out in
+        # the call would count each array's, atomically: 170 ns a call of 13 arrays)
+        return sig.return_type(addr, types.StarArgTuple.from_types(args)), codegen
     call.__name__ = f"call_{name}"
     return call
 
@@ -2281,7 +2283,7 @@ def control_update(tag, k, Z, P, REFT, ref_row, S, Y, U, dt, sensors, method, st
         for j in range(6 * C):
             CW[6 + 5 * N + j] = W6[j]
         return      # paper_update allocates (it cannot run without reference counting)
-    _via_allocate_chunk(alloc, (tag, Z, P, U, status, CW, W6, FAST, SAT))
+    _via_allocate_chunk(alloc, tag, Z, P, U, status, CW, W6, FAST, SAT)
 
 
 @nb.njit(**_OPT)
@@ -2767,7 +2769,7 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     ctl_every, imu_every, pose_every, D, log_every = opt[0], opt[1], opt[2], opt[3], opt[4]
     sensors, wind_on, gyro_on, method = opt[5] != 0, opt[6] != 0, opt[7] != 0, opt[8]
     react_on = opt[9] != 0
-    mode = _via_chunk_mode(opt[L_CHUNK_MODE], (tag, P, gyro_on, react_on, dt))
+    mode = _via_chunk_mode(opt[L_CHUNK_MODE], tag, P, gyro_on, react_on, dt)
     mass_ff = 0
     if opt[10] != 0:     # moving_mass: the parts' terms replace the servo reaction
         mode = (mode | MODE_MASS) & ~MODE_REACT
@@ -2782,28 +2784,28 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     for k in range(k0, kend):
         ref_row = ref_idx[k]
         if faults:
-            _via_apply_faults(opt[L_APPLY_FAULTS], (tag, k, Z, P, EV))
+            _via_apply_faults(opt[L_APPLY_FAULTS], tag, k, Z, P, EV)
         if wind_on:
-            _via_wind_set(opt[L_WIND_SET], (tag, P, U, XW, k * dt))
+            _via_wind_set(opt[L_WIND_SET], tag, P, U, XW, k * dt)
         if sensors and not (presensed and k == k0):
-            _via_sense(opt[L_SENSE], (tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt))
-            _via_estimate(opt[L_ESTIMATE], (tag, k, P, Y, D, pose_every, dt, BIAS))
+            _via_sense(opt[L_SENSE], tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt)
+            _via_estimate(opt[L_ESTIMATE], tag, k, P, Y, D, pose_every, dt, BIAS)
         if ctl_on and (ctl_every == 1 or k % ctl_every == 0):
             if detect:
-                _via_detect_faults(opt[L_DETECT_FAULTS], (tag, Z, P, U, status))
+                _via_detect_faults(opt[L_DETECT_FAULTS], tag, Z, P, U, status)
             _plug(int(TAB[3]), NA, Z, P, U, TQ, TQ, TQ)                 # rotor_torques
-            _via_control_update(opt[L_CONTROL_UPDATE], (tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors,
+            _via_control_update(opt[L_CONTROL_UPDATE], tag, k, Z, P, REFT, ref_row, S, Y, U, dt * ctl_every, sensors,
                                                         method, status, CW, W6, DA, FAST, SAT, TQ, mass_ff,
-                                                        opt[L_ALLOCATE_CHUNK]))
+                                                        opt[L_ALLOCATE_CHUNK])
             if method == PAPER:
                 _plug(opt[PLUG_PAPER], NA, Z, P, U, status, CW, CW)     # paper_update
             elif opt[PLUG_FAULTS] != 0:
                 _plug(opt[PLUG_FAULTS], NA, Z, P, U, status, CW, Y if sensors else Z)     # faults_update
-        _via_derivative(opt[L_DERIVATIVE], (tag, Z, P, U, K1, WR, FR, FW, mode, TAB))
+        _via_derivative(opt[L_DERIVATIVE], tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
         if sensors:
-            _via_sense_after(opt[L_SENSE_AFTER], (tag, k, Z, P, K1, Y, BIAS, KEY, imu_every))
+            _via_sense_after(opt[L_SENSE_AFTER], tag, k, Z, P, K1, Y, BIAS, KEY, imu_every)
         else:
-            _via_true_measurement(opt[L_TRUE_MEASUREMENT], (tag, Z, K1, P, Y))
+            _via_true_measurement(opt[L_TRUE_MEASUREMENT], tag, Z, K1, P, Y)
         row, phase = _every(k, log_every)
         if phase == 0:
             # vehicle-major rows: the result is the logs reshaped, without a transposing copy
@@ -2824,10 +2826,10 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
                     LW[b, row, f] = WR[f * C + b]
         if k == n_steps:
             break
-        _via_rk4_step(opt[L_RK4_STEP], (tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB))
+        _via_rk4_step(opt[L_RK4_STEP], tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
         if wind_on:
-            _via_wind_advance(opt[L_WIND_ADVANCE], (tag, k, P, XW, KEY, WS))
-        alive = _via_check_exit(opt[L_CHECK_EXIT], (tag, Z, X0, status, t_exit, (k + 1) * dt, limits))
+            _via_wind_advance(opt[L_WIND_ADVANCE], tag, k, P, XW, KEY, WS)
+        alive = _via_check_exit(opt[L_CHECK_EXIT], tag, Z, X0, status, t_exit, (k + 1) * dt, limits)
         if alive == 0:
             break
     return alive
