@@ -254,3 +254,76 @@ def test_a_cached_kernel_is_as_fresh_as_every_file_it_compiles(tmp_path, monkeyp
     before = compiling.source_stamp()
     os.utime(f, ns=(f.stat().st_atime_ns, f.stat().st_mtime_ns + 10**9))
     assert compiling.source_stamp() != before
+
+
+_HOOK = '''
+import os
+from numba.core import event
+from tiltcopter.engine import kernels
+
+out = open(os.path.join(os.environ["LEAF_LOG"], f"{os.getpid()}.txt"), "a", buffering=1)
+
+
+class Log(event.Listener):
+    def on_start(self, ev):
+        pass
+
+    def on_end(self, ev):
+        f = getattr(ev.data.get("dispatcher"), "py_func", None)
+        if f is not None and f.__name__ in kernels.LEAVES:
+            out.write(f"{f.__name__} {kernels._chunk_width(ev.data['args'])}\\n")
+
+
+event.register("numba:compile", Log())
+'''
+
+
+def test_a_first_flight_compiles_each_leaf_once_between_its_two_processes(tmp_path):
+    """The first flight on a machine (empty caches) compiles every leaf kernel of its chunk
+    width exactly once, some in the main process and some in its helper (a lock per kernel keeps
+    them from compiling one twice, as both did the controller at once before), and flies; the
+    helper then goes on to the other width, which is not counted.  Real processes: a hook logs
+    each process's compiles."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from processes import env
+
+    hook, log = tmp_path / "hook", tmp_path / "log"
+    hook.mkdir()
+    log.mkdir()
+    (hook / "sitecustomize.py").write_text(_HOOK)
+    e = env()
+    e.update(PYTHONPATH=str(hook) + os.pathsep + e["PYTHONPATH"], LEAF_LOG=str(log),
+             TILTCOPTER_CACHE_DIR=str(tmp_path / "cache"), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    e.pop("TILTCOPTER_HELPER", None)
+    code = ("import os, tiltcopter as tc; r = tc.simulate(tc.Vehicle.from_preset('double-tilt'), 0.05, "
+            "reference=[0, 0, 1, 0, 0, 0, 1]); print(os.getpid(), int(r.status[0]))")
+    main = None
+    try:
+        done = subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        main, status = done.stdout.split()[-2:]
+        assert status == str(int(k.FINISHED))
+    finally:
+        time.sleep(0.5)
+        for f in log.glob("*.txt"):
+            if f.stem != main:
+                try:
+                    os.killpg(int(f.stem), signal.SIGKILL)   # the helper, in a session of its own
+                except (ProcessLookupError, PermissionError):
+                    pass
+    per = {}
+    for f in log.glob("*.txt"):
+        role = "main" if f.stem == main else "helper"
+        for ln in f.read_text().splitlines():
+            name, C = ln.split()
+            if C == "1":
+                per.setdefault(name, []).append(role)
+    assert sorted(per) == sorted(k.LEAVES), per
+    assert all(len(v) == 1 for v in per.values()), per
+    roles = [v[0] for v in per.values()]
+    assert "main" in roles and "helper" in roles, per
