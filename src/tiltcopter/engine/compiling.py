@@ -371,6 +371,8 @@ def compile_leaves(C: int, N: int, helper: bool = False) -> None:
             if f is not None:
                 f.close()
     for disp, sig in later:
+        if _ACTIVE:     # the notice's line names what it waits for
+            _ACTIVE[-1].current = f"{disp.py_func.__name__}, in the helper process"
         with _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") as f:
             fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
             disp.compile(sig)
