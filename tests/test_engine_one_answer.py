@@ -118,7 +118,8 @@ def test_the_loop_calls_by_address_exactly_the_leaf_signatures_it_is_given():
     compiles ahead) names exactly the signatures the loop calls by address: the loop calls the
     code at the address it is given as compiled for the types it passes, so a stale signature
     would call a kernel with arguments it does not read as passed.  The loop and the controller
-    are compiled afresh (uncached) on a real flight's arguments, so that they type their calls;
+    are compiled afresh (uncached) on a real flight's arguments, so that they type their calls
+    (``TYPED`` keeps every call typed in this process);
     no leaf's code is linked into the loop's (each compiles once, on its own)."""
     import inspect
 
@@ -141,7 +142,6 @@ def test_the_loop_calls_by_address_exactly_the_leaf_signatures_it_is_given():
     finally:
         k.run_serial = orig
     names = list(inspect.signature(orig.py_func).parameters)
-    k.TYPED.clear()
     fresh = nb.njit(**dict(k._OPT, cache=False))(k.run_chunk.py_func)
     fresh_ctl = nb.njit(**dict(k._LEAF, cache=False))(k.control_update.py_func)
     for a in seen:
