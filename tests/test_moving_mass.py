@@ -221,6 +221,41 @@ def test_moving_mass_flight_is_the_same_alone_and_in_a_chunk():
         np.testing.assert_array_equal(batch.state[b], alone.state[0])
 
 
+def test_one_vehicle_moving_mass_vectorises_across_rotors():
+    """The plug-in's loop across one vehicle's rotors is vector code (the body rate read before
+    the loop: read inside it, from the scratch the loop writes, the loop stayed scalar and cost
+    2.7 times as much), compiled afresh from the kernels' source, and it computes the same bits
+    as the cached kernel for both jobs (the plant's and the controller's feed-forward)."""
+    import numba as nb
+    from test_multibody import pack_parameters, rotor_slots, tag_of, to_chunks, widen
+    from tiltcopter.engine import kernels as k
+    from tiltcopter.plant.wind import Wind, wind_filter
+
+    rng = np.random.default_rng(7)
+    N, NM = BASE.n_arms, rotor_slots(BASE.n_arms)
+    P = pack_parameters([BASE], [None], chunk=1, gyroscopic=True, sensors=False, noise=False,
+                        wind_filter=wind_filter(Wind(), 1e-3))[0]
+    P[k.V_PFF] = 1.0      # the controller's feed-forward on
+    q = rng.normal(size=4)
+    z = np.r_[rng.normal(size=3), q / np.linalg.norm(q), rng.normal(size=6), rng.uniform(-1, 1, 4 * N),
+              rng.uniform(500, 900, N), np.zeros(N)]
+    Z = to_chunks(widen(z[None], 13, N), 1)[0]
+    U = to_chunks(np.concatenate([widen(rng.uniform(-1, 1, (1, 4 * N)), 0, N), np.zeros((1, 3))], axis=1), 1)[0]
+    fresh = nb.njit(**dict(k._LEAF, cache=False))(k.moving_mass.py_func)
+    wr = rng.normal(size=6)
+    for ctl in (False, True):
+        out = []
+        for f in (k.moving_mass, fresh):
+            K, WR, X = np.zeros_like(Z), wr.copy(), np.zeros(k.fw_fields(NM, 1))
+            X[:3] = z[10:13]
+            f(tag_of(1, N), Z, P, U, K, WR, X, ctl)
+            out.append((K, WR))
+        np.testing.assert_array_equal(out[0][0], out[1][0])
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+        assert np.any(out[0][1] != wr) if ctl else np.any(out[0][0][10:13] != 0.0)
+    assert "fmul <" in fresh.inspect_llvm(fresh.signatures[0])      # one vehicle's kernels have no SLP vectoriser
+
+
 # ---- the controller's feed-forward of the moving parts ------------------------------------
 def test_moving_wrench_gives_the_moving_body_the_rigid_bodys_accelerations():
     """``moving_wrench`` inverts ``moving_acceleration`` (itself the multibody model's to

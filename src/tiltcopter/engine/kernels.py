@@ -890,16 +890,16 @@ def _p2a(v0, v1, v2, sb, cb):
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _mm_rotor(i, b, C, N, Z, P, U, X, lean):
+def _mm_rotor(i, b, C, N, Z, P, U, X, lean, w1):
     """Rotor ``i``'s two parts of ``moving_mass``'s sums for vehicle ``b`` (``model.mass``): the
     joints' rates and accelerations of the servo model at ``Z``'s state and the held commands.
     The parts' motion in their links' frames, the alpha link's ``A = [e0, h, g]`` and the
     propeller's ``[D, h, E]`` (right-handed; their joint axes and rates are coordinates there),
-    the sums turned into B once."""
+    the sums turned into B once.  ``w1``: one vehicle's body rate, read before the loop."""
     Zi, Ui, Pi, i0 = _at(Z, i * C), _at(U, i * C), _at(P, i * C), i * C  # the rotor's slot (``_rotor``)
     def p(f):
         return Pi[(NV + f * N) * C + b]
-    w = (X[b], X[C + b], X[2 * C + b])
+    w = w1 if C == 1 else (X[b], X[C + b], X[2 * C + b])
     ang_a, ang_b = Zi[(13) * C + b], Zi[(13 + 2 * N) * C + b]
     rt_a, dd_a = _joint_motion(p(R_SA), _clip(Ui[b], p(R_SA + 5), p(R_SA + 6)), ang_a, Zi[(13 + N) * C + b],
                                p(R_SA + 1), p(R_SA + 2), p(R_SA + 3), p(R_SA + 4), lean)
@@ -1041,14 +1041,17 @@ def moving_mass(tag, Z, P, U, K, WR, X, ctl):
     if C > 1:
         for j in range(MM_SUMS * C):
             X[3 * C + j] = 0.0
+    # one vehicle's body rate read once, before the loop: read from X in it (where the loop
+    # stores the rotors' terms), it kept the loop across rotors from vectorising (2.7x slower)
+    w1 = (X[0], X[1], X[2])
     if lean:
         for i in range(NA):
             for b in range(C):
-                _mm_rotor(i, b, C, N, Z, P, U, X, True)
+                _mm_rotor(i, b, C, N, Z, P, U, X, True, w1)
     else:
         for i in range(NA):
             for b in range(C):
-                _mm_rotor(i, b, C, N, Z, P, U, X, False)
+                _mm_rotor(i, b, C, N, Z, P, U, X, False, w1)
     if C == 1:
         for f in range(MM_SUMS):
             s = 0.0
