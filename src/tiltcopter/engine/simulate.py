@@ -364,9 +364,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         the full coupled equations of the body and its driven parts; their inertial terms replace
         the servos' reaction (``servo_reaction`` is then unused); the built-in controller feeds the
         moving parts forward (``ControllerConfig.parts_feedforward``).  Off by default: a flight
-        costs 1.6-2 times as much with it (``benchmarks/moving_mass_speed.py``), where the rigid
-        plant errs by 0.07 mm on the tuned 55 deg manoeuvre (1.99 against 1.92 mm; the
-        uncompensated controller's 12 mm shows what the parts do to one that ignores them).
+        costs 1.6-2 times as much with it (``benchmarks/moving_mass_speed.py``), and the tuned 55 deg
+        manoeuvre's largest position error is 1.99 mm on the rigid plant against 1.92 mm with the
+        moving parts fed forward (12 mm with them not fed forward: a controller that ignores them
+        is judged too kindly on the rigid plant).
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite.  ``ground_z`` is the
         height of a ground plane: a vehicle whose ``p_W z`` falls below it stops as HIT_GROUND.  The
         default ``"below_start"`` puts it ``GROUND_BELOW_START`` (1 m) below the lowest start
