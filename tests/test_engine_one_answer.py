@@ -113,11 +113,14 @@ def test_no_compile_after_the_first_calls():
     assert _signatures() == before
 
 
-def test_the_compile_helper_compiles_what_flights_call():
-    """``leaf_kernels`` (what the first flight's helper process compiles ahead) names exactly the
-    signatures the loop calls: a stale one would compile a useless specialisation, or fail in the
-    helper (whose errors go nowhere) and leave the main process to compile everything.  The loop
-    is compiled afresh (uncached) on a real flight's arguments, so that it types its calls."""
+def test_the_loop_calls_by_address_exactly_the_leaf_signatures_it_is_given():
+    """``leaf_kernels`` (what ``leaf_addresses`` compiles and the first flight's helper process
+    compiles ahead) names exactly the signatures the loop calls by address: the loop calls the
+    code at the address it is given as compiled for the types it passes, so a stale signature
+    would call a kernel with arguments it does not read as passed.  The loop and the controller
+    are compiled afresh (uncached) on a real flight's arguments, so that they type their calls
+    (``TYPED`` keeps every call typed in this process);
+    no leaf's code is linked into the loop's (each compiles once, on its own)."""
     import inspect
 
     import numba as nb
@@ -140,20 +143,26 @@ def test_the_compile_helper_compiles_what_flights_call():
         k.run_serial = orig
     names = list(inspect.signature(orig.py_func).parameters)
     fresh = nb.njit(**dict(k._OPT, cache=False))(k.run_chunk.py_func)
+    fresh_ctl = nb.njit(**dict(k._LEAF, cache=False))(k.control_update.py_func)
     for a in seen:
         args = [x[0] if isinstance(x, np.ndarray) and names[i] not in ("ref_idx", "opt", "limits", "TAB")
                 else x for i, x in enumerate(a)]
         sig = tuple(nb.typeof(x) for x in args)
         fresh.compile(sig)
         C = len(a[0][0])
-        for disp, leaf_sig in leaf_kernels(C, V.n_arms):
-            assert leaf_sig in disp.signatures, (C, disp.py_func.__name__, disp.signatures)
-        # the features of plug-ins (engine.plugins) are not in the loop's own code
-        ir = fresh.inspect_llvm(sig)
-        assert "control_update" in ir
-        for name in ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass", "aero_add",
-                     "rotor_torques", "_rotor_torque"):
-            assert name not in ir, name
+        leaves = leaf_kernels(C, V.n_arms)
+        assert [d.py_func.__name__ for d, _ in leaves] == list(k.LEAVES)
+        fresh_ctl.compile(dict((d.py_func.__name__, s) for d, s in leaves)["control_update"])
+        for disp, leaf_sig in leaves:
+            assert leaf_sig in k.TYPED[disp.py_func.__name__], (C, disp.py_func.__name__, k.TYPED)
+        # neither the leaves nor the features of plug-ins (engine.plugins) are in the loop's own code
+        defined = [line for line in fresh.inspect_llvm(sig).splitlines() if line.startswith("define")]
+        for name in k.LEAVES + ("paper_update", "allocate_paper", "tables_add", "table_lookup", "moving_mass",
+                                "aero_add", "rotor_torques", "_rotor_torque", "_rotor", "allocate_exact"):
+            assert not any(f"{len(name)}{name}" in line for line in defined), name     # mangled: length, name
+    # every call typed is one of the signatures given: one per chunk width and rotor slots
+    for name, sigs in k.TYPED.items():
+        assert sigs <= {s for C in (1, 8) for d, s in leaf_kernels(C, V.n_arms) if d.py_func.__name__ == name}, name
 
 
 def test_importing_and_flying_leave_numba_and_the_environment_alone():
@@ -245,3 +254,76 @@ def test_a_cached_kernel_is_as_fresh_as_every_file_it_compiles(tmp_path, monkeyp
     before = compiling.source_stamp()
     os.utime(f, ns=(f.stat().st_atime_ns, f.stat().st_mtime_ns + 10**9))
     assert compiling.source_stamp() != before
+
+
+_HOOK = '''
+import os
+from numba.core import event
+from tiltcopter.engine import kernels
+
+out = open(os.path.join(os.environ["LEAF_LOG"], f"{os.getpid()}.txt"), "a", buffering=1)
+
+
+class Log(event.Listener):
+    def on_start(self, ev):
+        pass
+
+    def on_end(self, ev):
+        f = getattr(ev.data.get("dispatcher"), "py_func", None)
+        if f is not None and f.__name__ in kernels.LEAVES:
+            out.write(f"{f.__name__} {kernels._chunk_width(ev.data['args'])}\\n")
+
+
+event.register("numba:compile", Log())
+'''
+
+
+def test_a_first_flight_compiles_each_leaf_once_between_its_two_processes(tmp_path):
+    """The first flight on a machine (empty caches) compiles every leaf kernel of its chunk
+    width exactly once, some in the main process and some in its helper (a lock per kernel keeps
+    them from compiling one twice, as both did the controller at once before), and flies; the
+    helper then goes on to the other width, which is not counted.  Real processes: a hook logs
+    each process's compiles."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from processes import env
+
+    hook, log = tmp_path / "hook", tmp_path / "log"
+    hook.mkdir()
+    log.mkdir()
+    (hook / "sitecustomize.py").write_text(_HOOK)
+    e = env()
+    e.update(PYTHONPATH=str(hook) + os.pathsep + e["PYTHONPATH"], LEAF_LOG=str(log),
+             TILTCOPTER_CACHE_DIR=str(tmp_path / "cache"), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    e.pop("TILTCOPTER_HELPER", None)
+    code = ("import os, tiltcopter as tc; r = tc.simulate(tc.Vehicle.from_preset('double-tilt'), 0.05, "
+            "reference=[0, 0, 1, 0, 0, 0, 1]); print(os.getpid(), int(r.status[0]))")
+    main = None
+    try:
+        done = subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        main, status = done.stdout.split()[-2:]
+        assert status == str(int(k.FINISHED))
+    finally:
+        time.sleep(0.5)
+        for f in log.glob("*.txt"):
+            if f.stem != main:
+                try:
+                    os.killpg(int(f.stem), signal.SIGKILL)   # the helper, in a session of its own
+                except (ProcessLookupError, PermissionError):
+                    pass
+    per = {}
+    for f in log.glob("*.txt"):
+        role = "main" if f.stem == main else "helper"
+        for ln in f.read_text().splitlines():
+            name, C = ln.split()
+            if C == "1":
+                per.setdefault(name, []).append(role)
+    assert sorted(per) == sorted(k.LEAVES), per
+    assert all(len(v) == 1 for v in per.values()), per
+    roles = [v[0] for v in per.values()]
+    assert "main" in roles and "helper" in roles, per

@@ -1,11 +1,11 @@
 """Where the engine's compiled kernels are kept, the notice while they compile, and warming them.
 
 The kernels compile once per machine (per CPU kind and source version) and are cached on disk.
-The first flight of a kind (one vehicle or a chunked batch) starts a helper process that compiles
-the loop's leaf kernels from the other end (the main process types them from the first one on,
-and loads from the cache what the helper has done), then the other chunk width's whole set: on
-two cores the first flight compiles in about half the time, and a later batch finds its kernels
-cached.  Where they are cached:
+The first flight of a kind (one vehicle or a chunked batch) starts a helper process, and the
+two compile the loop's leaf kernels between them, each kernel once (``compile_leaves``: a lock
+per kernel in the cache folder; the helper starts with the controller, the longest), before the
+main process compiles the loop itself; the helper then compiles the other chunk width's whole
+set, so that a later batch finds its kernels cached.  Where they are cached:
 
 * ``$TILTCOPTER_CACHE_DIR`` if set (a folder shared by the nodes of a cluster, say);
 * else, if ``$NUMBA_CACHE_DIR`` is set, Numba's own place under it;
@@ -29,7 +29,7 @@ import time
 from numba.core import event
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
-__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "start_helper", "mark_ready"]
+__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "leaf_addresses", "start_helper", "mark_ready"]
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -296,8 +296,9 @@ def start_helper(C: int, N: int) -> bool:
 
 
 def leaf_kernels(C: int, N: int) -> list:
-    """``(dispatcher, signature)`` of every kernel ``run_chunk`` calls, in the order it calls them,
-    with the argument types it passes (1-D C-contiguous arrays, int64, float64, booleans)."""
+    """``(dispatcher, signature)`` of every kernel the loop calls by address (``kernels.LEAVES``,
+    in that order), with the argument types it passes (1-D C-contiguous arrays, int64, float64,
+    booleans)."""
     import numba
     import numpy as np
 
@@ -312,26 +313,100 @@ def leaf_kernels(C: int, N: int) -> list:
     KEY, status, REFT = np.zeros(3 * C, np.uint64), np.zeros(C, np.int64), z((2, k.NREF * C))
     WR, FR, FW, CW, lim = z(6 * C), z(k.fr_fields(NM, C)), z(k.fw_fields(NM, C)), z(k.cw_fields(NM, C)), z(4)
     i, x, b = 1, 1.0, True
-    calls = [(k.chunk_mode, (tag, P, b, b, x)), (k.apply_faults, (tag, i, Z, P, z((0, 3 * C)))),
-             (k.wind_set, (tag, P, U, XW, x)),
-             (k.sense, (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x)), (k.estimate, (tag, i, P, Y, i, i, x, BIAS)),
-             (k.detect_faults, (tag, Z, P, U, status)),
-             (k.control_update, (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR, WR, i)),
-             (k.derivative, (tag, Z, P, U, Z, WR, FR, FW, i, TAB)),
-             (k.sense_after, (tag, i, Z, P, Z, Y, BIAS, KEY, i)), (k.true_measurement, (tag, Z, Z, P, Y)),
-             (k.rk4_step, (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB)),
-             (k.wind_advance, (tag, i, P, XW, KEY, z(10))), (k._check_exit, (tag, Z, Z, status, z(C), x, lim))]
+    calls = {"chunk_mode": (tag, P, b, b, x), "apply_faults": (tag, i, Z, P, z((0, 3 * C))),
+             "wind_set": (tag, P, U, XW, x), "sense": (tag, i, Z, P, Y, BIAS, RING, KEY, i, i, i, x),
+             "estimate": (tag, i, P, Y, i, i, x, BIAS), "detect_faults": (tag, Z, P, U, status),
+             "allocate_chunk": (tag, Z, P, U, status, CW, WR, WR, WR),
+             "control_update": (tag, i, Z, P, REFT, i, S, Y, U, x, b, i, status, CW, WR, WR, WR, WR, WR, i, i),
+             "derivative": (tag, Z, P, U, Z, WR, FR, FW, i, TAB), "sense_after": (tag, i, Z, P, Z, Y, BIAS, KEY, i),
+             "true_measurement": (tag, Z, Z, P, Y), "rk4_step": (tag, Z, P, U, x, Z, Z, Z, Z, Z, Z, WR, FR, FW, i, TAB),
+             "wind_advance": (tag, i, P, XW, KEY, z(10)), "_check_exit": (tag, Z, Z, status, z(C), x, lim)}
+    calls = [(getattr(k, name), calls[name]) for name in k.LEAVES]
     return [(d, tuple(numba.typeof(a) for a in args)) for d, args in calls]
 
 
-def _helper(C: int, N: int, wait_s: float = 120.0) -> None:
-    """The helper process: chunk width ``C``'s leaf kernels from the last, then, once the flight
-    that started it has flown (its ready marker; the loop's own compile is the main process's
-    alone, and two cores are not shared with a third job), the other width's set."""
+def _lock(name: str):
+    """An open file in the cache folder whose exclusive ``flock`` says "being compiled" (None
+    where there are no such locks: each process then compiles what it needs)."""
+    try:
+        import fcntl  # noqa: F401
+        os.makedirs(_folder(), exist_ok=True)
+        return open(os.path.join(_folder(), f".compiling-{_stamp()}-{name}"), "a")
+    except (ImportError, OSError):
+        return None
+
+
+def compile_leaves(C: int, N: int, helper: bool = False) -> None:
+    """Compile (or load) the loop's leaf kernels for chunk width ``C`` beside the other process
+    of a first flight, each once: a process takes a kernel's lock before compiling it, and one
+    the other holds waits until the end, when it loads from the cache what the other has compiled.
+    The helper starts with the controller, the longest compile (``allocate_chunk``, then
+    ``control_update``, which types it), then takes the others from the last; the main process
+    takes them from the first, the controller last."""
     from .batch import rotor_slots
 
-    for disp, sig in reversed(leaf_kernels(C, N)):
-        disp.compile(sig)
+    try:
+        import fcntl
+    except ImportError:         # not POSIX: no locks, each process compiles what it needs
+        fcntl = None
+    leaves = leaf_kernels(C, N)
+    ctl = [x for x in leaves if x[0].py_func.__name__ in ("allocate_chunk", "control_update")]
+    rest = [x for x in leaves if x not in ctl]
+    leaves = ctl + rest[::-1] if helper else rest + ctl
+    later = []
+    for disp, sig in leaves:
+        if sig in disp.overloads:
+            continue
+        f = _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") if fcntl else None
+        if f is not None:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                later.append((disp, sig))
+                continue
+        try:
+            disp.compile(sig)
+        finally:
+            if f is not None:
+                f.close()
+    for disp, sig in later:
+        if _ACTIVE:     # the notice's line names what it waits for
+            _ACTIVE[-1].current = f"{disp.py_func.__name__}, in the helper process"
+        with _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
+            disp.compile(sig)
+
+
+_ADDRESSES: dict = {}
+
+
+def leaf_addresses(C: int, N: int):
+    """The addresses of the loop's leaf kernels (``kernels.LEAVES``' order; ``opt``'s entries from
+    ``kernels.OPT_LEAF``) for chunk width ``C`` and ``N`` arms, compiled or loaded first
+    (``compile_leaves``)."""
+    import numpy as np
+
+    from .batch import rotor_slots
+
+    key = (C, rotor_slots(N))
+    if key not in _ADDRESSES:
+        compile_leaves(C, N)
+        out = []
+        for disp, sig in leaf_kernels(C, N):
+            cres = disp.overloads[sig]
+            out.append(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
+        _ADDRESSES[key] = np.array(out, dtype=np.int64)
+    return _ADDRESSES[key]
+
+
+def _helper(C: int, N: int, wait_s: float = 120.0) -> None:
+    """The helper process: chunk width ``C``'s leaf kernels (``compile_leaves``), then, once the
+    flight that started it has flown (its ready marker; the loop's own compile is the main
+    process's alone, and two cores are not shared with a third job), the other width's set."""
+    from .batch import rotor_slots
+
+    compile_leaves(C, N, helper=True)
     t0 = time.perf_counter()
     while not os.path.exists(_marker(C, rotor_slots(N))) and time.perf_counter() - t0 < wait_s:
         time.sleep(0.2)

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
+from .compiling import leaf_addresses
 from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_keys
@@ -363,7 +364,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         the full coupled equations of the body and its driven parts; their inertial terms replace
         the servos' reaction (``servo_reaction`` is then unused); the built-in controller feeds the
         moving parts forward (``ControllerConfig.parts_feedforward``).  Off by default: a flight
-        costs 2-3 times as much with it (``benchmarks/moving_mass_speed.py``).
+        costs 1.6-2 times as much with it (``benchmarks/moving_mass_speed.py``), and the tuned 55 deg
+        manoeuvre's largest position error is 1.99 mm on the rigid plant against 1.92 mm with the
+        moving parts fed forward (12 mm with them not fed forward: a controller that ignores them
+        is judged too kindly on the rigid plant).
     ground_z, bound, max_speed, max_rate : the envelope (m, m, m/s, rad/s), finite.  ``ground_z`` is the
         height of a ground plane: a vehicle whose ``p_W z`` falls below it stops as HIT_GROUND.  The
         default ``"below_start"`` puts it ``GROUND_BELOW_START`` (1 m) below the lowest start
@@ -585,6 +589,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     limits = np.array([-np.inf if ground_z is None else float(ground_z), bound, max_speed, max_rate])
     opt = np.array([ctl_every, imu_every, pose_every, D, log_every, int(use_sensors), int(wind_on), int(gyroscopic),
                     method, int(servo_reaction), int(moving_mass), 0, 0], dtype=np.int64)
+    opt = np.concatenate([opt, leaf_addresses(C, N)])
     if method == k.PAPER:
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     # a rotor can be out (told, or a detector on) in a vehicle that allocates from the present state then
