@@ -238,14 +238,16 @@ def test_a_compile_longer_than_a_second_is_announced_on_one_line(capsys):
 
 def test_a_cached_kernel_is_as_fresh_as_every_file_it_compiles(tmp_path, monkeypatch):
     """The engine's cache entries are keyed on all compiled sources, not on the file that defines
-    the entry: a plug-in compiled from plugins.py calls kernels.py's functions, and a stale
-    plug-in after a change to kernels.py (a parameter field appended) flew wrong numbers."""
+    the entry: a plug-in compiled from plugins.py calls the kernels' functions, and a stale
+    plug-in after a change to a kernel's file (a parameter field appended) flew wrong numbers."""
     import os
 
     from tiltcopter.engine import compiling
 
     names = {os.path.relpath(p, compiling.PACKAGE) for p in compiling.compiled_sources()}
-    assert {"engine/kernels.py", "engine/random.py", "engine/plugins.py"} <= names
+    parts = {f"engine/kernels/{m}.py" for m in ("compiler", "layout", "mathlib", "plant", "allocation", "estimator",
+                                                "controller", "sensors", "wind", "faults", "loop")}
+    assert parts | {"engine/random.py", "engine/plugins.py", "control/allocation.py"} <= names
     loc = compiling.EngineCacheLocator.from_function(k.esc.py_func, k.esc.py_func.__code__.co_filename)
     assert loc is not None and loc.get_source_stamp() == compiling.source_stamp()
     f = tmp_path / "kernel_source.py"

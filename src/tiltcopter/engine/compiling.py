@@ -67,13 +67,16 @@ def compiled_sources() -> list[str]:
         for path in list(found):
             here = os.path.dirname(path)
             # module-level imports (those inside functions serve the Python side)
-            for dots, mod, names in re.findall(r"^from (\.+)([\w.]*) import ([\w, ]+)", texts[path], re.M):
+            # (one line, or names in parentheses over several)
+            pattern = r"^from (\.+)([\w.]*) import (?:\(([\w,\s]+)\)|([\w, ]+))"
+            for dots, mod, listed, names in re.findall(pattern, texts[path], re.M):
                 base = here
                 for _ in range(len(dots) - 1):
                     base = os.path.dirname(base)
                 target = os.path.join(base, *mod.split(".")) if mod else base
-                cands = [target + ".py"] if mod else [os.path.join(target, n.split()[0] + ".py")
-                                                      for n in names.split(",") if n.strip()]
+                # a module (``from .a import x``), or modules of a package (``from .. import a``)
+                cands = [target + ".py"] + [os.path.join(target, n.split()[0] + ".py")
+                                            for n in (listed or names).split(",") if n.strip()]
                 found.update(c for c in cands if c in texts)
         _SOURCES.extend(sorted(found))
     return _SOURCES
