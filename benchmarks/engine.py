@@ -86,6 +86,7 @@ def main():
     ref = [0.5, -0.2, 1.0, 0, 0, 0, 1]
     tc.simulate(v, 0.01, reference=ref)
     tc.simulate([v] * 16, 0.01, reference=ref)
+    wait_for_helpers()      # a first flight's helper compiles the other width's features meanwhile
 
     # one flight of 20 s, set-up included (best of 7: the machines are shared, and their speed
     # swings by a factor of up to 2 between minutes); a 5 s flight shows what the ~1 ms set-up
