@@ -29,7 +29,8 @@ import time
 from numba.core import event
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 
-__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "leaf_addresses", "start_helper", "mark_ready"]
+__all__ = ["cache_dir", "compile_notice", "warm", "leaf_kernels", "compile_leaves", "leaf_addresses", "start_helper",
+           "mark_ready"]
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -330,12 +331,12 @@ def leaf_kernels(C: int, N: int) -> list:
 
 def _lock(name: str):
     """An open file in the cache folder whose exclusive ``flock`` says "being compiled" (None
-    where there are no such locks: each process then compiles what it needs)."""
+    where the folder cannot be written: each process then compiles what it needs).  One file
+    per kernel and chunk width, whatever the source version, so that they do not pile up."""
     try:
-        import fcntl  # noqa: F401
         os.makedirs(_folder(), exist_ok=True)
-        return open(os.path.join(_folder(), f".compiling-{_stamp()}-{name}"), "a")
-    except (ImportError, OSError):
+        return open(os.path.join(_folder(), f".compiling-{name}"), "a")
+    except OSError:
         return None
 
 
@@ -375,10 +376,15 @@ def compile_leaves(C: int, N: int, helper: bool = False) -> None:
                 f.close()
     for disp, sig in later:
         if _ACTIVE:     # the notice's line names what it waits for
-            _ACTIVE[-1].current = f"{disp.py_func.__name__}, in the helper process"
-        with _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}") as f:
-            fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
+            _ACTIVE[-1].current = f"{disp.py_func.__name__}, in the other process"
+        f = _lock(f"{C}-{rotor_slots(N)}-{disp.py_func.__name__}")
+        try:
+            if f is not None:
+                fcntl.flock(f, fcntl.LOCK_EX)       # the other process's compile done: load it
             disp.compile(sig)
+        finally:
+            if f is not None:
+                f.close()
 
 
 _ADDRESSES: dict = {}
