@@ -268,7 +268,7 @@ out = open(os.path.join(os.environ["LEAF_LOG"], f"{os.getpid()}.txt"), "a", buff
 
 class Log(event.Listener):
     def on_start(self, ev):
-        pass
+        """Nothing at a compile's start: its end is logged."""
 
     def on_end(self, ev):
         f = getattr(ev.data.get("dispatcher"), "py_func", None)
@@ -286,6 +286,7 @@ def test_a_first_flight_compiles_each_leaf_once_between_its_two_processes(tmp_pa
     them from compiling one twice, as both did the controller at once before), and flies; the
     helper then goes on to the other width, which is not counted.  Real processes: a hook logs
     each process's compiles."""
+    import contextlib
     import os
     import signal
     import subprocess
@@ -314,10 +315,8 @@ def test_a_first_flight_compiles_each_leaf_once_between_its_two_processes(tmp_pa
         time.sleep(0.5)
         for f in log.glob("*.txt"):
             if f.stem != main:
-                try:
+                with contextlib.suppress(ProcessLookupError, PermissionError):  # gone already
                     os.killpg(int(f.stem), signal.SIGKILL)   # the helper, in a session of its own
-                except (ProcessLookupError, PermissionError):
-                    pass
     per = {}
     for f in log.glob("*.txt"):
         role = "main" if f.stem == main else "helper"

@@ -339,6 +339,16 @@ def limit_clip(g, i, fx, fy, fz, a, b):
     return ac, bc, min(max(t, g[o + LG_TMIN]), g[o + LG_TMAX])
 
 
+def rotor_force(g, o, a, b, T):
+    """The body-frame force ``T R_BA d(a, b)`` (N) of the rotor whose geometry starts at ``g[o]``,
+    at angles ``a, b`` and thrust ``T``."""
+    sb = math.sin(b)
+    dx, dy, dz = -math.cos(b), math.cos(a) * sb, math.sin(a) * sb
+    return (T * (g[o + LG_RBA] * dx + g[o + LG_RBA + 1] * dy + g[o + LG_RBA + 2] * dz),
+            T * (g[o + LG_RBA + 3] * dx + g[o + LG_RBA + 4] * dy + g[o + LG_RBA + 5] * dz),
+            T * (g[o + LG_RBA + 6] * dx + g[o + LG_RBA + 7] * dy + g[o + LG_RBA + 8] * dz))
+
+
 def limit_residual(g, n, fixed, a, b, T, w, s, r) -> None:
     """``r`` (6) = the scaled wrench ``S w`` less what the fixed rotors give (moments times ``s = 1/l_ref``)."""
     for j in range(6):
@@ -347,11 +357,7 @@ def limit_residual(g, n, fixed, a, b, T, w, s, r) -> None:
         if fixed[i] != 1.0:
             continue
         o = i * NLG
-        sb = math.sin(b[i])
-        dx, dy, dz = -math.cos(b[i]), math.cos(a[i]) * sb, math.sin(a[i]) * sb
-        Fx = T[i] * (g[o + LG_RBA] * dx + g[o + LG_RBA + 1] * dy + g[o + LG_RBA + 2] * dz)
-        Fy = T[i] * (g[o + LG_RBA + 3] * dx + g[o + LG_RBA + 4] * dy + g[o + LG_RBA + 5] * dz)
-        Fz = T[i] * (g[o + LG_RBA + 6] * dx + g[o + LG_RBA + 7] * dy + g[o + LG_RBA + 8] * dz)
+        Fx, Fy, Fz = rotor_force(g, o, a[i], b[i], T[i])
         rx, ry, rz, c = g[o + LG_RHO], g[o + LG_RHO + 1], g[o + LG_RHO + 2], g[o + LG_C]
         r[0] -= Fx
         r[1] -= Fy
@@ -520,11 +526,7 @@ def coast_wrench(g, n, wc2, a, b, T, w) -> None:
         if wc2[i] != 0.0 or T[i] == 0.0:
             continue
         o = i * NLG
-        sb = math.sin(b[i])
-        dx, dy, dz = -math.cos(b[i]), math.cos(a[i]) * sb, math.sin(a[i]) * sb
-        Fx = T[i] * (g[o + LG_RBA] * dx + g[o + LG_RBA + 1] * dy + g[o + LG_RBA + 2] * dz)
-        Fy = T[i] * (g[o + LG_RBA + 3] * dx + g[o + LG_RBA + 4] * dy + g[o + LG_RBA + 5] * dz)
-        Fz = T[i] * (g[o + LG_RBA + 6] * dx + g[o + LG_RBA + 7] * dy + g[o + LG_RBA + 8] * dz)
+        Fx, Fy, Fz = rotor_force(g, o, a[i], b[i], T[i])
         rx, ry, rz = g[o + LG_RHO], g[o + LG_RHO + 1], g[o + LG_RHO + 2]
         w[0] -= Fx
         w[1] -= Fy

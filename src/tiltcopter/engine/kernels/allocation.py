@@ -65,7 +65,7 @@ from .mathlib import atan2v, sincos
 
 __all__ = ["_coast_wrench", "_limit_axis", "_limit_check", "_limit_clip", "_limit_column", "_limit_fill",
            "_limit_residual", "_limit_solve", "_limit_start", "_limit_violation", "_present",
-           "_present_axis", "_present_fit", "_present_solve", "_recover_both", "_solve6", "_twin",
+           "_present_axis", "_present_fit", "_present_solve", "_recover_both", "_rotor_force", "_solve6", "_twin",
            "_wrap_near", "allocate_exact", "allocate_paper", "cw_fields", "limits", "recover", "sw_fields"]
 
 
@@ -197,7 +197,10 @@ _limit_axis = _twin(_alloc._limit_axis)
 _limit_column = _twin(_alloc._limit_column)
 
 
-_limit_residual = _twin(_alloc.limit_residual)
+_rotor_force = _twin(_alloc.rotor_force)
+
+
+_limit_residual = _twin(_alloc.limit_residual, rotor_force=_rotor_force)
 
 
 _solve6 = _twin(_alloc._solve6)
@@ -212,7 +215,7 @@ _limit_check = _twin(_alloc.limit_check, limit_violation=_limit_violation, limit
 _limit_start = _twin(_alloc.limit_start, limit_check=_limit_check)
 
 
-_coast_wrench = _twin(_alloc.coast_wrench)
+_coast_wrench = _twin(_alloc.coast_wrench, rotor_force=_rotor_force)
 
 
 _present_fit = _twin(_alloc.present_fit, _limit_column=_limit_column)

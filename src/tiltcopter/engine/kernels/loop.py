@@ -127,42 +127,19 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     return alive
 
 
+# the loop's calls of its leaves, by address (``compiler._by_address``)
 _via_chunk_mode = _by_address(chunk_mode)
-
-
 _via_apply_faults = _by_address(apply_faults)
-
-
 _via_wind_set = _by_address(wind_set)
-
-
 _via_sense = _by_address(sense)
-
-
 _via_estimate = _by_address(estimate)
-
-
 _via_detect_faults = _by_address(detect_faults)
-
-
 _via_control_update = _by_address(control_update)
-
-
 _via_derivative = _by_address(derivative)
-
-
 _via_sense_after = _by_address(sense_after)
-
-
 _via_true_measurement = _by_address(true_measurement)
-
-
 _via_rk4_step = _by_address(rk4_step)
-
-
 _via_wind_advance = _by_address(wind_advance)
-
-
 _via_check_exit = _by_address(_check_exit)
 
 
