@@ -62,6 +62,21 @@ def test_replace_derives_a_validated_copy():
         v.replace(body__colour=1)
 
 
+def test_a_model_copy_flies_its_own_arms_not_the_originals_cached_arrays():
+    """pydantic's ``model_copy`` copies the instance dict, where ``arrays`` is cached: a copy with
+    new arms or a new body must recompute it, and fly at its own hover speed sqrt(m g / (N k))."""
+    v = tc.Vehicle.from_preset("double-tilt")
+    assert v.arrays.k[0] == v.arms[0].rotor.k          # cached on the original
+    arms = tuple(a.model_copy(update={"rotor": a.rotor.model_copy(update={"k": 1.3 * a.rotor.k})}) for a in v.arms)
+    w = v.model_copy(update={"arms": arms, "body": v.body.model_copy(update={"mass": 1.2})})
+    np.testing.assert_array_equal(w.arrays.k, 1.3 * v.arrays.k)
+    assert w.arrays.mass == 1.2 and v.arrays.mass == 1.0
+    r = tc.simulate(w, 1.0, sensors=False)
+    hover = math.sqrt(1.2 * w.gravity / (4 * 1.3 * v.arms[0].rotor.k))
+    np.testing.assert_allclose(r.motor[0, -1, :4], hover, rtol=1e-3)
+    assert abs(r.state[0, -1, 2]) < 1e-3
+
+
 def test_frozen():
     v = tc.Vehicle.from_preset("double-tilt")
     with pytest.raises(Exception):

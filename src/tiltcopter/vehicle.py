@@ -489,6 +489,15 @@ class Vehicle(_Frozen):
         """The description packed as arrays (read-only) for the model's vectorised code."""
         return VehicleArrays.of(self)
 
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> Vehicle:
+        """pydantic's copy (``update`` is not validated: ``replace`` is the checked way), without
+        what was cached from the original's fields: its ``arrays`` would keep the old arms and
+        body, and a copy with new arms would fly the old ones."""
+        copy = super().model_copy(update=update, deep=deep)
+        for name in _CACHED:
+            copy.__dict__.pop(name, None)
+        return copy
+
     @property
     def architecture(self) -> str:
         """``double-tilt``, ``single-tilt``, ``traditional`` or ``mixed``."""
@@ -582,6 +591,9 @@ class Vehicle(_Frozen):
         touched = {key.split("__")[0] for key in changes}
         kept = {f: getattr(self, f) for f in type(self).model_fields if f not in touched}
         return new.model_copy(update=kept)
+
+
+_CACHED = tuple(n for n, a in vars(Vehicle).items() if isinstance(a, cached_property))
 
 
 class VehicleArrays:
