@@ -171,3 +171,26 @@ def test_chunk_kernels_are_slp_vectorised_and_one_vehicle_kernels_are_not():
     assert "x double> @llvm.sqrt" in ir[8]
     assert "x double> @llvm.sqrt" not in ir[1]
     assert nb_config.SLP_VECTORIZE == before
+
+
+def test_a_repeated_small_run_kept_in_memory_flies_as_a_fresh_one():
+    """A small batch's set-up is kept for the next run of the same objects (``SmallBatchMemo``).
+    A repeat must fly bit for bit as a copy of the vehicle that nothing was kept for, though the
+    first run's fault rewrote its (copied) motor parameters in the kernels; and a repeat at
+    another start, with wind, or with other flags must fly as that run does fresh."""
+    import tiltcopter as tc
+    from tiltcopter.plant.faults import Fault
+
+    ref = [0.2, 0.0, 0.1, 0, 0, 0, 1]
+    fault = [Fault(rotor=1, time=0.05, kind="brake")]
+    x1 = np.r_[0.0, 0, 0.5, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]
+    gusty = Wind(mean_W=(2.0, 1.0, 0.0), turbulence="dryden")
+    cases = [dict(faults=fault), dict(faults=fault), dict(x0=x1), dict(wind=gusty), dict(noise=False, gyroscopic=False)]
+    for kw in cases:
+        kept = tc.simulate(V, 0.15, reference=ref, log_rate=1000, **kw)
+        fresh = tc.simulate(V.model_copy(), 0.15, reference=ref, log_rate=1000, **kw)
+        for name in ("state", "servo", "motor", "commands", "measurement", "wrench"):
+            assert np.array_equal(getattr(kept, name), getattr(fresh, name), equal_nan=True), (kw, name)
+    braked = tc.simulate(V, 0.15, reference=ref, log_rate=1000, faults=fault)
+    healthy = tc.simulate(V, 0.15, reference=ref, log_rate=1000)
+    assert braked.motor[0, -1, 1] < 0.5 * healthy.motor[0, -1, 1]    # the fault is flown, not kept from a run

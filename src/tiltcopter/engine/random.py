@@ -32,7 +32,7 @@ from numba.extending import intrinsic
 
 from ..errors import InputError
 
-__all__ = ["stream_key", "stream_keys", "normals", "normals_of", "normals_of_nb", "normal", "normal_pair", "log_unit",
+__all__ = ["stream_key", "stream_keys", "stream_key_rows", "normals", "normals_of", "normals_of_nb", "normal", "normal_pair", "log_unit",
            "cos_turn", "sin_turn"]
 
 _G = 0x9E3779B97F4A7C15
@@ -94,6 +94,15 @@ def stream_keys(seeds, stream: int) -> np.ndarray:
     with np.errstate(over="ignore"):
         z = _mix(s.astype(np.uint64) + np.uint64(_G))
         return _mix(z + np.uint64(((stream + 1) * _G) & _MASK))
+
+
+def stream_key_rows(seeds, streams: int = 3) -> np.ndarray:
+    """``(B, streams)`` uint64: ``stream_keys(seeds, j)`` for ``j < streams`` (a run's IMU, pose and
+    wind streams), with the seeds checked once."""
+    if len(seeds) <= 16 and all(type(x) is int and x >= 0 for x in seeds):
+        return np.array([[stream_key(x, j) for j in range(streams)] for x in seeds], dtype=np.uint64).reshape(-1, streams)
+    s = np.asarray(seeds)
+    return np.stack([stream_keys(s, j) for j in range(streams)], axis=1)
 
 
 def _mix(z):

@@ -16,9 +16,9 @@ from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
 from .compiling import leaf_addresses
-from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
+from .batch import (SmallBatchMemo, TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
-from .random import normals_of_nb, stream_keys
+from .random import normals_of_nb, stream_key_rows
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows", "check_memory",
            "available_memory", "BodyWrench", "RotorCommands", "GROUND_BELOW_START"]
@@ -165,6 +165,19 @@ def _default_configs(vehicles, groups):
                                              n_rotors)
         return kp, ki, kd, integral_bound(ki, lim)
     return configs, pids
+
+
+# a small batch's set-up, kept for a repeated run of the same objects (``SmallBatchMemo``)
+_MEMO = {name: SmallBatchMemo() for name in ("configs", "bodies", "rows", "rest")}
+_STEP_CHECKED: dict = {}      # (id(arms), dt) -> arms whose motors passed ``check_step`` at dt
+
+
+@lru_cache(maxsize=64)
+def _wind_filter(wind, dt: float):
+    """``plant.wind.wind_filter``, kept per (frozen) wind and step: a still-air run builds it
+    every call otherwise."""
+    from ..plant.wind import wind_filter
+    return wind_filter(wind, dt)
 
 
 @identity_cached(256)
@@ -403,10 +416,15 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     from ..plant.motor import check_step, motor_params
 
     for r in reps:      # a dynamic motor current RK4 cannot integrate at dt would blow up, not fly
+        if _STEP_CHECKED.get((id(r.arms), dt)) is r.arms:
+            continue
         try:
             check_step(motor_params(r), dt)
         except InputError as e:
             raise InputError(f"vehicle {r.name!r}: {e}") from None
+        if len(_STEP_CHECKED) >= 256:
+            _STEP_CHECKED.pop(next(iter(_STEP_CHECKED)))
+        _STEP_CHECKED[(id(r.arms), dt)] = r.arms
     bound, max_speed, max_rate = (_positive(x, n, u) for x, n, u in ((bound, "bound", "m"),
                                                                       (max_speed, "max_speed", "m/s"),
                                                                       (max_rate, "max_rate", "rad/s")))
@@ -436,7 +454,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     pids = None
     if builtin:
         if gains is None:
-            cfgs, pids = _default_configs(vs, groups)
+            cfgs, pids = _MEMO["configs"].get(vs, (), lambda: _default_configs(vs, groups))
         else:
             cfgs = list(gains) if isinstance(gains, (list, tuple)) else [gains] * B
         if len(cfgs) != B:
@@ -490,7 +508,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
                          f"(one per vehicle)")
     # one filter per distinct wind; vehicles beyond the first filter's get their own fields in P
     made = {}
-    filts = [made[w] if w in made else made.setdefault(w, wind_filter(w, dt)) for w in winds]
+    filts = [made[w] if w in made else made.setdefault(w, _wind_filter(w, dt)) for w in winds]
     filts = filts * B if len(filts) == 1 else filts
     filt = filts[0]
     wind_on = any(w.turbulence != "none" or w.ramp_time > 0 for w in winds)
@@ -533,10 +551,15 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     C = chunk_width(B)
     tag = tag_of(C, N)
     tables = TablePack()
-    bodies = body_arrays(vs)
-    P = pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=None if pids is None else pids(bodies),
-                        gyroscopic=gyroscopic, sensors=use_sensors,
-                        noise=noise, wind_filter=filt, tables=tables)
+    bodies = _MEMO["bodies"].get(vs, (), lambda: body_arrays(vs))
+
+    def pack():
+        return pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=None if pids is None else pids(bodies),
+                               gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt, tables=tables)
+    if any(r.aero is not None and r.aero.model == "table" for r in reps):
+        P = pack()      # its rows hold where this run's TablePack put the tables
+    else:
+        P = _MEMO["rows"].get(vs + cfgs + [filt], (C, bool(gyroscopic), use_sensors, bool(noise)), pack)
     TAB = tables.array()
     if TAB.size > k.TAB_PLUGS:
         TAB[0] = float(plugins.address("tables", C, rotor_slots(N)))
@@ -549,7 +572,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         TAB[3] = float(plugins.address("torque", C, rotor_slots(N)))    # the torque estimate's rotors' torques
     if any(f is not filt for f in filts):
         _wind_rows(P, C, filts)
-    z0, held = initial_states(vs, X0, groups, bodies[0])
+    z0, held = _MEMO["rest"].get(vs, (), lambda: initial_states(vs, X0, groups, bodies[0]))
+    z0[:, :13] = X0
     Z = to_chunks(widen(z0, 13, N), C)
     NZ = 13 + 6 * N
     NU = 4 * rotor_slots(N)
@@ -558,7 +582,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     nc = Z.shape[0]
     S = np.zeros((nc, k.NPID * C))
     Y = np.zeros((nc, k.y_fields(D) * C))
-    keys = np.stack([stream_keys(np.asarray(seed_list), j) for j in range(3)], axis=1)
+    keys = stream_key_rows(seed_list)
     KEY = to_chunks(keys, C, dtype=np.uint64)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
     if C == 1:
