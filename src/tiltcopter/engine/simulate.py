@@ -546,7 +546,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
 
     from ..plant.faults import TOLD, fault_events, fault_lists
 
-    events = [fault_events(f, N, dt) for f in fault_lists(faults, B)]
+    # one array per distinct list (every vehicle's list is one object), none for the empty ones
+    none, made_ev = np.zeros((0, 3)), {}
+    events = [none if not f else made_ev[id(f)] if id(f) in made_ev else made_ev.setdefault(id(f), fault_events(f, N, dt))
+              for f in fault_lists(faults, B)]
     n_ev = max(len(e) for e in events)
     C = chunk_width(B)
     tag = tag_of(C, N)
@@ -617,7 +620,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     if method == k.PAPER:
         opt[k.PLUG_PAPER] = plugins.address("paper", C, rotor_slots(N))
     # a rotor can be out (told, or a detector on) in a vehicle that allocates from the present state then
-    told = any(np.any(e[:, 2] == TOLD) for e in events)
+    told = any(np.any(e[:, 2] == TOLD) for e in made_ev.values())
     can_out = told or np.any(P[:, k.V_FDET * C:(k.V_FDET + 1) * C] > 0.0)
     if method == k.EXACT and np.any(P[:, k.V_FPRES * C:(k.V_FPRES + 1) * C] > 0.5) and can_out:
         opt[k.PLUG_FAULTS] = plugins.address("faults", C, rotor_slots(N))
@@ -628,7 +631,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
     # the faults (the kernels change P and Z at their steps); rows of step -1 pad the shorter lists
     ev = np.full((B, n_ev, 3), -1.0)
-    for b, e in enumerate(events):
+    for b, e in enumerate(events if n_ev else ()):
         ev[b, :len(e)] = e
     EV = np.ascontiguousarray(np.stack([to_chunks(ev[:, j, :], C) for j in range(n_ev)], axis=1)) if n_ev else \
         np.zeros((nc, 0, 3 * C))
