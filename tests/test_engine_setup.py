@@ -173,6 +173,27 @@ def test_chunk_kernels_are_slp_vectorised_and_one_vehicle_kernels_are_not():
     assert nb_config.SLP_VECTORIZE == before
 
 
+def _lanes_twice(tag):
+    return 2 * k._opaque(len(tag[0]))
+
+
+def test_opaque_hides_a_chunk_width_from_llvm_and_keeps_its_value():
+    """``_opaque(C)`` is C at run time, but LLVM cannot fold it (the bound that keeps ``sense``'s
+    and ``estimate``'s loops across a chunk from being unrolled in full): the optimised IR still
+    computes ``2 C`` from the inline asm, where the constant C folds to 16."""
+    import numba as nb
+    from tiltcopter.engine.batch import tag_of
+
+    def folded(tag):
+        return 2 * len(tag[0])
+    ir = {}
+    for name, fn in (("opaque", _lanes_twice), ("constant", folded)):
+        f = nb.njit(error_model="numpy", pipeline_class=k._Compiler)(fn)
+        assert f(tag_of(8, 4)) == 16
+        ir[name] = f.inspect_llvm(f.signatures[0])
+    assert "asm" in ir["opaque"] and "asm" not in ir["constant"]
+
+
 def test_a_repeated_small_run_kept_in_memory_flies_as_a_fresh_one():
     """A small batch's set-up is kept for the next run of the same objects (``SmallBatchMemo``).
     A repeat must fly bit for bit as a copy of the vehicle that nothing was kept for, though the

@@ -46,6 +46,7 @@ __all__ = [
     "_by_address",
     "_chunk_width",
     "_fma",
+    "_opaque",
     "_plug",
     "_st",
     "_wide",
@@ -165,6 +166,22 @@ def _st(typingctx, arr, idx, val):
         builder.store(v, builder.gep(src.data, [i], inbounds=True))
         return context.get_dummy_value()
     return types.none(arr, idx, val), codegen
+
+
+@intrinsic
+def _opaque(typingctx, x):
+    """``x`` (an integer) as a value LLVM cannot see through (an empty inline ``asm``).  A loop
+    across a chunk's ``C`` vehicles bounded by it is not unrolled in full, so the loop vectoriser
+    takes it across the vehicles: unrolled, a loop inside its body got vectorised instead (six
+    draws in eight lanes, their stores scattered)."""
+    if not isinstance(x, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        v = context.cast(builder, args[0], signature.args[0], types.intp)
+        ty = v.type
+        return builder.asm(ir.FunctionType(ty, [ty]), "", "=r,0", [v], False)
+    return types.intp(x), codegen
 
 
 @intrinsic

@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import cos_tail_nb, sin_tail_nb
-from .compiler import _LEAF, _OPT
+from .compiler import _LEAF, _OPT, _opaque
 from .layout import (
     V_EST,
     V_G,
@@ -183,14 +183,17 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for b in range(C):
             plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1)
         if plain:
-            for b in range(C):
+            # across the chunk with a bound LLVM cannot unroll (``_opaque``), so that the loop
+            # vectoriser takes these loops across the vehicles
+            nc = _opaque(C)
+            for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
                 _propagate(Y, P, b, C, dt, ES)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
             if pose:
-                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, C, pose_every)
+                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, nc, pose_every)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
@@ -201,7 +204,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
             if pose:
-                _correct_biases(C, P, Y, T, ES, 0, C, k * dt)
+                _correct_biases(C, P, Y, T, ES, 0, nc, k * dt)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:

@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import normal_pair
-from .compiler import _LEAF
+from .compiler import _LEAF, _opaque
 from .layout import (
     BIAS_IMU,
     BIAS_IMU_AT,
@@ -107,8 +107,11 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
                 BIAS[6 + 2 * s] = BIAS[o + s]
                 BIAS[7 + 2 * s] = BIAS[o + 48 + s]
         else:
+            # across the chunk with a bound LLVM cannot unroll (``_opaque``): unrolled, its six draws
+            # were vectorised instead (in 8 lanes, their stores scattered)
+            nc = _opaque(C)
             for s in range(6):
-                for b in range(C):
+                for b in range(nc):
                     BIAS[(6 + 2 * s) * C + b], BIAS[(7 + 2 * s) * C + b] = normal_pair(KEY[b], 3 + 6 * j + s)
         for f in range(3):
             for b in range(C):
