@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from functools import lru_cache, wraps
 from operator import attrgetter
 
@@ -154,6 +155,7 @@ class SmallBatchMemo:
     def __init__(self, limit: int = 64, maxsize: int = 32):
         self.limit, self.maxsize = limit, maxsize
         self._store: dict = {}
+        self._lock = threading.Lock()       # runs on a cluster worker's threads share it
 
     def get(self, objs, values, make):
         """``make()``, or a copy of what it returned for the same ``objs`` (by identity) and
@@ -163,9 +165,11 @@ class SmallBatchMemo:
         key = (tuple(map(id, objs)), values)
         hit = self._store.get(key)
         if hit is None or any(a is not b for a, b in zip(hit[0], objs)):
-            if len(self._store) >= self.maxsize:
-                self._store.pop(next(iter(self._store)))
-            hit = self._store[key] = (tuple(objs), make())
+            hit = (tuple(objs), make())
+            with self._lock:
+                while len(self._store) >= self.maxsize:
+                    self._store.pop(next(iter(self._store)))
+                self._store[key] = hit
         return _copied(hit[1])
 
 

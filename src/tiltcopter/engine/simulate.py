@@ -394,7 +394,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         at their steps, as the reference loop does.
     """
     from ..control.config import AllocationMethod
-    from ..plant.wind import Wind, wind_filter, wind_initial_state, wind_velocity_W
+    from ..plant.wind import Wind, wind_initial_state, wind_velocity_W
     from ..vehicle import Vehicle
 
     vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
