@@ -11,6 +11,7 @@ from tiltcopter.engine import kernels as k
 from tiltcopter.engine import plugins
 from tiltcopter.engine import random as engine_random
 from tiltcopter.plant import Wind
+from tiltcopter.plant.faults import Fault
 
 V = Vehicle.from_preset("double-tilt")
 REF = np.r_[0.3, -0.2, 1.0, 0.0, np.sin(0.3), 0.0, np.cos(0.3)]      # rolled 0.6 rad
@@ -200,15 +201,19 @@ def _sum(tag, x):
 def test_default_gains_of_a_batch_are_each_vehicles_own():
     """With ``gains=None`` a batch of vehicles that differ in mass and inertia (made by
     ``Vehicle.replace``, compared rather than shared) flies exactly as with each vehicle's own
-    ``ControllerConfig.for_vehicle`` passed in, and its packed gains are those configs'."""
+    ``ControllerConfig.for_vehicle`` passed in, and its packed gains are those configs', the
+    gains once a rotor is out included."""
     vs = [V.replace(body__mass=m, body__inertia=[[0.007 * m, 0, 0], [0, 0.007 * m, 0], [0, 0, 0.012 * m]])
           for m in (0.8, 1.0, 1.3)] + [Vehicle.from_preset("single-tilt").replace(body__mass=1.2)]
     own = [ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact")) for v in vs]
-    a = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4])
-    b = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4], gains=own)
-    for j in range(len(vs)):
-        _same(a, b, j, j)
-    assert not np.array_equal(a.state[0], a.state[2])      # the gains (and bodies) do differ
+    # a rotor told out at 0.15 s: from then on the slowed attitude gains of each vehicle's own config
+    out = [Fault(rotor=1, time=0.1, kind="coast", told_after=0.05)]
+    for faults in (None, out):
+        a = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4], faults=faults)
+        b = simulate(vs, 0.3, reference=REF, seeds=[1, 2, 3, 4], gains=own, faults=faults)
+        for j in range(len(vs)):
+            _same(a, b, j, j)
+        assert not np.array_equal(a.state[0], a.state[2])      # the gains (and bodies) do differ
 
 
 def test_a_compile_longer_than_a_second_is_announced_on_one_line(capsys):

@@ -47,15 +47,18 @@ def gain_arrays(config) -> tuple[np.ndarray, ...]:
     return kp, ki, kd, tau, integral_bound(ki, lim)
 
 
+def slowed_gains(kp, ki, kd, r) -> tuple[np.ndarray, ...]:
+    """Attitude gains slowed by the factor ``r`` (``FaultConfig.attitude_slowdown``) once a rotor
+    is out: ``(kp r^2, ki r^3, kd r)``, for arrays of any matching shapes."""
+    return kp * (r * r), ki * (r * r * r), kd * r
+
+
 def out_gain_arrays(config) -> tuple[np.ndarray, ...]:
     """``gain_arrays`` once a rotor is out: the attitude gains slowed by
-    ``r = config.faults.attitude_slowdown`` (``kp r^2``, ``ki r^3``, ``kd r``, the integral limit kept)."""
+    ``r = config.faults.attitude_slowdown`` (``slowed_gains``, the integral limit kept)."""
     kp, ki, kd, tau, _ = gain_arrays(config)
-    r = config.faults.attitude_slowdown
     kp, ki, kd = kp.copy(), ki.copy(), kd.copy()
-    kp[3:] *= r * r
-    ki[3:] *= r * r * r
-    kd[3:] *= r
+    kp[3:], ki[3:], kd[3:] = slowed_gains(kp[3:], ki[3:], kd[3:], config.faults.attitude_slowdown)
     lim = np.array(config.position.integral_limit + config.attitude.integral_limit, dtype=float)
     return kp, ki, kd, tau, integral_bound(ki, lim)
 

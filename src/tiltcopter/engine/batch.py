@@ -370,8 +370,8 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
     ``group_vehicles``, found here if not given) and distinct config, and written straight
     into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle
     (``bodies``: ``body_arrays(vehicles)``, found here if not given), and with ``pids`` (kp, ki,
-    kd, i_max, each (B, 6)) the PID gains too (the default gains of vehicles that differ in their
-    body alone, packed from one config per group)."""
+    kd, i_max, each (B, 6), then the attitude's once a rotor is out, each (B, 3)) the PID gains too
+    (the default gains of vehicles that differ in their body alone, packed from one config per group)."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
     if one_object(configs):
@@ -396,7 +396,7 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
     fields = [(k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),
               (k.V_JINV, J_inv.reshape(-1, 9)), (k.V_WEIGHT, mass * gravity)]
     if pids is not None:
-        fields += list(zip((k.V_KP, k.V_KI, k.V_KD, k.V_IMAX), pids))
+        fields += list(zip((k.V_KP, k.V_KI, k.V_KD, k.V_IMAX, k.V_FKP, k.V_FKI, k.V_FKD, k.V_FIMAX), pids))
     for f, x in fields:
         x = x.reshape(B, -1)
         out[:, f:f + x.shape[1], :] = to_chunks(x, C).reshape(nc, x.shape[1], C)

@@ -146,10 +146,11 @@ def _default_configs(vehicles, groups):
     """Default gains of a batch: ``(configs, pids)``, the config of each group's first vehicle for
     every vehicle of the group (what does not depend on the body: rate, filter, lead time, drag
     feed-forward, estimator, allocation), and a function of ``body_arrays`` giving every vehicle's
-    own PID gains (kp, ki, kd, i_max, (B, 6) each): ``ControllerConfig.for_vehicle`` of each
+    own PID gains (kp, ki, kd, i_max, (B, 6) each) and its attitude gains once a rotor is out
+    (``out_gain_arrays``' kp, ki, kd, i_max, (B, 3) each): ``ControllerConfig.for_vehicle`` of each
     vehicle, without a config object per vehicle (10,000 of them took seconds)."""
     from ..control.config import default_pid_arrays, mean_lever, thrust_max
-    from ..control.pid import integral_bound
+    from ..control.pid import integral_bound, slowed_gains
 
     reps, group = groups
     made = [_default_gains(r) for r in reps]
@@ -158,12 +159,14 @@ def _default_configs(vehicles, groups):
     gravity = np.array([r.gravity for r in reps])[group]
     thrust = np.array([thrust_max(r) for r in reps])[group]
     n_rotors = np.array([r.n_arms for r in reps])[group]
+    slowdown = np.array([c.faults.attitude_slowdown for c in made])[group]
 
     def pids(bodies):
         mass, J, _ = bodies
         kp, ki, kd, lim = default_pid_arrays(mass, np.diagonal(J, axis1=1, axis2=2), mass * gravity, lever, thrust,
                                              n_rotors)
-        return kp, ki, kd, integral_bound(ki, lim)
+        okp, oki, okd = slowed_gains(kp[:, 3:], ki[:, 3:], kd[:, 3:], slowdown[:, None])
+        return kp, ki, kd, integral_bound(ki, lim), okp, oki, okd, integral_bound(oki, lim[:, 3:])
     return configs, pids
 
 
