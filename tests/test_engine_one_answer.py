@@ -214,6 +214,10 @@ def test_default_gains_of_a_batch_are_each_vehicles_own():
         for j in range(len(vs)):
             _same(a, b, j, j)
         assert not np.array_equal(a.state[0], a.state[2])      # the gains (and bodies) do differ
+        # one vehicle at a time, after another body of the same arms (whose default config is kept)
+        for j in (0, 2, 1):
+            alone = simulate(vs[j], 0.3, reference=REF, seeds=[j + 1], faults=faults)
+            _same(alone, b, 0, j)
 
 
 def test_a_compile_longer_than_a_second_is_announced_on_one_line(capsys):

@@ -77,6 +77,25 @@ def test_a_model_copy_flies_its_own_arms_not_the_originals_cached_arrays():
     assert abs(r.state[0, -1, 2]) < 1e-3
 
 
+def test_arrays_kept_per_arms_equal_those_built_afresh():
+    """``VehicleArrays`` keeps what depends on the arms alone per arms object: a body replaced
+    (the arms kept) gets the same arm arrays and its own body's, equal field by field to a
+    vehicle built from scratch with that body (other arms objects, nothing kept)."""
+    from tiltcopter.vehicle import VehicleArrays
+    v = tc.Vehicle.from_preset("double-tilt")
+    w = v.replace(body__mass=1.3, body__inertia=[[0.012, 0, 0], [0, 0.013, 1e-4], [0, 1e-4, 0.021]])
+    assert w.arms is v.arms and w.arrays.k is v.arrays.k
+    fresh = tc.Vehicle.from_dict({"extends": "double-tilt", "body": {"mass": 1.3, "inertia": [
+        [0.012, 0, 0], [0, 0.013, 1e-4], [0, 1e-4, 0.021]]}})
+    assert fresh.arms is not v.arms
+    for name in VehicleArrays.__slots__:
+        a, b = getattr(w.arrays, name), getattr(fresh.arrays, name)
+        for x, y in zip(a, b) if isinstance(a, tuple) else [(a, b)]:
+            assert np.array_equal(x, y), name
+    assert w.arrays.body_part[0] == pytest.approx(1.3 - v.arrays.part_mass.sum())
+    assert not np.array_equal(w.arrays.body_part[2], v.arrays.body_part[2])
+
+
 def test_frozen():
     v = tc.Vehicle.from_preset("double-tilt")
     with pytest.raises(Exception):

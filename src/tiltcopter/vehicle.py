@@ -603,14 +603,35 @@ class VehicleArrays:
         "R_BA", "offset", "L", "l", "alpha_tilt", "beta_tilt", "alpha_fixed", "beta_fixed",
         "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "spin_inertia", "spin",
         "bidirectional", "max_speed", "mass", "J", "J_inv", "gravity",
-        "part_mass", "part_position", "part_inertia", "has_parts", "body_part",
+        "part_mass", "part_position", "part_inertia", "has_parts", "parts_rest", "body_part",
     )
+
+    # what depends on the arms alone, kept per arms object (``Vehicle.replace`` of the body keeps
+    # it): a sweep over bodies builds it once
+    _ARM_FIELDS = ("R_BA", "offset", "L", "l", "alpha_tilt", "beta_tilt", "alpha_fixed", "beta_fixed",
+                   "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "spin_inertia", "spin",
+                   "bidirectional", "max_speed", "part_mass", "part_position", "part_inertia", "has_parts",
+                   "parts_rest")
+    _BY_ARMS: dict = {}
 
     @classmethod
     def of(cls, v: Vehicle) -> VehicleArrays:
+        self = cls()
+        hit = cls._BY_ARMS.get(id(v.arms))
+        if hit is not None and hit[0] is v.arms:
+            for name, val in zip(cls._ARM_FIELDS, hit[1]):
+                setattr(self, name, val)
+        else:
+            self._arm_arrays(v)
+            if len(cls._BY_ARMS) >= 256:
+                cls._BY_ARMS.pop(next(iter(cls._BY_ARMS)), None)
+            cls._BY_ARMS[id(v.arms)] = (v.arms, tuple(getattr(self, name) for name in cls._ARM_FIELDS))
+        return self._body_arrays(v)
+
+    def _arm_arrays(self, v: Vehicle) -> None:
+        from .model.mass import part_arrays, parts_at_rest
         from .model.rotations import R_X, R_Y, R_Z
 
-        self = cls()
         n = v.n_arms
         R = []
         for i, a in enumerate(v.arms):
@@ -636,21 +657,26 @@ class VehicleArrays:
         self.spin = f(lambda a: a.rotor.spin)
         self.bidirectional = np.array([a.rotor.bidirectional for a in v.arms])
         self.max_speed = f(lambda a: a.rotor.max_speed)
+        # the joints' moving parts (tiltcopter.model.mass): alpha's, beta's on axis 1
+        self.part_mass, self.part_position, self.part_inertia = part_arrays(v)
+        self.has_parts = bool(self.part_mass.any() or self.part_inertia.any())
+        self.parts_rest = parts_at_rest(self)       # (S, J_O) of the parts with the joints at rest
+        for name in self._ARM_FIELDS:
+            val = getattr(self, name)
+            if isinstance(val, np.ndarray):
+                val.setflags(write=False)
+        for val in self.parts_rest:
+            val.setflags(write=False)
+
+    def _body_arrays(self, v: Vehicle) -> VehicleArrays:
+        from .model.mass import body_part
+
         self.mass = v.body.mass
         self.J = np.array(v.body.inertia, dtype=float)
         self.J_inv = np.linalg.inv(self.J)
         self.gravity = v.gravity
-        from .model.mass import body_part, part_arrays
-
-        # the joints' moving parts (tiltcopter.model.mass): alpha's, beta's on axis 1
-        self.part_mass, self.part_position, self.part_inertia = part_arrays(v)
-        self.has_parts = bool(self.part_mass.any() or self.part_inertia.any())
         self.body_part = body_part(self)
-        for name in cls.__slots__:
-            val = getattr(self, name)
-            if isinstance(val, np.ndarray):
-                val.setflags(write=False)
-        for val in self.body_part[1:]:
+        for val in (self.J, self.J_inv, *self.body_part[1:]):
             val.setflags(write=False)
         return self
 

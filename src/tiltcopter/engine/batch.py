@@ -12,7 +12,6 @@ from ..errors import InputError
 from ..control.allocation import ExactAllocator, RotorGeometry
 from ..control.config import AllocationMethod, EstimatorConfig
 from ..control.pid import gain_arrays, out_gain_arrays
-from ..model.mass import parts_at_rest
 from ..plant.aero import CONFIG_AXES, LINEAR, TABLE, aero_params
 from ..plant.motor import motor_params
 from ..plant.sensors import ImuParams, bias_step
@@ -281,7 +280,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_PHIA] = bias_step(1.0, 0.0, 0.0, imu.accel_tau, imu.dt)
     _wind_fields(r, wind_filter)
     if A.has_parts:
-        S, J = parts_at_rest(A)
+        S, J = A.parts_rest
         r[k.V_S0:k.V_S0 + 3] = -S
         r[k.V_JPR:k.V_JPR + 6] = J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]
     rot = r[k.NV:].reshape(k.NR, N)

@@ -153,7 +153,7 @@ def _default_configs(vehicles, groups):
     from ..control.pid import integral_bound, slowed_gains
 
     reps, group = groups
-    made = [_default_gains(r) for r in reps]
+    made = [_kind_gains(r) for r in reps]
     configs = [made[0]] * len(vehicles) if len(reps) == 1 else [made[g] for g in group]
     lever = np.array([mean_lever(r) for r in reps])[group]
     gravity = np.array([r.gravity for r in reps])[group]
@@ -181,6 +181,23 @@ def _wind_filter(wind, dt: float):
     every call otherwise."""
     from ..plant.wind import wind_filter
     return wind_filter(wind, dt)
+
+
+_KINDS: dict = {}      # (ids of arms, aero, sensors; gravity) -> (those objects, a default config)
+
+
+def _kind_gains(vehicle):
+    """``_default_gains`` of the first vehicle seen with ``vehicle``'s arms, aero and sensors (the
+    same objects, as ``Vehicle.replace`` of the body keeps them) and gravity: what a default config
+    holds besides the PIDs does not depend on the body, and ``_default_configs`` packs every
+    vehicle's own PIDs, so a new body skips building a config (half of its set-up)."""
+    key = (id(vehicle.arms), id(vehicle.aero), id(vehicle.sensors), vehicle.gravity)
+    hit = _KINDS.get(key)
+    if hit is None or hit[0] is not vehicle.arms or hit[1] is not vehicle.aero or hit[2] is not vehicle.sensors:
+        if len(_KINDS) >= 256:
+            _KINDS.pop(next(iter(_KINDS)), None)
+        hit = _KINDS[key] = (vehicle.arms, vehicle.aero, vehicle.sensors, _default_gains(vehicle))
+    return hit[3]
 
 
 @identity_cached(256)

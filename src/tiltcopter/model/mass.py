@@ -95,8 +95,8 @@ def parts_at_rest(A) -> tuple[np.ndarray, np.ndarray]:
 def body_part(A) -> tuple[float, np.ndarray, np.ndarray]:
     """``(mass, S_0 (3,), J_0 (3, 3))`` of the body's own part, of a ``VehicleArrays`` (its
     ``body_part``): the vehicle's mass, first moment (0 at rest) and inertia about O less those
-    of the moving parts with the joints at rest."""
-    S, J = parts_at_rest(A)
+    of the moving parts with the joints at rest (``A.parts_rest``, ``parts_at_rest``)."""
+    S, J = A.parts_rest
     return float(A.mass - A.part_mass.sum()), -S, A.J - J
 
 
