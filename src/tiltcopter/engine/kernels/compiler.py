@@ -77,14 +77,20 @@ def _wide() -> bool:
 _COMPILING: list = []    # the chunk width of each kernel being compiled (callees on top)
 
 
+# One vehicle's kernels that prefer 512-bit vectors all the same: ``sense`` draws 48 pairs of
+# normals at once, a loop across draws (17 % faster at 8 wide; the controller's were twice as slow)
+_WIDE_ONE = ("sense",)
+
+
 class _Lower(Lower):
     """Numba's lowering, with the engine's function attributes: a chunk's kernels prefer 512-bit
     vectors (a vector of 8 vehicles); one vehicle's keep LLVM's choice (256 bits), with which its
-    loops across a few rotors run 10 % faster (paired runs) than with 8-wide masked vectors."""
+    loops across a few rotors run 10 % faster (paired runs) than with 8-wide masked vectors, but
+    for those of ``_WIDE_ONE``."""
 
     def pre_lower(self):
         super().pre_lower()
-        if _wide() and _COMPILING and _COMPILING[-1] > 1:
+        if _wide() and _COMPILING and (_COMPILING[-1] > 1 or self.fndesc.qualname in _WIDE_ONE):
             # llvmlite knows no string attributes; LLVM's IR parser reads them in this place
             set.add(self.builder.function.attributes, '"prefer-vector-width"="512"')
 
