@@ -75,12 +75,10 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     # first branch-free passes (they vectorise): is any field of the chunk not finite, is any
     # running vehicle outside?  (A loop over a vehicle's fields inside the loop across vehicles
     # kept that one scalar; a vehicle that stopped not finite sends the chunk to the exact pass.)
+    # the whole state in one loop of a constant length: the padding rotors' fields are 0
     nf = 0
-    for j in range(13 * C):
+    for j in range((13 + 6 * N) * C):
         nf += 0 if abs(Z[j]) < math.inf else 1
-    for r in range(6):
-        for j in range(NA * C):
-            nf += 0 if abs(Z[(13 + r * N) * C + j]) < math.inf else 1
     bad = 0
     alive = 0
     for b in range(C):
