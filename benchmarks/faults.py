@@ -2,7 +2,8 @@
 
 Every vehicle of the batch flies the paper's manoeuvre (roll to 0 or 55 deg, hold, 1 m along the
 line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (exact allocation,
-sensors with noise); in each, one rotor's ESC switches off (coasting) at one time.  The controller
+sensors with noise); in each, one rotor fails at one time: its ESC switches off (``--kind coast``,
+the default), its motor brakes (``brake``) or a servo sticks (``stuck-alpha``, ``stuck-beta``).  The controller
 takes the rotor out when its detector fires (``--detect``, rad/s of speed deficit, default 30;
 ``none``: no detector) or when it is told (``--told``, s after the failure; ``none``, the default:
 never), and then allocates from the present state with the attitude gains slowed
@@ -14,7 +15,8 @@ error (mm), when the rotor was out (its speed command 0, ms after the failure, a
 100 Hz) and the exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll
 and the fault-free flights beside them; the last line is one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
-[--no-present] [--attitude-slowdown 0.6] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake]``.
+[--no-present] [--attitude-slowdown 0.6] [--overdrive 5] [--times 0.5 1.5 ...] [--rolls 0 55]
+[--kind coast|brake|stuck-alpha|stuck-beta]``.
 """
 
 import argparse
@@ -38,8 +40,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--rolls", type=float, nargs="+", default=[0.0, 55.0], help="roll set-points, deg")
     ap.add_argument("--times", type=float, nargs="+", default=[0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5],
                     help="failure times, s (the manoeuvre: roll 0-2 s, hold 2-3 s, line 3-7 s, hold 7-9 s)")
-    ap.add_argument("--told", default="none", help="delay before the allocator is told, s, or 'none' (default)")
-    ap.add_argument("--kind", default="coast", choices=["coast", "brake"])
+    ap.add_argument("--told", default="none",
+                    help="delay before the allocator is told, s, or 'none' (default; a stuck servo is never told)")
+    ap.add_argument("--kind", default="coast", choices=["coast", "brake", "stuck-alpha", "stuck-beta"])
     ap.add_argument("--observer", type=float, nargs="+", default=None, metavar="TAU",
                     help="the disturbance observer's force, torque and (optional) actuators' shortfall time "
                          "constants, s (0: that part off; default: off; the shortfall makes up an untold rotor)")
@@ -55,6 +58,8 @@ def main(argv=None) -> dict:
                     help="FaultConfig.priority_weight (default %(default)g)")
     ap.add_argument("--turn", type=float, default=FaultConfig().turn_weight,
                     help="FaultConfig.turn_weight (default %(default)g)")
+    ap.add_argument("--overdrive", type=float, default=FaultConfig().joint_overdrive,
+                    help="FaultConfig.joint_overdrive once a rotor is out (default %(default)g; 1: none)")
     ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant).lower(), metavar="TAU",
                     help="FaultConfig.shortfall_time_constant once a rotor is out, s (default %(default)s; 'none': "
                          "the observer's own)")
@@ -70,7 +75,7 @@ def main(argv=None) -> dict:
         for i in range(v.n_arms):
             for t in args.times:
                 refs.append(ref)
-                faults.append([Fault(i, t, args.kind, told_after=told)])
+                faults.append([Fault(i, t, args.kind, told_after=None if args.kind.startswith("stuck") else told)])
                 rows.append((roll, i, t))
     t_final = round(refs[0].t[-1], 6)
     t0 = time.perf_counter()
@@ -82,7 +87,7 @@ def main(argv=None) -> dict:
         actuator_time_constant=args.observer[2] if len(args.observer) == 3 else None)
     detect = None if args.detect == "none" else float(args.detect)
     fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority, turn_weight=args.turn,
-                     attitude_slowdown=args.attitude_slowdown,
+                     joint_overdrive=args.overdrive, attitude_slowdown=args.attitude_slowdown,
                      shortfall_time_constant=None if args.shortfall == "none" else float(args.shortfall))
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)

@@ -593,6 +593,21 @@ def present_solve(g, n, wc2, a, b, turn, s, r, W, F) -> None:
             F[3 * i + 2] += z * ez
 
 
+def present_overdrive(g, i, wc2, a, b, at, bt, k):
+    """Rotor ``i``'s joint commands for the targets ``at, bt`` from its present angles ``a, b``:
+    each tilting joint ``k`` times as far from its present angle, clipped to its travel (a
+    first-order servo then runs at its rate limit instead of slowing along its lag as it nears the
+    target); a rotor switched off (``wc2`` 0) or a fixed joint keeps its target."""
+    if wc2 == 0.0:
+        return at, bt
+    o = i * NLG
+    if g[o + LG_ATILT] > 0.5:
+        at = min(max(a + k * (at - a), g[o + LG_AMIN]), g[o + LG_AMAX])
+    if g[o + LG_BTILT] > 0.5:
+        bt = min(max(b + k * (bt - b), g[o + LG_BMIN]), g[o + LG_BMAX])
+    return at, bt
+
+
 def present_fit(g, n, wc2, a, b, ux, uy, uz, pw, s, w, T, W) -> None:
     """Thrusts ``T`` (N) of the rotors switched on along their present directions ``d(a_i, b_i)``
     for the wrench ``w`` (6; moments times ``s = 1/l_ref``): weighted least squares in which the
@@ -845,13 +860,14 @@ class ExactAllocator(_Allocator):
         return self._result(a, b, T, active)
 
     def allocate_present(self, F_B, M_B, alpha, beta, omega, active, up_B, priority_weight: float,
-                         turn_weight: float) -> Allocation:
+                         turn_weight: float, overdrive: float = 1.0) -> Allocation:
         """With rotors out (``active`` False), from the actuators' present state: the servos' angles
         ``alpha, beta`` and the measured speeds ``omega`` (rad/s), (N,) each.  The out rotors' wrench
         there (``coast_wrench``) is taken from the demand; the angles are those of ``present_solve``'s
         forces for the rest (turning a rotor's force costs ``turn_weight``), kept within the limits
-        (``_limits``): their targets; the thrusts are ``present_fit``'s along the present directions, with the
-        torque and the force along ``up_B`` weighing ``priority_weight`` (the engine's twin:
+        (``_limits``): their targets, each tilting joint commanded ``overdrive`` times as far from its
+        present angle and clipped to its travel (``present_overdrive``); the thrusts are ``present_fit``'s
+        along the present directions, with the torque and the force along ``up_B`` weighing ``priority_weight`` (the engine's twin:
         ``kernels.control_update``'s path for a vehicle with a rotor out)."""
         g = self.geo
         n = g.n
@@ -873,6 +889,9 @@ class ExactAllocator(_Allocator):
             if wc2[i] != 0.0:
                 a_t[i], b_t[i], T_t[i] = recover_rotor(g, i, F[3 * i:3 * i + 3], al[i], bl[i])
         self._limits(np.array(w), a, b, np.array(F).reshape(n, 3), a_t, b_t, T_t, act, self._rest_lever, a, b, False)
+        for i in range(n):
+            a_t[i], b_t[i] = present_overdrive(geo, i, wc2[i], al[i], bl[i], float(a_t[i]), float(b_t[i]),
+                                               float(overdrive))
         up = np.asarray(up_B, dtype=float)
         nu = math.sqrt(float(up[0] * up[0] + up[1] * up[1] + up[2] * up[2]))
         T, W = [0.0] * n, [0.0] * pf_fields(n)

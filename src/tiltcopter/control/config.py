@@ -267,6 +267,16 @@ class FaultConfig(_Frozen):
     rotor at speed 0 while it coasts, and its coasting share, taken from the demand, would count
     twice)."""
 
+    joint_overdrive: float = Field(default=5.0, ge=1.0)
+    """Once a rotor is out, each other rotor's tilting joint is commanded this many times as far
+    from its measured angle as the present-state allocation's target (within its travel; 1: the
+    target itself).  A first-order servo commanded to the target approaches it along its lag,
+    while the torque the vehicle lacks is needed at once; overdriven, it runs at its rate limit
+    until it is near, and the next control update (the target from the new present state)
+    brings it in (``benchmarks/faults.py --observer 0.2 0.2``: 1 held the coasting failures within
+    38/42 mrad at 0/55 deg and flew 30 of 32 braking ones at 55 deg; 5 within 26/31 mrad, and
+    every braking one)."""
+
     def shortfall_coefficient(self, period: float) -> float:
         """The shortfall filter's coefficient once a rotor is out at control period ``period`` (1: none of its own)."""
         t = self.shortfall_time_constant
@@ -274,7 +284,8 @@ class FaultConfig(_Frozen):
 
     @model_validator(mode="after")
     def _finite(self) -> FaultConfig:
-        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown", "shortfall_time_constant"):
+        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown", "shortfall_time_constant",
+                     "joint_overdrive"):
             v = getattr(self, name)
             if v is not None and not math.isfinite(v):
                 raise InputError(f"faults.{name} must be finite, got {v}")

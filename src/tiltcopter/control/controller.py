@@ -71,7 +71,8 @@ A failed rotor (``config.faults``, ``FaultConfig``): a rotor is out once the con
 (``active``) or its detector takes it out (``ControllerState.out``: at the start of a step, while
 no rotor is out, the rotor whose measured speed is farthest below the previous step's command,
 by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed),
-the exact allocator allocates from the present state (``ExactAllocator.allocate_present``), and
+the exact allocator allocates from the present state (``ExactAllocator.allocate_present``, the
+joints overdriven: ``FaultConfig.joint_overdrive``), and
 the actuators' shortfall ``e_A`` filters at ``FaultConfig.shortfall_time_constant`` (where set) with
 ``M_alloc_B`` the torque the present-state allocation was last asked for
 (``ControllerState.demand``; its commands would count the coasting rotor's share twice).
@@ -355,7 +356,7 @@ class Controller:
         if (active is not None and not np.all(active) and fc.present_state
                 and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant):
             alloc = self.allocator.allocate_present(F_a, M_a, a0, b0, w0, active, up_B, fc.priority_weight,
-                                                    fc.turn_weight)
+                                                    fc.turn_weight, fc.joint_overdrive)
             demand = np.array(M_a, dtype=float)
         else:
             alloc = self.allocator.allocate(F_a, M_a, a0, b0, w0, active=active, up_B=up_B)

@@ -207,6 +207,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     r[k.V_CP:k.V_CP + 3] = ap.centre_of_pressure if ap.kind == LINEAR else 0.0
     r[k.V_TAB] = -1.0
     r[k.V_FDOBA] = 1.0      # no shortfall of its own once a rotor is out (a config sets it)
+    r[k.V_FOVER] = 1.0      # and the joints commanded to the targets themselves
     if ap.kind == TABLE:
         if tables is None:
             raise InputError(f"vehicle {vehicle.name!r} has an aerodynamic table: pass tables=TablePack() to pack it")
@@ -226,6 +227,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_FPRES], r[k.V_FPW], r[k.V_FTURN] = float(fc.present_state), fc.priority_weight, fc.turn_weight
         r[k.V_DOBA] = dob.actuator_coefficient(config.period)
         r[k.V_FDOBA] = fc.shortfall_coefficient(config.period)
+        r[k.V_FOVER] = fc.joint_overdrive
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,

@@ -57,6 +57,7 @@ from .layout import (
     R_WCOL,
     R_Y,
     TWO_PI,
+    V_FOVER,
     V_FPW,
     V_FTURN,
     V_SCALE,
@@ -65,7 +66,7 @@ from .mathlib import atan2v, sincos
 
 __all__ = ["_coast_wrench", "_limit_axis", "_limit_check", "_limit_clip", "_limit_column", "_limit_fill",
            "_limit_residual", "_limit_solve", "_limit_start", "_limit_violation", "_present",
-           "_present_axis", "_present_fit", "_present_solve", "_recover_both", "_rotor_force", "_solve6", "_twin",
+           "_present_axis", "_present_fit", "_present_overdrive", "_present_solve", "_recover_both", "_rotor_force", "_solve6", "_twin",
            "_wrap_near", "allocate_exact", "allocate_paper", "cw_fields", "limits", "recover", "sw_fields"]
 
 
@@ -224,6 +225,9 @@ _present_fit = _twin(_alloc.present_fit, _limit_column=_limit_column)
 _present_axis = _twin(_alloc._present_axis)
 
 
+_present_overdrive = _twin(_alloc.present_overdrive)
+
+
 _present_solve = _twin(_alloc.present_solve, _present_axis=_present_axis, _limit_column=_limit_column,
                        _solve6=_solve6)
 
@@ -310,8 +314,8 @@ def _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, ux, uy, uz):
     """Twin of ``ExactAllocator.allocate_present`` for vehicle ``b`` with a rotor out (``R_WCOL`` 0):
     the out rotors' wrench at the servos' angles ``am, bm`` and the measured speeds (``Z``) taken
     from ``w6`` (in place), the angles of the rest from ``present_solve`` within the ``limits``,
-    then the thrusts fitted along the present directions (``present_fit``; ``u`` the world's up in
-    body axes)."""
+    the joints overdriven (``present_overdrive``, ``V_FOVER``), then the thrusts fitted along the
+    present directions (``present_fit``; ``u`` the world's up in body axes)."""
     G = SW[0:N * NLG]
     wc2 = SW[N * (NLG + 4):N * (NLG + 5)]
     a0 = SW[N * (NLG + 5):N * (NLG + 6)]
@@ -337,6 +341,9 @@ def _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, ux, uy, uz):
             oa[i], ob[i], oT[i] = recover(P, i, N, C, b, F[3 * i], F[3 * i + 1], F[3 * i + 2], am[i], bm[i])
     limits(P, N, NA, C, b, w6, am, bm, am, bm, oa, ob, oT, SW, False)
     _limit_fill(P, N, NA, C, b, am, bm, G, wc2, a0, b0)
+    k = P[V_FOVER * C + b]
+    for i in range(NA):
+        oa[i], ob[i] = _present_overdrive(G, i, wc2[i], a0[i], b0[i], oa[i], ob[i], k)
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     _present_fit(G, NA, wc2, a0, b0, ux / nu, uy / nu, uz / nu, P[V_FPW * C + b], P[V_SCALE * C + b], w6, oT, PW)
 

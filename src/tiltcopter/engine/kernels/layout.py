@@ -15,7 +15,7 @@ __all__ = ["ANGLE_TOL", "AXIS_TOL", "BIAS_IMU", "BIAS_IMU_AT", "BIAS_POSE", "BIA
            "R_IA", "R_IB", "R_IP", "R_K", "R_L", "R_LP", "R_OFF", "R_PAC", "R_PAI", "R_PAM", "R_PBC",
            "R_PBI", "R_PBM", "R_PROJ", "R_RBA", "R_RHO", "R_SA", "R_SB", "R_SPIN", "R_TMAX", "R_WCOL", "R_Y",
            "TAB_PLUGS", "TWO_PI", "V_CP", "V_DFF", "V_DOB", "V_DOBA", "V_DOBF", "V_DOBM", "V_DRAG", "V_EST",
-           "V_FDET", "V_FDOBA", "V_FIMAX", "V_FKD", "V_FKI", "V_FKP", "V_FMD", "V_FMDON", "V_FPRES", "V_FPW",
+           "V_FDET", "V_FDOBA", "V_FIMAX", "V_FKD", "V_FKI", "V_FKP", "V_FMD", "V_FMDON", "V_FOVER", "V_FPRES", "V_FPW",
            "V_FTURN", "V_G", "V_GAM", "V_GYRO", "V_IMAX", "V_INVM", "V_J", "V_JINV", "V_JPR", "V_KBA",
            "V_KBAS", "V_KBAT", "V_KBG", "V_KD", "V_KI", "V_KP", "V_KPOS", "V_KQ", "V_KVEL", "V_LEAD",
            "V_MASS", "V_NA", "V_NG", "V_PDRAG", "V_PFF", "V_PHI", "V_PHIA", "V_PHIG", "V_RC", "V_RDRAG",
@@ -151,7 +151,10 @@ V_DOBA = 182       # the disturbance observer's actuator-shortfall filter coeffi
 V_FDOBA, V_FMD, V_FMDON = 183, 184, 187
 
 
-NV = 188
+V_FOVER = 188      # the joints' overdrive once a rotor is out (control.config.FaultConfig.joint_overdrive; 1: none)
+
+
+NV = 189
 
 
 # rotor fields
