@@ -5,7 +5,7 @@ line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (
 sensors with noise); in each, one rotor fails at one time: its ESC switches off (``--kind coast``,
 the default), its motor brakes (``brake``) or a servo sticks (``stuck-alpha``, ``stuck-beta``).  The controller
 takes the rotor out when its detector fires (``--detect``, rad/s of speed deficit, default 30;
-``none``: no detector) or when it is told (``--told``, s after the failure; ``none``, the default:
+``none``: no detector; ``--angle-detect``, rad of a joint's deficit, default 0.2) or when it is told (``--told``, s after the failure; ``none``, the default:
 never), and then allocates from the present state with the attitude gains slowed
 (``control.config.FaultConfig``; ``--no-present``: the exact allocation of the demand instead);
 with neither, its feedback (and with ``--observer TAU_F TAU_M [TAU_A]`` the disturbance observer,
@@ -15,7 +15,7 @@ error (mm), when the rotor was out (its speed command 0, ms after the failure, a
 100 Hz) and the exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll
 and the fault-free flights beside them; the last line is one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
-[--no-present] [--attitude-slowdown 0.6] [--overdrive 5] [--times 0.5 1.5 ...] [--rolls 0 55]
+[--angle-detect 0.2|none] [--spin-down 0] [--no-present] [--attitude-slowdown 0.6] [--overdrive 5] [--times 0.5 1.5 ...] [--rolls 0 55]
 [--kind coast|brake|stuck-alpha|stuck-beta]``.
 """
 
@@ -50,6 +50,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--detect", default="30", metavar="RAD_S",
                     help="the failed-rotor detector's speed deficit, rad/s (FaultConfig.speed_deficit; default 30), "
                          "or 'none' (no detector: only being told takes the rotor out)")
+    ap.add_argument("--angle-detect", default="0.2", metavar="RAD",
+                    help="the detector's angle deficit, rad (FaultConfig.angle_deficit, for a stuck servo; default 0.2), "
+                         "or 'none'")
+    ap.add_argument("--spin-down", type=float, default=FaultConfig().spin_down_rate, metavar="RAD_S2",
+                    help="FaultConfig.spin_down_rate of a rotor out for an angle deficit (default %(default)g; 0: held)")
     ap.add_argument("--no-present", action="store_true",
                     help="a rotor out: the exact allocation of the demand (not from the present state)")
     ap.add_argument("--attitude-slowdown", type=float, default=FaultConfig().attitude_slowdown,
@@ -86,8 +91,11 @@ def main(argv=None) -> dict:
         force_time_constant=args.observer[0] or None, torque_time_constant=args.observer[1] or None,
         actuator_time_constant=args.observer[2] if len(args.observer) == 3 else None)
     detect = None if args.detect == "none" else float(args.detect)
-    fc = FaultConfig(speed_deficit=detect, present_state=not args.no_present, priority_weight=args.priority, turn_weight=args.turn,
-                     joint_overdrive=args.overdrive, attitude_slowdown=args.attitude_slowdown,
+    # the angle deficit is a check of the detector's (FaultConfig.angle_deficit needs speed_deficit)
+    angle = None if args.angle_detect == "none" or detect is None else float(args.angle_detect)
+    fc = FaultConfig(speed_deficit=detect, angle_deficit=angle, present_state=not args.no_present,
+                     priority_weight=args.priority, turn_weight=args.turn, joint_overdrive=args.overdrive,
+                     spin_down_rate=args.spin_down, attitude_slowdown=args.attitude_slowdown,
                      shortfall_time_constant=None if args.shortfall == "none" else float(args.shortfall))
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)
@@ -97,7 +105,7 @@ def main(argv=None) -> dict:
     out = []
     print(f"double-tilt, paper manoeuvre, one rotor {args.kind} at a time, allocator told "
           f"{'never' if told is None else f'after {told * 1e3:g} ms'}, detector "
-          f"{'off' if detect is None else f'at {detect:g} rad/s'}"
+          f"{'off' if detect is None else f'at {detect:g} rad/s'}{'' if angle is None else f' and {angle:g} rad'}"
           f"{'' if fc.present_state else ', the exact allocation of the demand once out'}, disturbance observer "
           f"{'off' if args.observer is None else f'tau_F {args.observer[0]:g} s, tau_M {args.observer[1]:g} s'}; "
           f"{len(refs)} vehicles in one batch, {wall:.1f} s")

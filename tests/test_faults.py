@@ -266,12 +266,13 @@ def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoe
         assert 0.0 < r.t[k] - t <= (told if told is not None else 0.04) + 1e-9
 
 
-def test_one_rotor_lost_is_held_within_45_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
+def test_one_rotor_lost_is_held_within_35_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
     """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
     told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
-    after the failure within 45 mrad (39 mrad at worst here; benchmarks/faults.py's 64 failures,
-    detected or told after 50 ms, 43 mrad) and its position error within 30 mm; with the exact
-    allocation of the demand and the healthy gains once the rotor is out, some are lost."""
+    after the failure within 35 mrad (30 mrad at worst here, with the joints overdriven; 39 with
+    them commanded to the targets themselves; benchmarks/faults.py's 64 failures, detected, 31 mrad)
+    and its position error within 30 mm; with the exact allocation of the demand and the healthy
+    gains once the rotor is out, some are lost."""
     from tiltcopter.metrics import attitude_error_angle
 
     rows, r, on = manoeuvre_batch
@@ -281,11 +282,76 @@ def test_one_rotor_lost_is_held_within_45_mrad_where_the_exact_allocation_loses_
             continue
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         pos = np.linalg.norm(r.state[b, :, 0:3] - r.reference[b, :, 0:3], axis=1)
-        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.045
+        ok = r.status[b] == ExitStatus.FINISHED and np.nanmax(att[r.t >= t]) <= 0.035
         (held if f is on else other).append((ok, np.nanmax(pos)))
         if f is on:
             assert ok and np.nanmax(pos) < 0.03, (roll, i, t, np.nanmax(att[r.t >= t]))
     assert len(held) == len(other) == 5 and sum(ok for ok, _ in other) <= 3
+
+
+def test_stuck_servo_detected_by_its_angle_deficit_and_its_speed_held_equal_reference():
+    """Rotor 2's alpha servo stuck at 0.02 s of a step of 0.1 m sideways (which the rotors' tilts
+    make), never told, the detector's angle deficit at 0.05 rad: the loop equals the reference step
+    by step with sensors and noise (the detector, its joints' angles of the update before, taking
+    rotor 2 out; its speed command held from then on; the others' joints overdriven by the
+    present-state allocation); before, its speed command moved, and the others' do after."""
+    from tiltcopter.control.config import FaultConfig
+
+    r = compare(V, 0.25, [Fault(2, 0.02, "stuck-alpha")], reference=np.r_[0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 1.0],
+                faults_config=FaultConfig(speed_deficit=30.0, angle_deficit=0.05))
+    N = V.n_arms
+    w = r.commands[0, :, 2 * N:3 * N]
+    held = np.flatnonzero(np.diff(w[:, 2]) != 0.0)[-1] + 1       # the last step its command changed
+    assert 20 <= held < 40 and w[held, 2] > 400.0 and np.ptp(w[:held, 2]) > 0.1
+    assert np.all(np.ptp(w[held:, [0, 1, 3]], axis=0) > 1.0) and np.all(w > 0.0)
+    # out from the update after: its angles commanded where they are (the present-state allocation's)
+    assert np.all(r.commands[0, held + 4:, 2] == r.servo[0, held + 4:, 2])
+
+
+def _failures_55_deg():
+    """Braking motors and stuck servos of the 55 deg manoeuvre that the handling of a rotor out
+    without its new parts loses (a 5 s batch): braking flown with and without the joints'
+    overdrive (``joint_overdrive`` 5 and 1), stuck servos with and without the angle deficit."""
+    from tiltcopter.control.config import DisturbanceConfig, FaultConfig
+    from tiltcopter.scenario import PaperManoeuvre
+
+    ref = PaperManoeuvre(np.radians(55.0)).sample(DT)
+    dob = DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2)
+
+    def cfg(**kw):
+        return ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"), disturbance=dob,
+                                            faults=FaultConfig(speed_deficit=30.0, **kw))
+
+    cases = [(Fault(1, 1.5, "brake"), "brake"), (Fault(3, 2.5, "brake"), "brake"),
+             (Fault(0, 0.5, "stuck-alpha"), "stuck"), (Fault(1, 0.5, "stuck-beta"), "stuck")]
+    rows = [(f, kind, on) for f, kind in cases for on in (True, False)]
+    gains = [cfg(joint_overdrive=5.0 if on else 1.0) if kind == "brake" else cfg(angle_deficit=0.2 if on else None)
+             for _, kind, on in rows]
+    x0 = np.r_[ref.p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
+    r = simulate([V] * len(rows), 5.0, reference=[ref] * len(rows), x0=x0, ground_z=0.0, gains=gains,
+                 faults=[[f] for f, _, _ in rows], seeds=list(range(40, 40 + len(rows))))
+    return rows, r
+
+
+def test_braking_motor_and_stuck_servo_at_55_deg_are_held_where_the_handling_without_them_loses_them():
+    """55 deg: two braking motors that crash with the joints commanded to the present-state targets
+    themselves fly with the joints overdriven, the attitude error after the failure within 250 mrad
+    (the braked rotor stops in some 80 ms: its spin's momentum, 0.02 N m s, and the others' spin-up
+    reach the body as a yaw impulse the servos meet only at their rate limit: 191 and 172 mrad here,
+    benchmarks/faults.py --kind brake 221 at worst of 32; without the overdrive one crashes, the
+    other peaks at 990); two servos stuck early in the roll, which crash untreated, are held
+    within 40 mrad (their rotors out for the angle deficit, their speed held: 30 and 23 mrad here,
+    33 at worst of the benchmark's 64 stuck servos)."""
+    from tiltcopter.metrics import attitude_error_angle
+
+    rows, r = _failures_55_deg()
+    for b, (f, kind, on) in enumerate(rows):
+        att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
+        peak = np.nanmax(att[r.t >= f.time])
+        if on:
+            assert r.status[b] == ExitStatus.FINISHED and peak <= (0.25 if kind == "brake" else 0.04), (f, peak)
+        else:
+            assert r.status[b] == ExitStatus.HIT_GROUND or peak > 0.5, (f, peak, r.status[b])
 
 
 def test_present_fit_is_the_weighted_least_squares_and_present_solve_the_weighted_minimum_norm():

@@ -860,14 +860,16 @@ class ExactAllocator(_Allocator):
         return self._result(a, b, T, active)
 
     def allocate_present(self, F_B, M_B, alpha, beta, omega, active, up_B, priority_weight: float,
-                         turn_weight: float, overdrive: float = 1.0) -> Allocation:
+                         turn_weight: float, overdrive: float = 1.0, spin_down=None) -> Allocation:
         """With rotors out (``active`` False), from the actuators' present state: the servos' angles
         ``alpha, beta`` and the measured speeds ``omega`` (rad/s), (N,) each.  The out rotors' wrench
         there (``coast_wrench``) is taken from the demand; the angles are those of ``present_solve``'s
         forces for the rest (turning a rotor's force costs ``turn_weight``), kept within the limits
         (``_limits``): their targets, each tilting joint commanded ``overdrive`` times as far from its
         present angle and clipped to its travel (``present_overdrive``); the thrusts are ``present_fit``'s
-        along the present directions, with the torque and the force along ``up_B`` weighing ``priority_weight`` (the engine's twin:
+        along the present directions, with the torque and the force along ``up_B`` weighing ``priority_weight``;
+        ``spin_down`` ``(i, omega, step)``: rotor ``i``, out, is commanded ``max(omega - step, 0)`` (rad/s;
+        its last command less a step), not 0 (the engine's twin:
         ``kernels.control_update``'s path for a vehicle with a rotor out)."""
         g = self.geo
         n = g.n
@@ -897,6 +899,10 @@ class ExactAllocator(_Allocator):
         T, W = [0.0] * n, [0.0] * pf_fields(n)
         present_fit(geo, n, wc2, al, bl, float(up[0]) / nu, float(up[1]) / nu, float(up[2]) / nu,
                     float(priority_weight), s, w, T, W)
+        if spin_down is not None:
+            i, w_i, step = spin_down
+            v = max(float(w_i) - float(step), 0.0)
+            T[i] = float(g.k[i]) * v * v
         return self._result(a_t, b_t, np.array(T), act)
 
     def solve(self, w, alpha0, beta0, active) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

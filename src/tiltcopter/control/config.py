@@ -241,6 +241,13 @@ class FaultConfig(_Frozen):
 
     speed_deficit: float | None = Field(default=None, gt=0)
     """rad/s: the detector's threshold (``None``: no detector; only being told takes a rotor out)."""
+    angle_deficit: float | None = Field(default=None, gt=0)
+    """rad: the detector also takes out, where no rotor's speed falls that far behind, the rotor one
+    of whose tilting joints is farthest from the angle commanded at the step before, if by more than
+    this while it moved slower than ``stuck_rate`` since the step before (a stuck servo: a healthy one
+    runs toward a far command; ``None``: not; needs ``speed_deficit``).
+    A stuck servo is not told, and its rotor, thrusting along a direction the allocator no longer
+    sets, is better out (``benchmarks/faults.py --kind stuck-alpha``)."""
     present_state: bool = True
     """Allocate from the present state once a rotor is out (exact allocator); False: the exact
     allocation of the demand with the rotor at zero thrust."""
@@ -267,6 +274,17 @@ class FaultConfig(_Frozen):
     rotor at speed 0 while it coasts, and its coasting share, taken from the demand, would count
     twice)."""
 
+    stuck_rate: float = Field(default=0.5, gt=0)
+    """rad/s: a joint behind its command by ``angle_deficit`` counts as stuck only if it turned
+    slower than this over the control period before (a healthy first-order servo that far behind runs
+    at its rate limit or ``cutoff x deficit``: the double-tilt preset's 5.5 rad/s)."""
+    spin_down_rate: float = Field(default=0.0, ge=0)
+    """rad/s^2: a rotor taken out for a joint's angle deficit (its motor healthy) is commanded down
+    from its last speed command at this rate (0, the default: held there), not to 0 at once: its
+    ESC's 0 V would brake it within some 80 ms, its spin's momentum reaching the body as a torque
+    impulse that the others' servos cannot meet in time.  Its thrust, along the direction it is
+    stuck in, is taken from the demand as any out rotor's (``benchmarks/faults.py --kind stuck-alpha``
+    at 55 deg: held 33 mrad at worst, 1500 rad/s^2 78, 0 V at once 192)."""
     joint_overdrive: float = Field(default=5.0, ge=1.0)
     """Once a rotor is out, each other rotor's tilting joint is commanded this many times as far
     from its measured angle as the present-state allocation's target (within its travel; 1: the
@@ -284,11 +302,14 @@ class FaultConfig(_Frozen):
 
     @model_validator(mode="after")
     def _finite(self) -> FaultConfig:
-        for name in ("speed_deficit", "priority_weight", "turn_weight", "attitude_slowdown", "shortfall_time_constant",
-                     "joint_overdrive"):
+        for name in ("speed_deficit", "angle_deficit", "priority_weight", "turn_weight", "attitude_slowdown",
+                     "shortfall_time_constant", "joint_overdrive", "spin_down_rate", "stuck_rate"):
             v = getattr(self, name)
             if v is not None and not math.isfinite(v):
                 raise InputError(f"faults.{name} must be finite, got {v}")
+        if self.angle_deficit is not None and self.speed_deficit is None:
+            raise InputError("faults.angle_deficit is a check of the detector: set faults.speed_deficit too "
+                             "(e.g. 30 rad/s)")
         return self
 
 

@@ -70,7 +70,9 @@ makes up a rotor that fails without the allocator being told.
 A failed rotor (``config.faults``, ``FaultConfig``): a rotor is out once the controller is told
 (``active``) or its detector takes it out (``ControllerState.out``: at the start of a step, while
 no rotor is out, the rotor whose measured speed is farthest below the previous step's command,
-by more than ``speed_deficit``).  From then on the PIDs use ``out_gains`` (the attitude slowed),
+by more than ``speed_deficit``, or else, with ``angle_deficit``, the rotor one of whose tilting
+joints is farthest from the previous step's command, by more than that: its speed command then
+spun down at ``spin_down_rate``).  From then on the PIDs use ``out_gains`` (the attitude slowed),
 the exact allocator allocates from the present state (``ExactAllocator.allocate_present``, the
 joints overdriven: ``FaultConfig.joint_overdrive``), and
 the actuators' shortfall ``e_A`` filters at ``FaultConfig.shortfall_time_constant`` (where set) with
@@ -147,6 +149,12 @@ class ControllerState:
     demand: np.ndarray | None = None
     """The torque (3,) N m the last present-state allocation was asked for (a rotor out), which the
     actuators' shortfall compares against; ``None`` before one."""
+    stuck: int | None = None
+    """The rotor the detector took out for a joint's angle deficit (``FaultConfig.angle_deficit``;
+    its speed command spun down), ``None``: none."""
+    joints: tuple | None = None
+    """The measured joint angles ``(alpha, beta)`` (N,) of the step before, for the angle deficit
+    (``None`` before one, or without it)."""
 
 
 _X = Arg(last=13, ndim=1, what="one rigid-body state")
@@ -329,6 +337,7 @@ class Controller:
         a0, b0, w0 = (state.alpha, state.beta, state.omega) if actuators is None else actuators
         fc = self.config.faults
         out = state.out
+        stuck = state.stuck
         lost = (self.active is not None and not np.all(self.active)) or (out is not None and bool(np.any(out)))
         if fc.speed_deficit is not None and not lost:
             # while no rotor is out: the one whose measured speed is farthest below the one held since
@@ -339,6 +348,22 @@ class Controller:
                 out = np.zeros(d.shape, dtype=bool)
                 out[i] = True
                 lost = True
+            elif fc.angle_deficit is not None and state.joints is not None:
+                # else the rotor one of whose tilting joints, at rest, is farthest from its last command (stuck)
+                g = self.allocator.geo
+                a, b = np.asarray(a0, dtype=float), np.asarray(b0, dtype=float)
+                tol = fc.stuck_rate * self.config.period
+                rest_a = g.alpha_tilt & (np.abs(a - state.joints[0]) < tol)
+                rest_b = g.beta_tilt & (np.abs(b - state.joints[1]) < tol)
+                da = np.where(rest_a, np.abs(np.asarray(state.alpha, dtype=float) - a), 0.0)
+                db = np.where(rest_b, np.abs(np.asarray(state.beta, dtype=float) - b), 0.0)
+                d = np.maximum(da, db)
+                i = int(np.argmax(d))
+                if d[i] > fc.angle_deficit:
+                    out = np.zeros(d.shape, dtype=bool)
+                    out[i] = True
+                    lost = True
+                    stuck = i
         on = self.config.disturbance.enabled
         M_rot = self._rotor_torque((a0, b0, w0)) if on else None
         dist = self._disturbance(state, x, reference, specific_force, (a0, b0, w0), M_rot, lost) if on else None
@@ -355,13 +380,16 @@ class Controller:
         demand = state.demand
         if (active is not None and not np.all(active) and fc.present_state
                 and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant):
+            spin = None if stuck is None else (stuck, state.omega[stuck], fc.spin_down_rate * self.config.period)
             alloc = self.allocator.allocate_present(F_a, M_a, a0, b0, w0, active, up_B, fc.priority_weight,
-                                                    fc.turn_weight, fc.joint_overdrive)
+                                                    fc.turn_weight, fc.joint_overdrive, spin)
             demand = np.array(M_a, dtype=float)
         else:
             alloc = self.allocator.allocate(F_a, M_a, a0, b0, w0, active=active, up_B=up_B)
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_rot, dist[2], dist[3]])
-        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out, demand)
+        joints = (None if fc.angle_deficit is None or fc.speed_deficit is None
+                  else (np.array(a0, dtype=float), np.array(b0, dtype=float)))
+        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out, demand, stuck, joints)
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState
                     ) -> Callable[[float, np.ndarray], RotorInputs]:

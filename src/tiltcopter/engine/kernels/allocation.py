@@ -59,6 +59,9 @@ from .layout import (
     TWO_PI,
     V_FOVER,
     V_FPW,
+    V_FRAMP,
+    V_FRAMPW,
+    V_FSDR,
     V_FTURN,
     V_SCALE,
 )
@@ -315,7 +318,8 @@ def _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, ux, uy, uz):
     the out rotors' wrench at the servos' angles ``am, bm`` and the measured speeds (``Z``) taken
     from ``w6`` (in place), the angles of the rest from ``present_solve`` within the ``limits``,
     the joints overdriven (``present_overdrive``, ``V_FOVER``), then the thrusts fitted along the
-    present directions (``present_fit``; ``u`` the world's up in body axes)."""
+    present directions (``present_fit``; ``u`` the world's up in body axes); a rotor out for a
+    joint's angle deficit (``V_FRAMP``) commanded its last speed (``V_FRAMPW``) less ``V_FSDR``."""
     G = SW[0:N * NLG]
     wc2 = SW[N * (NLG + 4):N * (NLG + 5)]
     a0 = SW[N * (NLG + 5):N * (NLG + 6)]
@@ -346,6 +350,14 @@ def _present(P, N, NA, C, b, Z, w6, am, bm, oa, ob, oT, SW, ux, uy, uz):
         oa[i], ob[i] = _present_overdrive(G, i, wc2[i], a0[i], b0[i], oa[i], ob[i], k)
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     _present_fit(G, NA, wc2, a0, b0, ux / nu, uy / nu, uz / nu, P[V_FPW * C + b], P[V_SCALE * C + b], w6, oT, PW)
+    j = int(P[V_FRAMP * C + b]) - 1
+    if j >= 0:
+        # out for a joint's angle deficit: spun down from its last command, not braked at once
+        # (the speed kept as the held command's, _hold's)
+        kk = P[(NV + R_K * N) * C + j * C + b]
+        v = max(P[V_FRAMPW * C + b] - P[V_FSDR * C + b], 0.0)
+        oT[j] = kk * v * v
+        P[V_FRAMPW * C + b] = math.sqrt(abs(oT[j]) / kk)
 
 
 @nb.njit(**_LEAF)

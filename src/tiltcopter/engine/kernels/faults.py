@@ -15,11 +15,19 @@ from .layout import (
     M_WMAX,
     M_WMIN,
     NV,
+    R_APREV,
+    R_ATILT,
+    R_BPREV,
+    R_BTILT,
     R_SA,
     R_SB,
     R_WCOL,
     RUNNING,
     V_DOBA,
+    V_FADET,
+    V_FRAMP,
+    V_FRAMPW,
+    V_FSTK,
     V_FDET,
     V_FDOBA,
     V_FIMAX,
@@ -101,7 +109,9 @@ def detect_faults(tag, Z, P, U, status):
     """The failed-rotor detector (``control.config.FaultConfig``), at a control update before the
     controller: while no rotor of a vehicle is out, the rotor whose measured speed is farthest below
     the speed held since the last update, if by more than ``V_FDET``, is out from here on (as told:
-    its weight column 0, the attitude gains for a rotor out)."""
+    its weight column 0, the attitude gains for a rotor out); where none is and ``V_FADET`` is set,
+    the rotor one of whose tilting joints, having turned less than ``V_FSTK`` since the last update
+    (``R_APREV``, ``R_BPREV``), is farthest from its held command, if by more (a stuck servo)."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -117,6 +127,23 @@ def detect_faults(tag, Z, P, U, status):
                 d = U[(2 * N) * C + i * C + b] - Z[(13 + 4 * N) * C + i * C + b]
                 if d > gap:
                     worst, gap = i, d
+            athr = P[V_FADET * C + b]
+            if worst == -1 and athr > 0.0:
+                gap = athr
+                tol = P[V_FSTK * C + b]
+                for i in range(NA):
+                    for s in range(2):
+                        if P[(NV + (R_ATILT if s == 0 else R_BTILT) * N) * C + i * C + b] > 0.5:
+                            th = Z[(13 + 2 * s * N) * C + i * C + b]
+                            o = (NV + (R_APREV if s == 0 else R_BPREV) * N) * C + i * C + b
+                            d = abs(U[(s * N) * C + i * C + b] - th)
+                            if d > gap and abs(th - P[o]) < tol:
+                                worst, gap = i, d
+                            P[o] = th
+                if worst >= 0:
+                    # its motor healthy: spun down from its held command (_present)
+                    P[V_FRAMP * C + b] = float(worst + 1)
+                    P[V_FRAMPW * C + b] = U[(2 * N) * C + worst * C + b]
             if worst >= 0:
                 P[(NV + R_WCOL * N) * C + worst * C + b] = 0.0
                 _out_gains(P, C, b)

@@ -11,11 +11,11 @@ __all__ = ["ANGLE_TOL", "AXIS_TOL", "BIAS_IMU", "BIAS_IMU_AT", "BIAS_POSE", "BIA
            "M_INVTUP", "M_J", "M_KE", "M_KIND", "M_KP", "M_KT", "M_L", "M_R", "M_TC", "M_TDN", "M_TUP",
            "M_VMIN", "M_VS", "M_WMAX", "M_WMIN", "M_WS", "NMEAS", "NON_FINITE", "NPID", "NR", "NREF", "NV",
            "NWR", "NX", "NY", "PAPER", "PLUG_FAULTS", "PLUG_PAPER", "RUNNING", "R_AFIX", "R_AK", "R_AMAX",
-           "R_AMIN", "R_ATILT", "R_B", "R_BFIX", "R_BIDIR", "R_BMAX", "R_BMIN", "R_BTILT", "R_C", "R_E",
+           "R_AMIN", "R_APREV", "R_ATILT", "R_B", "R_BPREV", "R_BFIX", "R_BIDIR", "R_BMAX", "R_BMIN", "R_BTILT", "R_C", "R_E",
            "R_IA", "R_IB", "R_IP", "R_K", "R_L", "R_LP", "R_OFF", "R_PAC", "R_PAI", "R_PAM", "R_PBC",
            "R_PBI", "R_PBM", "R_PROJ", "R_RBA", "R_RHO", "R_SA", "R_SB", "R_SPIN", "R_TMAX", "R_WCOL", "R_Y",
            "TAB_PLUGS", "TWO_PI", "V_CP", "V_DFF", "V_DOB", "V_DOBA", "V_DOBF", "V_DOBM", "V_DRAG", "V_EST",
-           "V_FDET", "V_FDOBA", "V_FIMAX", "V_FKD", "V_FKI", "V_FKP", "V_FMD", "V_FMDON", "V_FOVER", "V_FPRES", "V_FPW",
+           "V_FDET", "V_FDOBA", "V_FIMAX", "V_FKD", "V_FKI", "V_FKP", "V_FMD", "V_FMDON", "V_FADET", "V_FOVER", "V_FRAMP", "V_FRAMPW", "V_FSDR", "V_FSTK", "V_FPRES", "V_FPW",
            "V_FTURN", "V_G", "V_GAM", "V_GYRO", "V_IMAX", "V_INVM", "V_J", "V_JINV", "V_JPR", "V_KBA",
            "V_KBAS", "V_KBAT", "V_KBG", "V_KD", "V_KI", "V_KP", "V_KPOS", "V_KQ", "V_KVEL", "V_LEAD",
            "V_MASS", "V_NA", "V_NG", "V_PDRAG", "V_PFF", "V_PHI", "V_PHIA", "V_PHIG", "V_RC", "V_RDRAG",
@@ -154,7 +154,19 @@ V_FDOBA, V_FMD, V_FMDON = 183, 184, 187
 V_FOVER = 188      # the joints' overdrive once a rotor is out (control.config.FaultConfig.joint_overdrive; 1: none)
 
 
-NV = 189
+V_FADET = 189      # the detector's angle deficit (FaultConfig.angle_deficit), rad (0: none)
+
+
+# a rotor out for a joint's angle deficit (its motor healthy): its speed command's decrement per
+# control update (FaultConfig.spin_down_rate times the period), that rotor (1 + its index, 0: none)
+# and its last speed command (rad/s)
+V_FSDR, V_FRAMP, V_FRAMPW = 190, 191, 192
+
+
+V_FSTK = 193       # the angle deficit's joint at rest: moved less than this since the last update, rad
+
+
+NV = 194
 
 
 # rotor fields
@@ -192,7 +204,11 @@ R_TMAX = 108           # the allocators' thrust cap k w_max^2, N (RotorGeometry.
 R_PAM, R_PAC, R_PAI, R_PBM, R_PBC, R_PBI = 109, 110, 113, 116, 117, 120
 
 
-NR = 123
+# the joints' measured angles at the detector's last update (its angle deficit's; 1e300 before one)
+R_APREV, R_BPREV = 123, 124
+
+
+NR = 125
 
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
