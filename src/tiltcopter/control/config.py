@@ -236,7 +236,9 @@ class FaultConfig(_Frozen):
     (it spins down, still pushing) is taken from the demand, the others' angles are the exact
     allocation of the rest, and their thrusts are fitted along the directions their servos
     have now, the torque and the force along the world's up weighing ``priority_weight``
-    against the horizontal force.
+    against the horizontal force, the others' joints overdriven toward their targets
+    (``joint_overdrive``).  With ``angle_deficit`` the detector also takes out a rotor whose joint
+    stays behind its command (a stuck servo), holding its speed.
     """
 
     speed_deficit: float | None = Field(default=None, gt=0)
