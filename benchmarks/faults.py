@@ -3,10 +3,10 @@
 Every vehicle of the batch flies the paper's manoeuvre (roll to 0 or 55 deg, hold, 1 m along the
 line at 45 deg, hold; 9 s) on the double-tilt preset with the tuned controller (exact allocation,
 sensors with noise); in each, one rotor fails at one time: its ESC switches off (``--kind coast``,
-the default), its motor brakes (``brake``) or a servo sticks (``stuck-alpha``, ``stuck-beta``).  The controller
-takes the rotor out when its detector fires (``--detect``, rad/s of speed deficit, default 30;
-``none``: no detector; ``--angle-detect``, rad of a joint's deficit, default 0.2) or when it is told (``--told``, s after the failure; ``none``, the default:
-never), and then allocates from the present state with the attitude gains slowed
+the default), its motor brakes (``brake``) or a servo sticks (``stuck-alpha``, ``stuck-beta``).
+The controller takes the rotor out when its detector fires (``--detect``, rad/s of speed deficit,
+default 30; ``none``: no detector; ``--angle-detect``, rad of a joint's deficit, default 0.2) or
+when it is told (``--told``, s after the failure; ``none``, the default: never), and then allocates from the present state with the attitude gains slowed
 (``control.config.FaultConfig``; ``--no-present``: the exact allocation of the demand instead);
 with neither, its feedback (and with ``--observer TAU_F TAU_M [TAU_A]`` the disturbance observer,
 whose actuators' shortfall part makes up the lost rotor) absorbs it.  Prints per roll, failed
@@ -15,8 +15,8 @@ error (mm), when the rotor was out (its speed command 0, ms after the failure, a
 100 Hz) and the exit status (the ground at z = 0: a crash is HIT_GROUND), then the worst per roll
 and the fault-free flights beside them; the last line is one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
-[--angle-detect 0.2|none] [--spin-down 0] [--no-present] [--attitude-slowdown 0.6] [--overdrive 5] [--times 0.5 1.5 ...] [--rolls 0 55]
-[--kind coast|brake|stuck-alpha|stuck-beta]``.
+[--angle-detect 0.2|none] [--spin-down 0] [--no-present] [--attitude-slowdown 0.6] [--overdrive 5]
+[--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake|stuck-alpha|stuck-beta]``.
 """
 
 import argparse

@@ -69,8 +69,8 @@ from .mathlib import atan2v, sincos
 
 __all__ = ["_coast_wrench", "_limit_axis", "_limit_check", "_limit_clip", "_limit_column", "_limit_fill",
            "_limit_residual", "_limit_solve", "_limit_start", "_limit_violation", "_present",
-           "_present_axis", "_present_fit", "_present_overdrive", "_present_solve", "_recover_both", "_rotor_force", "_solve6", "_twin",
-           "_wrap_near", "allocate_exact", "allocate_paper", "cw_fields", "limits", "recover", "sw_fields"]
+           "_present_axis", "_present_fit", "_present_overdrive", "_present_solve", "_recover_both", "_rotor_force",
+           "_solve6", "_twin", "_wrap_near", "allocate_exact", "allocate_paper", "cw_fields", "limits", "recover", "sw_fields"]
 
 
 # ---- allocation: twins of control.allocation.recover_rotor and the allocators ----------
