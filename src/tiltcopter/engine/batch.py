@@ -243,6 +243,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
     r[k.V_CP:k.V_CP + 3] = ap.centre_of_pressure if ap.kind == LINEAR else 0.0
     r[k.V_TAB] = -1.0
     r[k.V_FDOBA] = 1.0      # no shortfall of its own once a rotor is out (a config sets it)
+    r[k.V_FOVER] = 1.0      # and the joints commanded to the targets themselves
     if ap.kind == TABLE:
         if tables is None:
             raise InputError(f"vehicle {vehicle.name!r} has an aerodynamic table: pass tables=TablePack() to pack it")
@@ -262,6 +263,10 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_FPRES], r[k.V_FPW], r[k.V_FTURN] = float(fc.present_state), fc.priority_weight, fc.turn_weight
         r[k.V_DOBA] = dob.actuator_coefficient(config.period)
         r[k.V_FDOBA] = fc.shortfall_coefficient(config.period)
+        r[k.V_FOVER] = fc.joint_overdrive
+        r[k.V_FADET] = 0.0 if fc.angle_deficit is None else fc.angle_deficit
+        r[k.V_FSDR] = fc.spin_down_rate * config.period
+        r[k.V_FSTK] = fc.stuck_rate * config.period
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,
@@ -284,6 +289,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_S0:k.V_S0 + 3] = -S
         r[k.V_JPR:k.V_JPR + 6] = J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]
     rot = r[k.NV:].reshape(k.NR, N)
+    rot[k.R_APREV], rot[k.R_BPREV] = 1e300, 1e300      # no detector's update yet: every joint moved
     rot[k.R_RBA:k.R_RBA + 9] = A.R_BA.reshape(N, 9).T
     rot[k.R_OFF:k.R_OFF + 3] = A.offset.T
     rot[k.R_L:k.R_L + 3] = A.L.T
