@@ -195,7 +195,7 @@ def test_opaque_hides_a_chunk_width_from_llvm_and_keeps_its_value():
 
 
 def test_a_repeated_small_run_kept_in_memory_flies_as_a_fresh_one():
-    """A small batch's set-up is kept for the next run of the same objects (``SmallBatchMemo``).
+    """A small batch's set-up is kept for the next run of the same objects (``IdentityMemo``).
     A repeat must fly bit for bit as a copy of the vehicle that nothing was kept for, though the
     first run's fault rewrote its (copied) motor parameters in the kernels; and a repeat at
     another start, with wind, or with other flags must fly as that run does fresh."""

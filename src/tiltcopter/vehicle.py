@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import BaseModel, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from .errors import DescriptionError, InputError
+from .memo import IdentityMemo
 from .validation import DescriptionModel
 from .validation import short_repr as _short
 
@@ -612,23 +613,17 @@ class VehicleArrays:
                    "alpha_min", "alpha_max", "beta_min", "beta_max", "k", "b", "spin_inertia", "spin",
                    "bidirectional", "max_speed", "part_mass", "part_position", "part_inertia", "has_parts",
                    "parts_rest")
-    _BY_ARMS: dict = {}
+    _BY_ARMS = IdentityMemo(maxsize=256, copy=False)      # read-only arrays: shared, not copied
 
     @classmethod
     def of(cls, v: Vehicle) -> VehicleArrays:
         self = cls()
-        hit = cls._BY_ARMS.get(id(v.arms))
-        if hit is not None and hit[0] is v.arms:
-            for name, val in zip(cls._ARM_FIELDS, hit[1]):
-                setattr(self, name, val)
-        else:
-            self._arm_arrays(v)
-            if len(cls._BY_ARMS) >= 256:
-                cls._BY_ARMS.pop(next(iter(cls._BY_ARMS)), None)
-            cls._BY_ARMS[id(v.arms)] = (v.arms, tuple(getattr(self, name) for name in cls._ARM_FIELDS))
+        for name, val in zip(cls._ARM_FIELDS, cls._BY_ARMS.get((v.arms,), (), lambda: self._arm_arrays(v))):
+            setattr(self, name, val)
         return self._body_arrays(v)
 
-    def _arm_arrays(self, v: Vehicle) -> None:
+    def _arm_arrays(self, v: Vehicle) -> tuple:
+        """Set and return the fields of ``_ARM_FIELDS``."""
         from .model.mass import part_arrays, parts_at_rest
         from .model.rotations import R_X, R_Y, R_Z
 
@@ -667,6 +662,7 @@ class VehicleArrays:
                 val.setflags(write=False)
         for val in self.parts_rest:
             val.setflags(write=False)
+        return tuple(getattr(self, name) for name in self._ARM_FIELDS)
 
     def _body_arrays(self, v: Vehicle) -> VehicleArrays:
         from .model.mass import body_part

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from functools import lru_cache, wraps
 from operator import attrgetter
 
@@ -142,42 +141,6 @@ def identity_cached(maxsize: int):
             return value
         return cached
     return wrap
-
-
-class SmallBatchMemo:
-    """What a run derives from its frozen inputs (vehicles, configs, wind), kept for the next run
-    of the same objects when the batch is small (``limit`` objects in the key): a repeated one-vehicle run
-    then skips packing, which is most of its set-up.  Keyed on the objects' identities (they are
-    kept, so an id stays its own) and on plain values; a hit is a copy, as the kernels write the
-    arrays they get."""
-
-    def __init__(self, limit: int = 64, maxsize: int = 32):
-        self.limit, self.maxsize = limit, maxsize
-        self._store: dict = {}
-        self._lock = threading.Lock()       # runs on a cluster worker's threads share it
-
-    def get(self, objs, values, make):
-        """``make()``, or a copy of what it returned for the same ``objs`` (by identity) and
-        ``values`` (by equality); more than ``limit`` objects are not kept."""
-        if len(objs) > self.limit:
-            return make()
-        key = (tuple(map(id, objs)), values)
-        hit = self._store.get(key)
-        if hit is None or any(a is not b for a, b in zip(hit[0], objs)):
-            hit = (tuple(objs), make())
-            with self._lock:
-                while len(self._store) >= self.maxsize:
-                    self._store.pop(next(iter(self._store)))
-                self._store[key] = hit
-        return _copied(hit[1])
-
-
-def _copied(value):
-    if isinstance(value, np.ndarray):
-        return value.copy()
-    if isinstance(value, tuple):
-        return tuple(_copied(v) for v in value)
-    return value
 
 
 @identity_cached(64)

@@ -12,11 +12,12 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
+from ..memo import IdentityMemo
 from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
 from .compiling import leaf_addresses
-from .batch import (SmallBatchMemo, TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
+from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
                     one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_key_rows
 
@@ -170,9 +171,11 @@ def _default_configs(vehicles, groups):
     return configs, pids
 
 
-# a small batch's set-up, kept for a repeated run of the same objects (``SmallBatchMemo``)
-_MEMO = {name: SmallBatchMemo() for name in ("configs", "bodies", "rows", "rest")}
-_STEP_CHECKED: dict = {}      # (id(arms), dt) -> arms whose motors passed ``check_step`` at dt
+# a small batch's set-up, kept for a repeated run of the same objects: a repeated one-vehicle
+# run skips packing, most of its set-up (hits are copies: the kernels write what they get)
+_MEMO = {name: IdentityMemo() for name in ("configs", "bodies", "rows", "rest")}
+_STEP_CHECKED = IdentityMemo(maxsize=256, copy=False)     # arms whose motors passed ``check_step`` at a dt
+_KINDS = IdentityMemo(maxsize=256, copy=False)            # a default config per (arms, aero, sensors, gravity)
 
 
 @lru_cache(maxsize=64)
@@ -183,21 +186,13 @@ def _wind_filter(wind, dt: float):
     return wind_filter(wind, dt)
 
 
-_KINDS: dict = {}      # (ids of arms, aero, sensors; gravity) -> (those objects, a default config)
-
-
 def _kind_gains(vehicle):
     """``_default_gains`` of the first vehicle seen with ``vehicle``'s arms, aero and sensors (the
     same objects, as ``Vehicle.replace`` of the body keeps them) and gravity: what a default config
     holds besides the PIDs does not depend on the body, and ``_default_configs`` packs every
     vehicle's own PIDs, so a new body skips building a config (half of its set-up)."""
-    key = (id(vehicle.arms), id(vehicle.aero), id(vehicle.sensors), vehicle.gravity)
-    hit = _KINDS.get(key)
-    if hit is None or hit[0] is not vehicle.arms or hit[1] is not vehicle.aero or hit[2] is not vehicle.sensors:
-        if len(_KINDS) >= 256:
-            _KINDS.pop(next(iter(_KINDS)), None)
-        hit = _KINDS[key] = (vehicle.arms, vehicle.aero, vehicle.sensors, _default_gains(vehicle))
-    return hit[3]
+    return _KINDS.get((vehicle.arms, vehicle.aero, vehicle.sensors), (vehicle.gravity,),
+                      lambda: _default_gains(vehicle))
 
 
 @identity_cached(256)
@@ -436,15 +431,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     from ..plant.motor import check_step, motor_params
 
     for r in reps:      # a dynamic motor current RK4 cannot integrate at dt would blow up, not fly
-        if _STEP_CHECKED.get((id(r.arms), dt)) is r.arms:
-            continue
         try:
-            check_step(motor_params(r), dt)
+            _STEP_CHECKED.get((r.arms,), (dt,), lambda: check_step(motor_params(r), dt))
         except InputError as e:
             raise InputError(f"vehicle {r.name!r}: {e}") from None
-        if len(_STEP_CHECKED) >= 256:
-            _STEP_CHECKED.pop(next(iter(_STEP_CHECKED)))
-        _STEP_CHECKED[(id(r.arms), dt)] = r.arms
     bound, max_speed, max_rate = (_positive(x, n, u) for x, n, u in ((bound, "bound", "m"),
                                                                       (max_speed, "max_speed", "m/s"),
                                                                       (max_rate, "max_rate", "rad/s")))
