@@ -215,3 +215,30 @@ def test_a_repeated_small_run_kept_in_memory_flies_as_a_fresh_one():
     braked = tc.simulate(V, 0.15, reference=ref, log_rate=1000, faults=fault)
     healthy = tc.simulate(V, 0.15, reference=ref, log_rate=1000)
     assert braked.motor[0, -1, 1] < 0.5 * healthy.motor[0, -1, 1]    # the fault is flown, not kept from a run
+
+
+def test_every_array_a_chunks_kernels_get_starts_at_a_cache_line(monkeypatch):
+    """Unaligned, each 512-bit load and store of a chunk's field spans two cache lines; a small
+    batch's kept rows (a copy on each hit) and a large batch's fresh ones are both aligned."""
+    from tiltcopter import simulate
+    from tiltcopter.engine.batch import ALIGN, aligned, aligned_empty
+
+    seen = []
+    orig = k.run_serial
+
+    def spy(tag, *a):
+        seen.append([x for x in a[:10]])
+        return orig(tag, *a)
+    monkeypatch.setattr(k, "run_serial", spy)
+    vs = [V.replace(body__mass=m) for m in np.linspace(0.9, 1.1, 16)]
+    ref = [0.5, -0.2, 1.0, 0, 0, 0, 1]
+    first = simulate(vs, 0.02, reference=ref)
+    again = simulate(vs, 0.02, reference=ref)          # the kept rows, copied
+    assert len(seen) == 2 and np.array_equal(first.state, again.state)
+    for arrays in seen:
+        for a in arrays:
+            assert a.flags.c_contiguous and a.ctypes.data % ALIGN == 0
+    x = np.arange(30.0).reshape(5, 6)[:, 1:]          # not contiguous
+    y = aligned(x)
+    assert y.ctypes.data % ALIGN == 0 and np.array_equal(x, y) and aligned(y) is y
+    assert aligned_empty((3, 7), np.uint64).ctypes.data % ALIGN == 0

@@ -17,8 +17,8 @@ from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
 from .compiling import leaf_addresses
-from .batch import (TablePack, body_arrays, chunk_width, group_vehicles, identity_cached, initial_states,
-                    one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
+from .batch import (TablePack, aligned, aligned_empty, body_arrays, chunk_width, group_vehicles, identity_cached,
+                    initial_states, one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_key_rows
 
 __all__ = ["ExitStatus", "SimulationResult", "simulate", "COLUMNS", "reference_rows", "check_memory",
@@ -593,8 +593,10 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
     U = to_chunks(U0, C)
     nc = Z.shape[0]
-    S = np.zeros((nc, k.NPID * C))
-    Y = np.zeros((nc, k.y_fields(D) * C))
+    S = aligned_empty((nc, k.NPID * C))
+    S[:] = 0.0
+    Y = aligned_empty((nc, k.y_fields(D) * C))
+    Y[:] = 0.0
     keys = stream_key_rows(seed_list)
     KEY = to_chunks(keys, C, dtype=np.uint64)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
@@ -615,7 +617,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         U = to_chunks(U0, C)
     BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)
-    REFT = np.ascontiguousarray(np.stack([to_chunks(ref[:, j, :], C) for j in range(Kr)], axis=1))
+    REFT = aligned(np.stack([to_chunks(ref[:, j, :], C) for j in range(Kr)], axis=1))
     n_log = n_steps // log_every + 1
     LZ, LU, LY, LR, LW = (np.full((nc, C, n_log, F), np.nan) for F in (NZ, 4 * N, k.NMEAS, k.NREF, k.NWR))
     status = np.zeros((nc, C), dtype=np.int64)
@@ -638,7 +640,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         TAB[3] = float(plugins.address("torque", C, rotor_slots(N)))    # the shortfall once out needs them
     par = (B >= 128) if parallel is None else bool(parallel)
     threads = min(nc, _n_threads()) if par else 1
-    arrays = [Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT]
+    # each chunk's fields from a cache line's start (a memo's copy of P is not: the copy aligns it)
+    arrays = [aligned(a) for a in (Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT)]
+    Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT = arrays
     # the faults (the kernels change P and Z at their steps); rows of step -1 pad the shorter lists
     ev = np.full((B, n_ev, 3), -1.0)
     for b, e in enumerate(events if n_ev else ()):

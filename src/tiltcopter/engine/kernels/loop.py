@@ -141,6 +141,15 @@ _via_wind_advance = _by_address(wind_advance)
 _via_check_exit = _by_address(_check_exit)
 
 
+@nb.njit(forceinline=True, cache=True)
+def _zeros64(n):
+    """``np.zeros(n)`` from a cache line's start (``batch.aligned_empty``: Numba's arrays start 0 or
+    32 bytes into one)."""
+    a = np.zeros(n + 8)
+    o = ((64 - a.ctypes.data % 64) % 64) // 8
+    return a[o:o + n]
+
+
 @nb.njit(**_OPT)
 def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_steps, presensed, ctl_on, opt,
               dt, pose_dt, LZ, LU, LY, LR, LW, X0, status, t_exit, limits, TAB, EV):
@@ -160,16 +169,16 @@ def run_chunk(tag, Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT, ref_idx, k0, k1, n_
     NA = tag[2]
     n = (13 + 6 * N) * C
     # zeros: the padding rotors' fields (NA <= i < N) are never written and stay 0 through RK4
-    ZS = np.zeros(n)
-    ZB = np.zeros(n)
-    K1 = np.zeros(n)
-    K2 = np.zeros(n)
-    K3 = np.zeros(n)
-    K4 = np.zeros(n)
-    WR = np.zeros(NWR * C)
-    FR = np.zeros(fr_fields(N, C))
-    FW = np.zeros(fw_fields(N, C))
-    CW = np.empty(cw_fields(N, C))
+    ZS = _zeros64(n)
+    ZB = _zeros64(n)
+    K1 = _zeros64(n)
+    K2 = _zeros64(n)
+    K3 = _zeros64(n)
+    K4 = _zeros64(n)
+    WR = _zeros64(NWR * C)
+    FR = _zeros64(fr_fields(N, C))
+    FW = _zeros64(fw_fields(N, C))
+    CW = _zeros64(cw_fields(N, C))
     W6, DA, FAST, SAT = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C)
     TQ = np.zeros(6 * C)    # the rotors' torques: 0 unless the plug-in fills them
     WS = np.empty(10)
