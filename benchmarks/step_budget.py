@@ -23,6 +23,7 @@ import numpy as np
 
 import tiltcopter as tc
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
+from tiltcopter.engine.batch import aligned, aligned_empty
 from tiltcopter.engine import kernels as k
 from tiltcopter.engine.kernels import loop as kl
 
@@ -99,20 +100,28 @@ def _exit(m, opt, tag, Z, X0, status, t_exit, limits):
     return alive
 
 
+def zeros(n: int) -> np.ndarray:
+    a = aligned_empty((n,))
+    a[:] = 0.0
+    return a
+
+
 def leaves(C: int, m: int = 4000, rounds: int = 7) -> dict:
     """CPU ns per vehicle-step of each leaf for a chunk of ``C``."""
     A = flown(C)
     tag, opt = A["tag"], A["opt"]
     N = len(tag[1])
-    Z, P, U, Y, S, BIAS, RING, KEY = (A[f][0].copy() for f in ("Z", "P", "U", "Y", "S", "BIAS", "RING", "KEY"))
-    REFT, X0, limits = A["REFT"][0], A["X0"][0], A["limits"]
+    # every array from a cache line's start, as the loop's (``batch.aligned``, ``loop._zeros64``)
+    Z, P, U, Y, S, BIAS, RING, KEY = (aligned(A[f][0].copy()) for f in ("Z", "P", "U", "Y", "S", "BIAS", "RING",
+                                                                           "KEY"))
+    REFT, X0, limits = aligned(A["REFT"][0]), A["X0"][0], A["limits"]
     status, t_exit = A["status"][0].copy(), A["t_exit"][0].copy()
     D, pose_every, imu_every, pose_dt = int(opt[3]), int(opt[2]), int(opt[1]), A["pose_dt"]
     n = Z.size
-    ZS, ZB, K1, K2, K3, K4 = (np.zeros(n) for _ in range(6))
-    WR, FR, FW = np.zeros(k.NWR * C), np.zeros(k.fr_fields(N, C)), np.zeros(k.fw_fields(N, C))
-    CW = np.zeros(k.cw_fields(N, C))
-    W6, DA, FAST, SAT, TQ = np.empty(6 * C), np.empty(6 * C), np.empty(C), np.empty(N * C), np.zeros(6 * C)
+    ZS, ZB, K1, K2, K3, K4 = (zeros(n) for _ in range(6))
+    WR, FR, FW = zeros(k.NWR * C), zeros(k.fr_fields(N, C)), zeros(k.fw_fields(N, C))
+    CW = zeros(k.cw_fields(N, C))
+    W6, DA, FAST, SAT, TQ = zeros(6 * C), zeros(6 * C), zeros(C), zeros(N * C), zeros(6 * C)
     mode = k.chunk_mode(tag, P, True, True, 1e-3)
     k0 = int(round(T * 1000))
     # one controller update first, so that CW holds what a flight's update starts from
