@@ -340,14 +340,15 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     volt = Ui[(3 * N) * C + b]
     mk = p(M_KIND)
     load = p(R_B) * w * abs(w)
-    fric = FRi[b] + p(M_CV) * w
+    fric = _fma(p(M_CV), w, FRi[b])
     dyn = p(M_DYN) > 0.5
     if lean:
-        dw = (p(M_KT) * ((volt - p(M_KE) * w) * p(M_INVR)) - fric - load) * p(M_INVJ)
+        dw = _fma(p(M_KT), _fma(-p(M_KE), w, volt) * p(M_INVR), -(fric + load)) * p(M_INVJ)
         di = 0.0
     else:
-        ic = cur if dyn else (volt - p(M_KE) * w) * p(M_INVR)
-        dw_dc = (p(M_KT) * ic - fric - load) * p(M_INVJ)
+        # the lean path's operations, so that a vehicle gives the same bits in a chunk on either path
+        ic = cur if dyn else _fma(-p(M_KE), w, volt) * p(M_INVR)
+        dw_dc = _fma(p(M_KT), ic, -(fric + load)) * p(M_INVJ)
         di = (volt - p(M_R) * cur - p(M_KE) * w) * p(M_INVL)
         wc = _clip(Ui[(2 * N) * C + b], p(M_WMIN), p(M_WMAX))
         itau = p(M_INVTUP) if abs(wc) > abs(w) else p(M_INVTDN)
@@ -376,37 +377,37 @@ def _rotor(i, b, C, N, Z, P, U, K, FR, FW, WR, gyro_on, react_on, lean, Z0, o):
     ww = w * abs(w)
     T = p(R_K) * ww
     Fx, Fy, Fz = Dx * T, Dy * T, Dz * T
-    Q = p(R_SPIN) * (p(R_B) * ww + p(R_IP) * dw)
+    Q = p(R_SPIN) * _fma(p(R_B), ww, p(R_IP) * dw)
     Mx = _fma(Dx, Q, _fma(ry, Fz, -(rz * Fy)))
     My = _fma(Dy, Q, _fma(rz, Fx, -(rx * Fz)))
     Mz = _fma(Dz, Q, _fma(rx, Fy, -(ry * Fx)))
     if gyro_on:
         h = p(R_SPIN) * p(R_IP) * w
         wx, wy, wz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-        Mx += h * (wy * Dz - wz * Dy)
-        My += h * (wz * Dx - wx * Dz)
-        Mz += h * (wx * Dy - wy * Dx)
+        Mx = _fma(h, _fma(wy, Dz, -(wz * Dy)), Mx)
+        My = _fma(h, _fma(wz, Dx, -(wx * Dz)), My)
+        Mz = _fma(h, _fma(wx, Dy, -(wy * Dx)), Mz)
         # the tilt-rate part h dD/dt: dg/dt = -alpha_dot h_, so dD/dt = beta_dot (cb g + sb e0) - alpha_dot sb h_
         ua, ub = rt_a * sb, rt_b
-        Mx += h * (ub * (cb * gx + sb * r00) - ua * hx)
-        My += h * (ub * (cb * gy + sb * r10) - ua * hy)
-        Mz += h * (ub * (cb * gz + sb * r20) - ua * hz)
+        Mx = _fma(h, _fma(ub, _fma(cb, gx, sb * r00), -(ua * hx)), Mx)
+        My = _fma(h, _fma(ub, _fma(cb, gy, sb * r10), -(ua * hy)), My)
+        Mz = _fma(h, _fma(ub, _fma(cb, gz, sb * r20), -(ua * hz)), Mz)
     if react_on:
         # -I_a dd_a R_BA e_x - I_b dd_b R_BA (0, sin alpha, -cos alpha)
         ta = p(R_IA) * dd_a
         tb = p(R_IB) * dd_b
-        Mx -= ta * r00 + tb * hx
-        My -= ta * r10 + tb * hy
-        Mz -= ta * r20 + tb * hz
+        Mx -= _fma(ta, r00, tb * hx)
+        My -= _fma(ta, r10, tb * hy)
+        Mz -= _fma(ta, r20, tb * hz)
         # the driven parts' momentum H = I_a rt_a e0 + I_b rt_b h_, its beta axis turned by alpha
         # (dh_/dt = rt_a g) and all of it by the body: -I_b rt_a rt_b g - omega x H
         tc = p(R_IB) * (rt_a * rt_b)
         ha, hb = p(R_IA) * rt_a, p(R_IB) * rt_b
-        Hx, Hy, Hz = ha * r00 + hb * hx, ha * r10 + hb * hy, ha * r20 + hb * hz
+        Hx, Hy, Hz = _fma(ha, r00, hb * hx), _fma(ha, r10, hb * hy), _fma(ha, r20, hb * hz)
         ox, oy, oz = Z[10 * C + b], Z[11 * C + b], Z[12 * C + b]
-        Mx -= tc * gx + (oy * Hz - oz * Hy)
-        My -= tc * gy + (oz * Hx - ox * Hz)
-        Mz -= tc * gz + (ox * Hy - oy * Hx)
+        Mx -= _fma(tc, gx, _fma(oy, Hz, -(oz * Hy)))
+        My -= _fma(tc, gy, _fma(oz, Hx, -(ox * Hz)))
+        Mz -= _fma(tc, gz, _fma(ox, Hy, -(oy * Hx)))
     if C == 1:
         # stored per rotor and summed after the loop: a sum across rotors here is a reduction
         # that keeps the one-vehicle loop (across rotors) from vectorising
