@@ -16,7 +16,7 @@ error (mm), when the rotor was out (its speed command 0, ms after the failure, a
 and the fault-free flights beside them; the last line is one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
 [--angle-detect 0.2|none] [--spin-down 0] [--no-present] [--attitude-slowdown 0.6] [--overdrive 5]
-[--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake|stuck-alpha|stuck-beta]``.
+[--no-reaction] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake|stuck-alpha|stuck-beta]``.
 """
 
 import argparse
@@ -65,6 +65,8 @@ def main(argv=None) -> dict:
                     help="FaultConfig.turn_weight (default %(default)g)")
     ap.add_argument("--overdrive", type=float, default=FaultConfig().joint_overdrive,
                     help="FaultConfig.joint_overdrive once a rotor is out (default %(default)g; 1: none)")
+    ap.add_argument("--no-reaction", action="store_true",
+                    help="FaultConfig.reaction_feedforward off (the out rotor's motor torque not taken from the demand)")
     ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant).lower(), metavar="TAU",
                     help="FaultConfig.shortfall_time_constant once a rotor is out, s (default %(default)s; 'none': "
                          "the observer's own)")
@@ -96,6 +98,7 @@ def main(argv=None) -> dict:
     fc = FaultConfig(speed_deficit=detect, angle_deficit=angle, present_state=not args.no_present,
                      priority_weight=args.priority, turn_weight=args.turn, joint_overdrive=args.overdrive,
                      spin_down_rate=args.spin_down, attitude_slowdown=args.attitude_slowdown,
+                     reaction_feedforward=not args.no_reaction,
                      shortfall_time_constant=None if args.shortfall == "none" else float(args.shortfall))
     cfg = ControllerConfig.for_vehicle(v, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                        attitude_bandwidth=args.attitude_bandwidth, faults=fc)

@@ -310,8 +310,9 @@ def test_stuck_servo_detected_by_its_angle_deficit_and_its_speed_held_equal_refe
 
 def _failures_55_deg():
     """Braking motors and stuck servos of the 55 deg manoeuvre that the handling of a rotor out
-    without its new parts loses (a 5 s batch): braking flown with and without the joints'
-    overdrive (``joint_overdrive`` 5 and 1), stuck servos with and without the angle deficit."""
+    without its new parts loses (a 5 s batch): braking flown with the joints' overdrive and the
+    reaction feed-forward, with the feed-forward alone, and with neither (``joint_overdrive`` 5 or 1,
+    ``reaction_feedforward``); stuck servos with and without the angle deficit."""
     from tiltcopter.control.config import DisturbanceConfig, FaultConfig
     from tiltcopter.scenario import PaperManoeuvre
 
@@ -322,11 +323,13 @@ def _failures_55_deg():
         return ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                             faults=FaultConfig(speed_deficit=30.0, **kw))
 
-    cases = [(Fault(1, 1.5, "brake"), "brake"), (Fault(3, 2.5, "brake"), "brake"),
-             (Fault(0, 0.5, "stuck-alpha"), "stuck"), (Fault(1, 0.5, "stuck-beta"), "stuck")]
-    rows = [(f, kind, on) for f, kind in cases for on in (True, False)]
-    gains = [cfg(joint_overdrive=5.0 if on else 1.0) if kind == "brake" else cfg(angle_deficit=0.2 if on else None)
-             for _, kind, on in rows]
+    brake = {"both": dict(joint_overdrive=5.0), "reaction": dict(joint_overdrive=1.0),
+             "neither": dict(joint_overdrive=1.0, reaction_feedforward=False)}
+    stuck = {"both": dict(angle_deficit=0.2), "neither": dict(angle_deficit=None)}
+    cases = [(Fault(1, 1.5, "brake"), brake), (Fault(3, 2.5, "brake"), brake),
+             (Fault(0, 0.5, "stuck-alpha"), stuck), (Fault(1, 0.5, "stuck-beta"), stuck)]
+    rows = [(f, "brake" if opts is brake else "stuck", on) for f, opts in cases for on in opts]
+    gains = [cfg(**(brake if kind == "brake" else stuck)[on]) for _, kind, on in rows]
     x0 = np.r_[ref.p_W[0], 0.0, 0.0, 0.0, 1.0, np.zeros(6)]
     r = simulate([V] * len(rows), 5.0, reference=[ref] * len(rows), x0=x0, ground_z=0.0, gains=gains,
                  faults=[[f] for f, _, _ in rows], seeds=list(range(40, 40 + len(rows))))
@@ -334,24 +337,24 @@ def _failures_55_deg():
 
 
 def test_braking_motor_and_stuck_servo_at_55_deg_are_held_where_the_handling_without_them_loses_them():
-    """55 deg: two braking motors that crash with the joints commanded to the present-state targets
-    themselves fly with the joints overdriven, the attitude error after the failure within 250 mrad
-    (the braked rotor stops in some 80 ms: its spin's momentum, 0.02 N m s, and the others' spin-up
-    reach the body as a yaw impulse the servos meet only at their rate limit: 191 and 172 mrad here,
-    benchmarks/faults.py --kind brake 221 at worst of 32; without the overdrive one crashes, the
-    other peaks at 990); two servos stuck early in the roll, which crash untreated, are held
-    within 40 mrad (their rotors out for the angle deficit, their speed held: 30 and 23 mrad here,
-    33 at worst of the benchmark's 64 stuck servos)."""
+    """55 deg: two braking motors that tumble with neither the joints' overdrive nor the reaction
+    feed-forward fly with either, the attitude error after the failure within 220 mrad (the braked
+    rotor stops in some 80 ms: its spin's momentum, 0.02 N m s, and the others' spin-up reach the
+    body as a yaw impulse the servos meet only at their rate limit: 177 and 164 mrad here with both,
+    202 and 178 with the feed-forward alone; with neither 556 mrad and 3.1 rad); two servos stuck
+    early in the roll, which tumble or crash untreated, are held within 35 mrad (their rotors out
+    for the angle deficit, their speed held and their drag torque fed forward: 28 and 22 mrad here,
+    28 at worst of the benchmark's 64 stuck servos; untreated 450 mrad and a crash)."""
     from tiltcopter.metrics import attitude_error_angle
 
     rows, r = _failures_55_deg()
     for b, (f, kind, on) in enumerate(rows):
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         peak = np.nanmax(att[r.t >= f.time])
-        if on:
-            assert r.status[b] == ExitStatus.FINISHED and peak <= (0.25 if kind == "brake" else 0.04), (f, peak)
+        if on != "neither":
+            assert r.status[b] == ExitStatus.FINISHED and peak <= (0.22 if kind == "brake" else 0.035), (f, on, peak)
         else:
-            assert r.status[b] == ExitStatus.HIT_GROUND or peak > 0.5, (f, peak, r.status[b])
+            assert r.status[b] == ExitStatus.HIT_GROUND or peak > 0.3, (f, peak, r.status[b])
 
 
 def test_present_fit_is_the_weighted_least_squares_and_present_solve_the_weighted_minimum_norm():
@@ -451,3 +454,31 @@ def test_present_state_allocation_at_its_own_angles_gives_the_demanded_wrench():
         FaultConfig(speed_deficit=-1.0)
     with pytest.raises(InputError, match="attitude_slowdown"):
         FaultConfig(attitude_slowdown=1.5)
+
+
+def test_braking_motor_reaction_fed_forward_equals_reference_and_counters_its_yaw():
+    """Rotor 0 braking from 0.05 s of a hover, never told, the detector and the observer on, its
+    motor's reaction fed forward (``FaultConfig.reaction_feedforward``, the default): the loop
+    equals the reference step by step with sensors and noise (the spin momenta kept per update, the
+    out rotor's momentum rate and drag torque taken from the demand); against the same flight
+    without it, the commands are equal up to the update that takes the rotor out and differ after,
+    and the yaw rate the braking rotor's momentum gives the body peaks lower (1.38 rad/s against 1.56
+    here; with the sign of the feed-forward turned, higher)."""
+    from tiltcopter.control.config import DisturbanceConfig, FaultConfig
+
+    dob = DisturbanceConfig(force_time_constant=0.2, torque_time_constant=0.2)
+    runs = {}
+    for on in (True, False):
+        fc = FaultConfig(speed_deficit=30.0, reaction_feedforward=on)
+        runs[on] = compare(V, 0.2, [Fault(0, 0.05, "brake")], faults_config=fc, reference=np.r_[X0[:7]],
+                           disturbance=dob) if on else simulate(
+            V, 0.2, reference=np.r_[X0[:7]], seeds=5, log_rate=1000, faults=[Fault(0, 0.05, "brake")],
+            gains=ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"), faults=fc,
+                                               disturbance=dob))
+    N = V.n_arms
+    k_out = int(np.argmax(runs[True].commands[0, :, 2 * N] == 0.0))
+    assert 50 < k_out <= 60
+    same = np.all(runs[True].commands[0] == runs[False].commands[0], axis=1)
+    assert np.all(same[:k_out]) and not np.any(same[k_out + 4:])
+    yaw = {on: np.max(np.abs(runs[on].state[0, :, 12])) for on in runs}
+    assert yaw[True] < 0.92 * yaw[False], yaw

@@ -297,6 +297,14 @@ class FaultConfig(_Frozen):
     38/42 mrad at 0/55 deg and flew 30 of 32 braking ones at 55 deg; 5 within 26/31 mrad, and
     every braking one)."""
 
+    reaction_feedforward: bool = True
+    """Once a rotor is out, its motor's torque on the body, which the allocation leaves out, is
+    taken from the torque demanded: the rate of change of its spin momentum ``s I_s w d`` (at the
+    measured angles and speed, over the control period before) and its drag torque.  A braking
+    motor's 0 V stops its rotor within some 0.1 s, the momentum reaching the body as a yaw torque of
+    up to 13 times a rotor's hover drag torque; a coasting one passes almost none (its drag
+    decelerates its rotor); a healthy motor taken out for a stuck servo passes its drag torque."""
+
     def shortfall_coefficient(self, period: float) -> float:
         """The shortfall filter's coefficient once a rotor is out at control period ``period`` (1: none of its own)."""
         t = self.shortfall_time_constant

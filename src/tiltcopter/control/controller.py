@@ -155,6 +155,9 @@ class ControllerState:
     joints: tuple | None = None
     """The measured joint angles ``(alpha, beta)`` (N,) of the step before, for the angle deficit
     (``None`` before one, or without it)."""
+    spin: np.ndarray | None = None
+    """The rotors' spin momentum ``s I_s w d`` (N, 3) N m s in body axes at the step before, for
+    the reaction feed-forward (``FaultConfig.reaction_feedforward``; ``None`` before one, or without it)."""
 
 
 _X = Arg(last=13, ndim=1, what="one rigid-body state")
@@ -378,8 +381,11 @@ class Controller:
             active = ~out if active is None else (active & ~out)
         up_B = quat_to_rot(x[3:7])[2, :]
         demand = state.demand
-        if (active is not None and not np.all(active) and fc.present_state
-                and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant):
+        present = fc.present_state and isinstance(self.allocator, ExactAllocator) and self.allocator.geo.lever_constant
+        momenta = None
+        if present and fc.reaction_feedforward:
+            momenta, M_a = self._reaction(state.spin, a0, b0, w0, active, M_a)
+        if active is not None and not np.all(active) and present:
             spin = None if stuck is None else (stuck, state.omega[stuck], fc.spin_down_rate * self.config.period)
             alloc = self.allocator.allocate_present(F_a, M_a, a0, b0, w0, active, up_B, fc.priority_weight,
                                                     fc.turn_weight, fc.joint_overdrive, spin)
@@ -389,7 +395,24 @@ class Controller:
         dob = None if dist is None else np.concatenate([dist[0], dist[1], x[10:13], M_rot, dist[2], dist[3]])
         joints = (None if fc.angle_deficit is None or fc.speed_deficit is None
                   else (np.array(a0, dtype=float), np.array(b0, dtype=float)))
-        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out, demand, stuck, joints)
+        return alloc, ControllerState(pid, alloc.alpha, alloc.beta, alloc.omega, dob, out, demand, stuck, joints, momenta)
+
+    def _reaction(self, spin, alpha, beta, omega, active, M_B) -> tuple[np.ndarray, np.ndarray]:
+        """The reaction feed-forward (``FaultConfig.reaction_feedforward``): ``(h, M)``, the rotors'
+        spin momentum ``h = s I_s w R_BA d(alpha, beta)`` (N, 3) at the measured actuators, and the
+        torque ``M_B`` less, with rotors out (``active`` False) and ``spin`` of the step before, each out
+        rotor's motor torque on the body (its momentum's rate of change and its drag torque
+        ``s b w|w| d``), which the allocation leaves out."""
+        A = self.vehicle.arrays
+        w = np.asarray(omega, dtype=float)
+        D = thrust_direction(self.vehicle, alpha, beta)
+        h = (A.spin * A.spin_inertia * w)[:, None] * D
+        M = np.array(M_B, dtype=float)
+        if spin is not None and active is not None:
+            off = ~np.asarray(active, dtype=bool)
+            rate = (h - spin) / self.config.period + (A.spin * A.b * w * np.abs(w))[:, None] * D
+            M = M - rate[off].sum(axis=0)
+        return h, M
 
     def closed_loop(self, reference: Reference | Callable[[float], Reference], state: ControllerState
                     ) -> Callable[[float, np.ndarray], RotorInputs]:

@@ -230,6 +230,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_FADET] = 0.0 if fc.angle_deficit is None else fc.angle_deficit
         r[k.V_FSDR] = fc.spin_down_rate * config.period
         r[k.V_FSTK] = fc.stuck_rate * config.period
+        r[k.V_FRFF] = float(fc.reaction_feedforward) / config.period
     # a Python controller sees what the built-in one would: the tuned estimate
     est = config.estimator if config is not None else EstimatorConfig.tuned()
     r[k.V_EST:k.V_KBA + 1] = (float(est.enabled), est.attitude_gain, est.position_gain, est.velocity_gain,
@@ -253,6 +254,7 @@ def vehicle_row(vehicle, config, *, gyroscopic: bool, sensors: bool, noise: bool
         r[k.V_JPR:k.V_JPR + 6] = J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]
     rot = r[k.NV:].reshape(k.NR, N)
     rot[k.R_APREV], rot[k.R_BPREV] = 1e300, 1e300      # no detector's update yet: every joint moved
+    rot[k.R_HPREV:k.R_HPREV + 3] = 1e300               # no spin momentum of an update before
     rot[k.R_RBA:k.R_RBA + 9] = A.R_BA.reshape(N, 9).T
     rot[k.R_OFF:k.R_OFF + 3] = A.offset.T
     rot[k.R_L:k.R_L + 3] = A.L.T

@@ -17,6 +17,7 @@ from .allocation import (
     sw_fields,
 )
 from .compiler import _LEAF, _OPT, _at, _by_address, _plug, _st
+from .faults import reaction_feedforward
 from .layout import (
     ANGLE_TOL,
     KIND_BOTH,
@@ -64,6 +65,7 @@ from .layout import (
     V_FMD,
     V_FMDON,
     V_FPRES,
+    V_FRFF,
     V_IMAX,
     V_J,
     V_KD,
@@ -482,9 +484,11 @@ def faults_update(tag, Z, P, U, status, CW, Q):
         out = False
         for i in range(NA):
             out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
+        _gather(N, NA, C, b, Z, W6, w6, am, bm)
+        if P[V_FRFF * C + b] != 0.0:
+            reaction_feedforward(P, N, NA, C, b, Z, w6, out)
         if not out:
             continue
-        _gather(N, NA, C, b, Z, W6, w6, am, bm)
         for j in range(3):      # the actuators' shortfall compares against it from the next update on
             P[(V_FMD + j) * C + b] = w6[3 + j]
         P[V_FMDON * C + b] = 1.0

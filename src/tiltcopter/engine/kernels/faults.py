@@ -3,6 +3,8 @@ detector."""
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 
 from .compiler import _LEAF
@@ -15,12 +17,19 @@ from .layout import (
     M_WMAX,
     M_WMIN,
     NV,
+    R_AFIX,
     R_APREV,
     R_ATILT,
+    R_B,
+    R_BFIX,
     R_BPREV,
     R_BTILT,
+    R_HPREV,
+    R_IP,
+    R_RBA,
     R_SA,
     R_SB,
+    R_SPIN,
     R_WCOL,
     RUNNING,
     V_DOBA,
@@ -33,6 +42,7 @@ from .layout import (
     V_FKP,
     V_FRAMP,
     V_FRAMPW,
+    V_FRFF,
     V_FSTK,
     V_IMAX,
     V_KD,
@@ -41,7 +51,8 @@ from .layout import (
 )
 
 __all__ = ["FAULT_BRAKE", "FAULT_COAST", "FAULT_STUCK_ALPHA", "FAULT_STUCK_BETA", "FAULT_TOLD", "OPEN_R",
-           "_out_gains", "apply_faults", "detect_faults"]
+           "_out_gains", "apply_faults", "detect_faults",
+           "reaction_feedforward"]
 
 
 # ---- faults (plant.faults): a vehicle's events, each taking effect at its step --------------
@@ -147,3 +158,29 @@ def detect_faults(tag, Z, P, U, status):
             if worst >= 0:
                 P[(NV + R_WCOL * N) * C + worst * C + b] = 0.0
                 _out_gains(P, C, b)
+
+
+@nb.njit(forceinline=True, **_LEAF)
+def reaction_feedforward(P, N, NA, C, b, Z, w6, out):
+    """Twin of ``Controller._reaction`` for vehicle ``b`` (``V_FRFF``, 1 over the control period):
+    each rotor's spin momentum ``h = s I_s w R_BA d(alpha, beta)`` at the servos' angles and the
+    measured speeds (``Z``) kept for the next update (``R_HPREV``); with a rotor ``out``, the torque
+    in ``w6`` less each out rotor's motor torque on the body, which the allocation leaves out:
+    its momentum's rate of change since the last update and its drag torque ``s b w|w| d``."""
+    g = P[V_FRFF * C + b]
+    for i in range(NA):
+        def p(f):
+            return P[(NV + f * N) * C + i * C + b]
+        a = Z[13 * C + i * C + b] if p(R_ATILT) > 0.5 else p(R_AFIX)
+        be = Z[(13 + 2 * N) * C + i * C + b] if p(R_BTILT) > 0.5 else p(R_BFIX)
+        w = Z[(13 + 4 * N) * C + i * C + b]
+        sb = math.sin(be)
+        d0, d1, d2 = -math.cos(be), math.cos(a) * sb, math.sin(a) * sb
+        off = out and p(R_WCOL) == 0.0
+        for r in range(3):
+            D = p(R_RBA + 3 * r) * d0 + p(R_RBA + 3 * r + 1) * d1 + p(R_RBA + 3 * r + 2) * d2
+            h = p(R_SPIN) * p(R_IP) * w * D
+            o = (NV + (R_HPREV + r) * N) * C + i * C + b
+            if off and P[o] < 1e299:
+                w6[3 + r] -= g * (h - P[o]) + p(R_SPIN) * p(R_B) * w * abs(w) * D
+            P[o] = h

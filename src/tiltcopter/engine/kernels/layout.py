@@ -12,11 +12,11 @@ __all__ = ["ANGLE_TOL", "AXIS_TOL", "BIAS_IMU", "BIAS_IMU_AT", "BIAS_POSE", "BIA
            "M_VMIN", "M_VS", "M_WMAX", "M_WMIN", "M_WS", "NMEAS", "NON_FINITE", "NPID", "NR", "NREF", "NV",
            "NWR", "NX", "NY", "PAPER", "PLUG_FAULTS", "PLUG_PAPER", "RUNNING", "R_AFIX", "R_AK", "R_AMAX",
            "R_AMIN", "R_APREV", "R_ATILT", "R_B", "R_BFIX", "R_BIDIR", "R_BMAX", "R_BMIN", "R_BPREV",
-           "R_BTILT", "R_C", "R_E", "R_IA", "R_IB", "R_IP", "R_K", "R_L", "R_LP", "R_OFF", "R_PAC", "R_PAI",
+           "R_BTILT", "R_C", "R_E", "R_HPREV", "R_IA", "R_IB", "R_IP", "R_K", "R_L", "R_LP", "R_OFF", "R_PAC", "R_PAI",
            "R_PAM", "R_PBC", "R_PBI", "R_PBM", "R_PROJ", "R_RBA", "R_RHO", "R_SA", "R_SB", "R_SPIN",
            "R_TMAX", "R_WCOL", "R_Y", "TAB_PLUGS", "TWO_PI", "V_CP", "V_DFF", "V_DOB", "V_DOBA", "V_DOBF",
            "V_DOBM", "V_DRAG", "V_EST", "V_FADET", "V_FDET", "V_FDOBA", "V_FIMAX", "V_FKD", "V_FKI", "V_FKP",
-           "V_FMD", "V_FMDON", "V_FOVER", "V_FPRES", "V_FPW", "V_FRAMP", "V_FRAMPW", "V_FSDR", "V_FSTK",
+           "V_FMD", "V_FMDON", "V_FOVER", "V_FPRES", "V_FPW", "V_FRAMP", "V_FRAMPW", "V_FRFF", "V_FSDR", "V_FSTK",
            "V_FTURN", "V_G", "V_GAM", "V_GYRO", "V_IMAX", "V_INVM", "V_J", "V_JINV", "V_JPR", "V_KBA",
            "V_KBAS", "V_KBAT", "V_KBG", "V_KD", "V_KI", "V_KP", "V_KPOS", "V_KQ", "V_KVEL", "V_LEAD",
            "V_MASS", "V_NA", "V_NG", "V_PDRAG", "V_PFF", "V_PHI", "V_PHIA", "V_PHIG", "V_RC", "V_RDRAG",
@@ -167,7 +167,12 @@ V_FSDR, V_FRAMP, V_FRAMPW = 190, 191, 192
 V_FSTK = 193       # the angle deficit's joint at rest: moved less than this since the last update, rad
 
 
-NV = 194
+# once a rotor is out, its motor's reaction fed forward (FaultConfig.reaction_feedforward): 1 over
+# the control period (0: off)
+V_FRFF = 194
+
+
+NV = 195
 
 
 # rotor fields
@@ -209,7 +214,12 @@ R_PAM, R_PAC, R_PAI, R_PBM, R_PBC, R_PBI = 109, 110, 113, 116, 117, 120
 R_APREV, R_BPREV = 123, 124
 
 
-NR = 125
+# the rotors' spin momentum s I_s w R_BA d (3, body axes) at the last control update, for the
+# reaction feed-forward (1e300 before one)
+R_HPREV = 125
+
+
+NR = 128
 
 
 KIND_FIXED, KIND_ALPHA, KIND_BETA, KIND_BOTH = 0, 1, 2, 3
