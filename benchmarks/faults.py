@@ -16,7 +16,7 @@ error (mm), when the rotor was out (its speed command 0, ms after the failure, a
 and the fault-free flights beside them; the last line is one JSON object.
 Run: ``python benchmarks/faults.py [--observer 0.2 0.2 [0.2]] [--detect 30|none] [--told none|0.05]
 [--angle-detect 0.2|none] [--spin-down 0] [--no-present] [--attitude-slowdown 0.6] [--overdrive 5]
-[--no-reaction] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake|stuck-alpha|stuck-beta]``.
+[--no-reaction] [--budget] [--times 0.5 1.5 ...] [--rolls 0 55] [--kind coast|brake|stuck-alpha|stuck-beta]``.
 """
 
 import argparse
@@ -33,6 +33,51 @@ from tiltcopter.plant.faults import Fault
 from tiltcopter.scenario import PaperManoeuvre
 
 DT = 1e-3
+
+
+def braking_budget(v) -> dict:
+    """Lower bounds on the yaw a braking rotor gives the body, from the vehicle's own parameters
+    (``--budget``; no flight): rotor 0's spin momentum ``I_s w_h`` reaches the body along its
+    braking time constant ``I_s R / (K_t K_e)``; rotors 1 and 3 (the neighbours) answer at once at
+    the speed cap, tilted tangentially at the servos' rate limit from the first control update
+    (4 ms) up to the tilt at which they still carry the weight (optimistic: no servo lag, no
+    spin-up time); the yaw angle when its rate first returns to 0 bounds the peak from below. The
+    rows add what the others must change: the opposite rotor 2's spin momentum, at its own time
+    constant (as fast as rotor 0's holds the pitch), and rotors 1 and 3 spun up to the cap."""
+    from tiltcopter.control.allocation import RotorGeometry
+    from tiltcopter.plant.motor import motor_params
+    from tiltcopter.plant.servo import servo_params
+
+    A = v.arrays
+    mp = motor_params(v)
+    I_s, k, w_max, J_z = float(A.spin_inertia[0]), float(A.k[0]), float(A.max_speed[0]), float(A.J[2, 2])
+    lever = RotorGeometry(v).levers(A.alpha_fixed, A.beta_fixed)
+    r = float(np.hypot(lever[1, 0], lever[1, 1]))
+    tau_b = float(mp.J[0] * mp.R[0] / (mp.K_t[0] * mp.K_e[0]))
+    rate = float(servo_params(v, "alpha").rate_limit[0])
+    w_h = float(np.sqrt(v.weight / (v.n_arms * k)))
+    h0, T_max = I_s * w_h, k * w_max ** 2
+    tilt = float(np.arccos(min(1.0, 2.0 * v.weight / v.n_arms / T_max)))
+    t = np.arange(0.0, 0.6, 1e-5)
+
+    def bound(dumps):
+        d = sum(h * (1.0 - np.exp(-t / tc)) for h, tc in dumps)
+        tau = 2.0 * T_max * r * np.sin(np.clip(rate * (t - 0.004), 0.0, tilt))
+        wz = (np.cumsum(tau) * 1e-5 - d) / J_z
+        i = 10 + int(np.argmax(wz[10:] >= 0.0))
+        return float(-np.cumsum(wz)[i] * 1e-5 * 1e3)
+
+    up = 2.0 * I_s * (w_max * np.cos(tilt) - w_h)
+    rows = {"rotor 0 alone": bound([(h0, tau_b)]),
+            "rotors 0 and 2 as fast": bound([(h0, tau_b), (h0, tau_b)]),
+            "and rotors 1 and 3 spun up to the cap": bound([(h0, tau_b), (h0, tau_b), (up, tau_b)])}
+    rows.update({f"rotor 2's spin-down at {t2 * 1e3:.0f} ms": bound([(h0, tau_b), (h0, t2)]) for t2 in (0.06, 0.1, 0.2)})
+    print(f"braking budget: I_s {I_s:.3g} kg m^2, hover {w_h:.0f} rad/s, spin momentum {h0:.4f} N m s, braking time "
+          f"constant {tau_b * 1e3:.1f} ms; neighbours at {T_max:.2f} N tilted <= {np.degrees(tilt):.0f} deg at "
+          f"{rate:.2f} rad/s, lever {r:.3f} m; body J_z {J_z:.4f} kg m^2")
+    for name, mrad in rows.items():
+        print(f"  {name}: yaw >= {mrad:.1f} mrad")
+    return rows
 
 
 def main(argv=None) -> dict:
@@ -70,7 +115,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--shortfall", default=str(FaultConfig().shortfall_time_constant).lower(), metavar="TAU",
                     help="FaultConfig.shortfall_time_constant once a rotor is out, s (default %(default)s; 'none': "
                          "the observer's own)")
+    ap.add_argument("--budget", action="store_true", help="print the braking budget's bounds (no flight)")
     args = ap.parse_args(argv)
+    if args.budget:
+        return braking_budget(Vehicle.from_preset("double-tilt"))
     told = None if args.told == "none" else float(args.told)
     v = Vehicle.from_preset("double-tilt")
     refs, faults, rows = [], [], []
