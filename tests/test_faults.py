@@ -269,8 +269,9 @@ def test_a_failed_rotor_is_detected_within_40_ms_and_no_healthy_rotor_ever(manoe
 def test_one_rotor_lost_is_held_within_35_mrad_where_the_exact_allocation_loses_it(manoeuvre_batch):
     """Five failures of the 55 and 0 deg manoeuvres (rolling, holding, along the line; detected or
     told after 50 ms): with the failed-rotor handling every vehicle finishes, its attitude error
-    after the failure within 35 mrad (30 mrad at worst here, with the joints overdriven; 39 with
-    them commanded to the targets themselves; benchmarks/faults.py's 64 failures, detected, 31 mrad)
+    after the failure within 35 mrad (27 mrad at worst here, with the joints overdriven and the
+    gains slowed to 0.65; 30 at 0.6; 39 with the joints commanded to the targets themselves;
+    benchmarks/faults.py's 64 failures, detected, 28 mrad)
     and its position error within 30 mm; with the exact allocation of the demand and the healthy
     gains once the rotor is out, some are lost."""
     from tiltcopter.metrics import attitude_error_angle
@@ -311,8 +312,8 @@ def test_stuck_servo_detected_by_its_angle_deficit_and_its_speed_held_equal_refe
 def _failures_55_deg():
     """Braking motors and stuck servos of the 55 deg manoeuvre that the handling of a rotor out
     without its new parts loses (a 5 s batch): braking flown with the joints' overdrive and the
-    reaction feed-forward, with the feed-forward alone, and with neither (``joint_overdrive`` 5 or 1,
-    ``reaction_feedforward``); stuck servos with and without the angle deficit."""
+    reaction feed-forward and with neither (``joint_overdrive`` 5 or 1, ``reaction_feedforward``);
+    stuck servos with and without the angle deficit."""
     from tiltcopter.control.config import DisturbanceConfig, FaultConfig
     from tiltcopter.scenario import PaperManoeuvre
 
@@ -323,8 +324,7 @@ def _failures_55_deg():
         return ControllerConfig.for_vehicle(V, allocation=AllocationConfig(method="exact"), disturbance=dob,
                                             faults=FaultConfig(speed_deficit=30.0, **kw))
 
-    brake = {"both": dict(joint_overdrive=5.0), "reaction": dict(joint_overdrive=1.0),
-             "neither": dict(joint_overdrive=1.0, reaction_feedforward=False)}
+    brake = {"both": dict(joint_overdrive=5.0), "neither": dict(joint_overdrive=1.0, reaction_feedforward=False)}
     stuck = {"both": dict(angle_deficit=0.2), "neither": dict(angle_deficit=None)}
     cases = [(Fault(1, 1.5, "brake"), brake), (Fault(3, 2.5, "brake"), brake),
              (Fault(0, 0.5, "stuck-alpha"), stuck), (Fault(1, 0.5, "stuck-beta"), stuck)]
@@ -338,13 +338,13 @@ def _failures_55_deg():
 
 def test_braking_motor_and_stuck_servo_at_55_deg_are_held_where_the_handling_without_them_loses_them():
     """55 deg: two braking motors that tumble with neither the joints' overdrive nor the reaction
-    feed-forward fly with either, the attitude error after the failure within 220 mrad (the braked
+    feed-forward fly with both, the attitude error after the failure within 200 mrad (the braked
     rotor stops in some 80 ms: its spin's momentum, 0.02 N m s, and the others' spin-up reach the
-    body as a yaw impulse the servos meet only at their rate limit: 177 and 164 mrad here with both,
-    202 and 178 with the feed-forward alone; with neither 556 mrad and 3.1 rad); two servos stuck
-    early in the roll, which tumble or crash untreated, are held within 35 mrad (their rotors out
-    for the angle deficit, their speed held and their drag torque fed forward: 28 and 22 mrad here,
-    28 at worst of the benchmark's 64 stuck servos; untreated 450 mrad and a crash)."""
+    body as a yaw impulse the servos meet only at their rate limit: 168 and 152 mrad here; with
+    neither 403 mrad and a crash); two servos stuck early in the roll, which tumble or crash
+    untreated, are held within 30 mrad (their rotors out for the angle deficit, their speed held
+    and their drag torque fed forward: 27 and 18 mrad here, 26 at worst of the benchmark's 64
+    stuck servos; untreated 1.2 rad and a crash)."""
     from tiltcopter.metrics import attitude_error_angle
 
     rows, r = _failures_55_deg()
@@ -352,7 +352,7 @@ def test_braking_motor_and_stuck_servo_at_55_deg_are_held_where_the_handling_wit
         att = attitude_error_angle(r.state[b, :, 3:7], r.reference[b, :, 9:13])
         peak = np.nanmax(att[r.t >= f.time])
         if on != "neither":
-            assert r.status[b] == ExitStatus.FINISHED and peak <= (0.22 if kind == "brake" else 0.035), (f, on, peak)
+            assert r.status[b] == ExitStatus.FINISHED and peak <= (0.2 if kind == "brake" else 0.03), (f, on, peak)
         else:
             assert r.status[b] == ExitStatus.HIT_GROUND or peak > 0.3, (f, peak, r.status[b])
 

@@ -255,11 +255,13 @@ class FaultConfig(_Frozen):
     allocation of the demand with the rotor at zero thrust."""
     priority_weight: float = Field(default=30.0, ge=1.0)
     """Weight of the torque and the vertical force over the horizontal force in the thrust fit."""
-    attitude_slowdown: float = Field(default=0.6, gt=0.0, le=1.0)
+    attitude_slowdown: float = Field(default=0.65, gt=0.0, le=1.0)
     """Once a rotor is out the attitude PIDs act as a triple pole at this fraction ``r`` of their
     bandwidth (``kp r^2``, ``ki r^3``, ``kd r``; the integral limit kept): with a rotor lost some
     torques come from tilting, through the servos' lag and rate limit, and the healthy gains
-    oscillate there (the double-tilt preset at 55 deg roll, 10 rad/s: lost; 6 rad/s: held)."""
+    oscillate there (the double-tilt preset at 55 deg roll, 10 rad/s: lost; 6 rad/s: held;
+    ``benchmarks/faults.py --observer 0.2 0.2`` with the reaction feed-forward: 0.65 held every
+    braking failure, within 130/195 mrad at 0/55 deg, against 139/200 at 0.6; 0.7 330 at 55 deg)."""
     turn_weight: float = Field(default=3.0, ge=1.0)
     """Cost of a rotor's force across its present direction over the cost along it, in the
     allocation of the angles (the servos must travel for it; ``benchmarks/faults.py``: 30 held the
