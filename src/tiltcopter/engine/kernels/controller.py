@@ -469,7 +469,9 @@ def faults_update(tag, Z, P, U, status, CW, Q):
     """The allocation from the present state (``_present``) of every running vehicle with a rotor
     out and ``V_FPRES`` set, from the wrench ``control_update`` left in ``CW`` (its per-vehicle
     allocation skipped them), the world's up from the attitude in ``Q`` (the measurement, or the
-    state without sensors), then the E block again (a plug-in: off the first flight's compile)."""
+    state without sensors), then the E block again (a plug-in: off the first flight's compile);
+    with ``V_FRFF`` the out rotors' motor torque taken from that wrench first (``reaction_feedforward``,
+    whose spin momenta every such vehicle keeps, out or not)."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
