@@ -17,6 +17,7 @@ from .allocation import (
     sw_fields,
 )
 from .compiler import _LEAF, _OPT, _at, _by_address, _plug, _st
+from .faults import reaction_feedforward
 from .layout import (
     ANGLE_TOL,
     KIND_BOTH,
@@ -64,6 +65,7 @@ from .layout import (
     V_FMD,
     V_FMDON,
     V_FPRES,
+    V_FRFF,
     V_IMAX,
     V_J,
     V_KD,
@@ -467,7 +469,9 @@ def faults_update(tag, Z, P, U, status, CW, Q):
     """The allocation from the present state (``_present``) of every running vehicle with a rotor
     out and ``V_FPRES`` set, from the wrench ``control_update`` left in ``CW`` (its per-vehicle
     allocation skipped them), the world's up from the attitude in ``Q`` (the measurement, or the
-    state without sensors), then the E block again (a plug-in: off the first flight's compile)."""
+    state without sensors), then the E block again (a plug-in: off the first flight's compile);
+    with ``V_FRFF`` the out rotors' motor torque taken from that wrench first (``reaction_feedforward``,
+    whose spin momenta every such vehicle keeps, out or not)."""
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
@@ -482,9 +486,11 @@ def faults_update(tag, Z, P, U, status, CW, Q):
         out = False
         for i in range(NA):
             out = out or P[(NV + R_WCOL * N) * C + i * C + b] == 0.0
+        _gather(N, NA, C, b, Z, W6, w6, am, bm)
+        if P[V_FRFF * C + b] != 0.0:
+            reaction_feedforward(P, N, NA, C, b, Z, w6, out)
         if not out:
             continue
-        _gather(N, NA, C, b, Z, W6, w6, am, bm)
         for j in range(3):      # the actuators' shortfall compares against it from the next update on
             P[(V_FMD + j) * C + b] = w6[3 + j]
         P[V_FMDON * C + b] = 1.0
