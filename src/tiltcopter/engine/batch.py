@@ -5,6 +5,8 @@ from __future__ import annotations
 from functools import lru_cache, wraps
 from operator import attrgetter
 
+import math
+
 import numpy as np
 
 from ..errors import InputError
@@ -62,7 +64,7 @@ def aligned_empty(shape, dtype=float) -> np.ndarray:
     bytes into a line, so that every 512-bit load and store of a chunk's field (a row of ``C = 8``
     doubles) spanned two cache lines: a chunk's step is 11 % slower so (paired runs)."""
     dtype = np.dtype(dtype)
-    n = int(np.prod(shape, dtype=np.int64))
+    n = math.prod(shape)      # (np.prod costs a one-vehicle set-up 3 us a call)
     buf = np.empty(n + ALIGN // dtype.itemsize, dtype=dtype)
     o = (-buf.ctypes.data % ALIGN) // dtype.itemsize
     return buf[o:o + n].reshape(shape)
@@ -77,12 +79,12 @@ def aligned(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def to_chunks(a: np.ndarray, C: int, dtype=float) -> np.ndarray:
+def to_chunks(a: np.ndarray, C: int, dtype=float, align: bool = False) -> np.ndarray:
     """``(B, F)`` per-vehicle rows to ``(n_chunks, F * C)`` field-major chunks (last vehicle padded),
-    a new array (one transposing copy, ``aligned_empty``)."""
+    a new array (one transposing copy; with ``align`` from a cache line's start, for the kernels)."""
     a = np.asarray(a, dtype=dtype)
     B, F = a.shape
-    out = aligned_empty((-(-B // C), F, C), dtype=dtype)
+    out = (aligned_empty if align else np.empty)((-(-B // C), F, C), dtype=dtype)
     full = B // C
     out[:full] = a[:full * C].reshape(full, C, F).transpose(0, 2, 1)
     if full < out.shape[0]:
@@ -383,7 +385,7 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
         out = aligned_empty((nc, F, C))
         out[:] = np.repeat(table[0], C).reshape(F, C)
     else:
-        out = to_chunks(table[inverse.ravel()], C).reshape(nc, F, C)
+        out = to_chunks(table[inverse.ravel()], C, align=True).reshape(nc, F, C)
     mass, J, J_inv = body_arrays(vehicles) if bodies is None else bodies
     gravity = table[inverse.ravel(), k.V_G]
     fields = [(k.V_MASS, mass), (k.V_INVM, 1.0 / mass), (k.V_J, J.reshape(-1, 9)),

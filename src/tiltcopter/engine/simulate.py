@@ -587,18 +587,18 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         _wind_rows(P, C, filts)
     z0, held = _MEMO["rest"].get(vs, (), lambda: initial_states(vs, X0, groups, bodies[0]))
     z0[:, :13] = X0
-    Z = to_chunks(widen(z0, 13, N), C)
+    Z = to_chunks(widen(z0, 13, N), C, align=True)
     NZ = 13 + 6 * N
     NU = 4 * rotor_slots(N)
     U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
-    U = to_chunks(U0, C)
+    U = to_chunks(U0, C, align=True)
     nc = Z.shape[0]
     S = aligned_empty((nc, k.NPID * C))
     S[:] = 0.0
     Y = aligned_empty((nc, k.y_fields(D) * C))
     Y[:] = 0.0
     keys = stream_key_rows(seed_list)
-    KEY = to_chunks(keys, C, dtype=np.uint64)
+    KEY = to_chunks(keys, C, dtype=np.uint64, align=True)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
     if C == 1:
         bias0[:, [k.BIAS_IMU_AT, k.BIAS_POSE_AT]] = -1.0     # no blocks of draws yet
@@ -614,9 +614,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         for b, f in enumerate(filts):
             XW0[b] = wind_initial_state(f, n5[b])
             U0[b, NU:] = wind_velocity_W(XW0[b], f, 0.0)
-        U = to_chunks(U0, C)
-    BIAS, XW = to_chunks(bias0, C), to_chunks(XW0, C)
-    RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C)
+        U = to_chunks(U0, C, align=True)
+    BIAS, XW = to_chunks(bias0, C, align=True), to_chunks(XW0, C, align=True)
+    RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C, align=True)
     REFT = aligned(np.stack([to_chunks(ref[:, j, :], C) for j in range(Kr)], axis=1))
     n_log = n_steps // log_every + 1
     LZ, LU, LY, LR, LW = (np.full((nc, C, n_log, F), np.nan) for F in (NZ, 4 * N, k.NMEAS, k.NREF, k.NWR))
