@@ -18,6 +18,8 @@ import numpy as np
 
 import tiltcopter as tc
 from tiltcopter.engine import kernels as k
+from tiltcopter.engine.batch import aligned
+from tiltcopter.engine.kernels import loop as kl
 
 
 def arrays(C: int) -> dict:
@@ -43,7 +45,8 @@ def arrays(C: int) -> dict:
 @nb.njit
 def drive(m, tag, Z, P, U, K1, WR, FR, FW, mode, TAB):
     n = Z.size
-    ZS, ZB, K2, K3, K4 = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    # from a cache line's start, as the loop's scratch (unaligned, every field's vector spans two lines)
+    ZS, ZB, K2, K3, K4 = kl._zeros64(n), kl._zeros64(n), kl._zeros64(n), kl._zeros64(n), kl._zeros64(n)
     for _ in range(m):
         k.derivative(tag, Z, P, U, K1, WR, FR, FW, mode, TAB)
         k.rk4_step(tag, Z, P, U, 1e-6, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB)
@@ -55,15 +58,15 @@ def step_ns(C: int, m: int = 20000) -> tuple[float, float]:
     from tiltcopter.engine import plugins
 
     A = arrays(C)
-    tag, Z, P, U, TAB = A["tag"], A["Z"][0].copy(), A["P"][0], A["U"][0], A["TAB"]
+    tag, Z, P, U, TAB = A["tag"], aligned(A["Z"][0].copy()), aligned(A["P"][0]), aligned(A["U"][0]), A["TAB"]
     N = len(tag[1])
-    FR, WR, FW = np.zeros(k.fr_fields(N, C)), np.zeros(k.NWR * C), np.zeros(k.fw_fields(N, C))
+    FR, WR, FW = (aligned(np.zeros(n)) for n in (k.fr_fields(N, C), k.NWR * C, k.fw_fields(N, C)))
     opt = A["opt"]
     mode = k.chunk_mode(tag, P, opt[7] != 0, opt[9] != 0, 1e-3)
     TABm = TAB.copy()
     TABm[:k.TAB_PLUGS] = plugins.table_head(C, N, mass=True)
-    runs = [(Z.copy(), mode, TAB), (Z.copy(), (mode | k.MODE_MASS) & ~k.MODE_REACT, TABm)]
-    K1 = np.zeros(Z.size)
+    runs = [(aligned(Z.copy()), mode, TAB), (aligned(Z.copy()), (mode | k.MODE_MASS) & ~k.MODE_REACT, TABm)]
+    K1 = aligned(np.zeros(Z.size))
     best = [np.inf, np.inf]
     for z, md, tab in runs:
         drive(1, tag, z, P, U, K1, WR, FR, FW, md, tab)
