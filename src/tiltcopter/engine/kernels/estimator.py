@@ -185,7 +185,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         if plain:
             # across the chunk with a bound LLVM cannot unroll (``_opaque``), so that the loop
             # vectoriser takes these loops across the vehicles
-            nc = _opaque(C)
+            nc = _opaque(C >> 3) << 3 if C % 8 == 0 else _opaque(C)    # a multiple of 8: no remainder
             for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
                 _propagate(Y, P, b, C, dt, ES)
