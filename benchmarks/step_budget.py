@@ -23,7 +23,7 @@ import numpy as np
 
 import tiltcopter as tc
 from tiltcopter.control.config import AllocationConfig, ControllerConfig
-from tiltcopter.engine.batch import aligned, aligned_empty
+from tiltcopter.engine.batch import aligned, aligned_zeros as zeros
 from tiltcopter.engine import kernels as k
 from tiltcopter.engine.kernels import loop as kl
 
@@ -98,12 +98,6 @@ def _exit(m, opt, tag, Z, X0, status, t_exit, limits):
     for j in range(m):
         alive += kl._via_check_exit(opt[k.L_CHECK_EXIT], tag, Z, X0, status, t_exit, 0.1, limits)
     return alive
-
-
-def zeros(n: int) -> np.ndarray:
-    a = aligned_empty((n,))
-    a[:] = 0.0
-    return a
 
 
 def leaves(C: int, m: int = 4000, rounds: int = 7) -> dict:

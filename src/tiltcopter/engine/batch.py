@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache, wraps
 from operator import attrgetter
-
-import math
 
 import numpy as np
 
@@ -64,10 +63,18 @@ def aligned_empty(shape, dtype=float) -> np.ndarray:
     bytes into a line, so that every 512-bit load and store of a chunk's field (a row of ``C = 8``
     doubles) spanned two cache lines: a chunk's step is 11 % slower so (paired runs)."""
     dtype = np.dtype(dtype)
+    shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(shape)
     n = math.prod(shape)      # (np.prod costs a one-vehicle set-up 3 us a call)
     buf = np.empty(n + ALIGN // dtype.itemsize, dtype=dtype)
     o = (-buf.ctypes.data % ALIGN) // dtype.itemsize
     return buf[o:o + n].reshape(shape)
+
+
+def aligned_zeros(shape, dtype=float) -> np.ndarray:
+    """``np.zeros(shape, dtype)`` from an ``ALIGN``-byte boundary (``aligned_empty``)."""
+    out = aligned_empty(shape, dtype)
+    out[...] = 0
+    return out
 
 
 def aligned(a: np.ndarray) -> np.ndarray:

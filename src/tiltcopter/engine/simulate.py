@@ -17,7 +17,7 @@ from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
 from .compiling import leaf_addresses
-from .batch import (TablePack, aligned, aligned_empty, body_arrays, chunk_width, group_vehicles, identity_cached,
+from .batch import (TablePack, aligned, aligned_zeros, body_arrays, chunk_width, group_vehicles, identity_cached,
                     initial_states, one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_key_rows
 
@@ -593,10 +593,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
     U = to_chunks(U0, C, align=True)
     nc = Z.shape[0]
-    S = aligned_empty((nc, k.NPID * C))
-    S[:] = 0.0
-    Y = aligned_empty((nc, k.y_fields(D) * C))
-    Y[:] = 0.0
+    S = aligned_zeros((nc, k.NPID * C))
+    Y = aligned_zeros((nc, k.y_fields(D) * C))
     keys = stream_key_rows(seed_list)
     KEY = to_chunks(keys, C, dtype=np.uint64, align=True)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
