@@ -40,12 +40,14 @@ def _qmul(px, py, pz, pw, qx, qy, qz, qw):
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _rotvec_exp(r0, r1, r2):
+def _rotvec_exp(r0, r1, r2, series=False):
     """The unit quaternion of the rotation vector ``r`` (twin of ``estimator.rotvec_exp``); below
     2 rad by the series of ``sin(th / 2) / th`` and ``cos(th / 2)`` in ``th^2`` (truncation below
-    1e-17; per vehicle, as ``_lead_coeffs``: a step's rotation is a milliradian)."""
+    1e-17; per vehicle, as ``_lead_coeffs``: a step's rotation is a milliradian).  ``series`` (a
+    constant): the caller knows ``|r| <= 2``, so a loop across a chunk computes the series alone,
+    not both forms and a blend."""
     y = r0 * r0 + r1 * r1 + r2 * r2
-    if y <= 4.0:
+    if series or y <= 4.0:
         z = 0.25 * y
         s = 0.5 + 0.5 * z * sin_tail_nb(z)
         return s * r0, s * r1, s * r2, 1.0 + z * cos_tail_nb(z)
@@ -56,23 +58,30 @@ def _rotvec_exp(r0, r1, r2):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _propagate(Y, P, b, C, dt, ES):
+def _mean_rate(Y, b, C):
+    """The rate ``_propagate`` turns the attitude by: the mean of the gyro's last two samples,
+    less the bias estimate."""
+    return ((Y[Y_EW * C + b] + Y[7 * C + b]) / 2 - Y[Y_EBG * C + b],
+            (Y[(Y_EW + 1) * C + b] + Y[8 * C + b]) / 2 - Y[(Y_EBG + 1) * C + b],
+            (Y[(Y_EW + 2) * C + b] + Y[9 * C + b]) / 2 - Y[(Y_EBG + 2) * C + b])
+
+
+@nb.njit(forceinline=True, **_LEAF)
+def _propagate(Y, P, b, C, dt, ES, series):
     """``estimate``'s step between samples for vehicle ``b`` into ``ES`` fields 18..27 (p, q,
     v_W): attitude by the mean gyro, velocity and position by the accelerometer; the gyro kept
-    for the next step."""
+    for the next step.  ``series``: as ``_rotvec_exp``'s, the step's rotation known within 2 rad."""
     def y(f):
         return Y[f * C + b]
     gx, gy, gz = y(7), y(8), y(9)
-    w0 = (y(Y_EW) + gx) / 2 - y(Y_EBG)
-    w1 = (y(Y_EW + 1) + gy) / 2 - y(Y_EBG + 1)
-    w2 = (y(Y_EW + 2) + gz) / 2 - y(Y_EBG + 2)
+    w0, w1, w2 = _mean_rate(Y, b, C)
     qx, qy, qz, qw = y(Y_EQ), y(Y_EQ + 1), y(Y_EQ + 2), y(Y_EQ + 3)
     f0, f1, f2 = y(10) - y(Y_EBA), y(11) - y(Y_EBA + 1), y(12) - y(Y_EBA + 2)
     aW0 = (1 - 2 * (qy * qy + qz * qz)) * f0 + 2 * (qx * qy - qz * qw) * f1 + 2 * (qx * qz + qy * qw) * f2
     aW1 = 2 * (qx * qy + qz * qw) * f0 + (1 - 2 * (qx * qx + qz * qz)) * f1 + 2 * (qy * qz - qx * qw) * f2
     aW2 = (2 * (qx * qz - qy * qw) * f0 + 2 * (qy * qz + qx * qw) * f1 + (1 - 2 * (qx * qx + qy * qy)) * f2
            - P[V_G * C + b])
-    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt)
+    ex, ey, ez, ew = _rotvec_exp(w0 * dt, w1 * dt, w2 * dt, series)
     qx, qy, qz, qw = _qmul(qx, qy, qz, qw, ex, ey, ez, ew)
     iq = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     v0, v1, v2 = y(Y_EV), y(Y_EV + 1), y(Y_EV + 2)
@@ -91,7 +100,7 @@ def _propagate(Y, P, b, C, dt, ES):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
+def _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     """``estimate``'s correction at a pose step for vehicles ``b0 <= b < b1`` of the chunk (``Y``
     p, q the raw sample, the ring updated to step ``k``): the errors against the ring's entry of
     the sample's step ``cs``, then the entries of the steps since that are read again, in loops
@@ -102,7 +111,10 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     is read again only as a later sample's ``c`` (at ``k + pose_every`` the first) or as the
     estimate (``k``), and the ring overwrites the others first, so the steps before
     ``min(k, k + pose_every - D)`` are left out: the same results, and with the preset's
-    ``pose_every = D`` one entry instead of ``D + 1``."""
+    ``pose_every = D`` one entry instead of ``D + 1``.  It takes the ``tag`` (as
+    ``plant._trig``): compiled with C an integer, alone, its loops had 256-bit vectors and a
+    remainder."""
+    C = len(tag[0])
     n = D + 1
     c = max(k - D, 0)
     live = min(k, max(c, k + pose_every - D))
@@ -142,9 +154,10 @@ def _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _correct_biases(C, P, Y, T, ES, b0, b1, t):
+def _correct_biases(tag, P, Y, T, ES, b0, b1, t):
     """The bias step of ``estimate``'s correction for vehicles ``b0 <= b < b1``, from
     ``_correct_chunk``'s ``e_th`` and ``e_p`` and the corrected attitude, at time ``t`` (s)."""
+    C = len(tag[0])
     for b in range(b0, b1):
         t0, t1, t2 = ES[28 * C + b], ES[29 * C + b], ES[30 * C + b]
         ep0, ep1, ep2 = ES[31 * C + b], ES[32 * C + b], ES[33 * C + b]
@@ -176,24 +189,27 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     # ring slot of the step the pose sample was taken at, c = max(k - D, 0)
     cs = 0 if k < D else (slot + 1 if slot + 1 < n else 0)
     if C > 1 and k > 0:
-        # every vehicle on and not estimated yet: the chunk steps in loops across vehicles that
-        # vectorise (into ES, then into the ring: a write at the ring's run-time slot in the
-        # loop that reads Y would keep it scalar); at a pose step the correction too
+        # every vehicle on, not estimated yet and turning less than 2 rad in the step (the
+        # rotation's series alone, not both forms blended): the chunk steps in loops across
+        # vehicles that vectorise (into ES, then into the ring: a write at the ring's run-time
+        # slot in the loop that reads Y would keep it scalar); at a pose step the correction too
         plain = True
         for b in range(C):
-            plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1)
+            w0, w1, w2 = _mean_rate(Y, b, C)
+            turn = (w0 * dt) * (w0 * dt) + (w1 * dt) * (w1 * dt) + (w2 * dt) * (w2 * dt)
+            plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1) & (turn <= 4.0)
         if plain:
             # across the chunk with a bound LLVM cannot unroll (``_opaque``), so that the loop
             # vectoriser takes these loops across the vehicles
             nc = _opaque(C >> 3) << 3 if C % 8 == 0 else _opaque(C)    # a multiple of 8: no remainder
             for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
-                _propagate(Y, P, b, C, dt, ES)
+                _propagate(Y, P, b, C, dt, ES, True)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
             if pose:
-                _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, 0, nc, pose_every)
+                _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, 0, nc, pose_every)
             for f in range(10):
                 for b in range(C):
                     Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
@@ -204,7 +220,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 for b in range(C):
                     Y[(13 + f) * C + b] = Y[(Y_EV + f) * C + b]
             if pose:
-                _correct_biases(C, P, Y, T, ES, 0, nc, k * dt)
+                _correct_biases(tag, P, Y, T, ES, 0, nc, k * dt)
             return
     for b in range(C):
         if P[V_EST * C + b] < 0.5:
@@ -237,11 +253,11 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
                 Y[(13 + f) * C + b] = 0.0
             Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
             continue
-        _propagate(Y, P, b, C, dt, ES)
+        _propagate(Y, P, b, C, dt, ES, False)
         for f in range(10):
             Y[ring(slot, f)] = ES[(18 + f) * C + b]
         if pose:
-            _correct_chunk(C, k, P, Y, D, T, dt, cs, ES, b, b + 1, pose_every)
+            _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, b, b + 1, pose_every)
         for f in range(10):
             Y[(Y_EP + f) * C + b] = Y[ring(slot, f)]
         for f in range(7):
@@ -249,4 +265,4 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         for f in range(3):
             Y[(13 + f) * C + b] = Y[ring(slot, 7 + f)]
         if pose:
-            _correct_biases(C, P, Y, T, ES, b, b + 1, k * dt)
+            _correct_biases(tag, P, Y, T, ES, b, b + 1, k * dt)

@@ -9,7 +9,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .compiler import _LEAF, _OPT, _at, _fma, _plug, _st
+from .compiler import _LEAF, _OPT, _at, _fma, _opaque, _plug, _st
 from .layout import (
     M_CV,
     M_DYN,
@@ -208,11 +208,19 @@ def _fr_stage(N, C):
 
 
 @nb.njit(forceinline=True, **_LEAF)
-def _trig(C, N, NA, Z, FR, o):
-    """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``)."""
+def _trig(tag, NA, Z, FR, o):
+    """The servo angles' sines and cosines of ``Z`` into ``FR`` from offset ``o`` (``fr_fields``).
+    It takes the ``tag``, so that it compiles as a chunk's kernel (``compiler._Compiler``) with
+    ``C`` a constant: compiled with ``C`` an argument, alone, LLVM had vectorised it across the
+    rotors (4-wide gathers), and that code stayed so inlined (``derivative`` 41 -> 31 ns per
+    vehicle-step at C = 8); the bound through ``_opaque`` keeps the loop across the chunk whole
+    for the loop vectoriser (34 ns unrolled)."""
+    C = len(tag[0])
+    N = len(tag[1])
+    nc = _opaque(C >> 3) << 3 if C % 8 == 0 else C
     for i in range(NA):
         Zi, f0 = _at(Z, i * C), o + i * C  # the rotor's slot (``_rotor``)
-        for b in range(C):
+        for b in range(nc):
             sa, ca = sincos(Zi[(13) * C + b])
             sb, cb = sincos(Zi[(13 + 2 * N) * C + b])
             _st(FR, f0 + b, sa)
@@ -785,7 +793,7 @@ def derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB):
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
-    _trig(C, N, NA, Z, FR, _fr_kept(N, C))
+    _trig(tag, NA, Z, FR, _fr_kept(N, C))
     _derivative(tag, Z, P, U, K, WR, FR, FW, mode, TAB, Z, _fr_kept(N, C))
 
 
