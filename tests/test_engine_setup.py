@@ -173,6 +173,36 @@ def test_chunk_kernels_are_slp_vectorised_and_one_vehicle_kernels_are_not():
     assert nb_config.SLP_VECTORIZE == before
 
 
+def test_a_chunk_helper_with_a_loop_compiles_as_a_chunk_kernel():
+    """``plant._trig`` (the servo angles' sines and cosines, inlined in ``derivative``) takes the
+    ``tag``, so it is optimised as a chunk's kernel before it is inlined: its loop across 8
+    vehicles in 8-wide vectors, no gathers.  Compiled with C an integer it came out vectorised
+    across the rotors, 4 wide, by gathers, and stayed so inlined."""
+    import numba as nb
+    from tiltcopter.engine.batch import tag_of
+    from tiltcopter.engine.kernels import plant
+    from tiltcopter.engine.kernels.mathlib import sincos_array
+
+    d = plant._trig
+    opts = {o: v for o, v in d.targetoptions.items() if o not in ("cache", "nopython")}
+    f = nb.njit(pipeline_class=d._compiler.pipeline_class, **opts)(d.py_func)      # a fresh compile
+    C, N, NA = 8, 8, 3
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-3, 3, (13 + 6 * N) * C)
+    FR = np.zeros(k.fr_fields(N, C))
+    o = 26
+    f(tag_of(C, NA), NA, Z, FR, o)
+    for i in range(NA):
+        for s, f0 in ((0, 13), (2, 13 + 2 * N)):
+            x = Z[(f0 + i) * C:(f0 + i + 1) * C]
+            sn, cs = np.empty(C), np.empty(C)
+            sincos_array(x, sn, cs)
+            assert np.array_equal(FR[o + (s * N + i) * C:o + (s * N + i + 1) * C], sn)
+            assert np.array_equal(FR[o + ((s + 1) * N + i) * C:o + ((s + 1) * N + i + 1) * C], cs)
+    ir = f.inspect_llvm(f.signatures[0])
+    assert "<8 x double>" in ir and "<4 x double>" not in ir and "masked.gather" not in ir
+
+
 def _lanes_twice(tag):
     return 2 * k._opaque(len(tag[0]))
 
