@@ -1,6 +1,6 @@
-"""Engine set-up and random draws: branch-free log and cos against libm, NumPy definition equal
-to the compiled set-up draws bit for bit and to the kernels' (with FMAs) within two ulp, grouped
-packing equal to packing each vehicle alone."""
+"""Engine set-up and random draws: the draws' branch-free log and cos against libm, the draws
+against Box-Muller in libm's functions, the loop's vectorised draws equal to the scalar definition
+bit for bit, grouped packing equal to packing each vehicle alone."""
 
 import math
 
@@ -20,24 +20,15 @@ V = Vehicle.from_preset("double-tilt")
 
 
 def test_log_and_cos_within_one_ulp_of_libm():
+    """The draws' own log, cos and sin (fused multiply-adds, no libm) against libm: within one ulp,
+    powers of two and 1 included, quarter turns exact."""
     rng = np.random.default_rng(1)
     x = np.concatenate([(rng.integers(0, 2 ** 53, 50000) + 0.5) * 2.0 ** -53, 2.0 ** -rng.uniform(0, 54, 20000),
-                        [2.0 ** -54, 0.5, math.sqrt(0.5), 1 - 2.0 ** -53]])
+                        [2.0 ** -54, 0.5, math.sqrt(0.5), 1 - 2.0 ** -53], 2.0 ** -np.arange(64.0),
+                        2.0 ** -np.arange(1.0, 64.0) * 1.5, [2.0 ** -63 * (1 + 2.0 ** -52)]])
     ref = np.log(x)
     assert np.all(np.abs(log_unit(x) - ref) <= np.spacing(np.abs(ref)))
-    # the compiled twin (its exponent from the bits) gives the same bits, powers of two and 1 included
-    import numba as nb
-
-    from tiltcopter.engine.random import log_unit_nb
-
-    @nb.njit
-    def compiled(x, out):
-        for j in range(x.size):
-            out[j] = log_unit_nb(x[j])
-    x = np.concatenate([x, 2.0 ** -np.arange(64.0), 2.0 ** -np.arange(1.0, 64.0) * 1.5, [2.0 ** -63 * (1 + 2.0 ** -52)]])
-    out = np.empty_like(x)
-    compiled(x, out)
-    assert np.array_equal(out, log_unit(x))
+    assert log_unit(np.array([1.0]))[0] == 0.0 and log_unit(np.array([0.5]))[0] == -math.log(2.0)
     u = np.concatenate([rng.integers(0, 2 ** 53, 50000) * 2.0 ** -53, [0.0, 0.125, 0.25, 0.5, 0.75]])
     # libm's cos(2 pi u) rounds 2 pi u first, so allow its error in the argument too
     assert np.max(np.abs(cos_turn(u) - np.cos(2 * np.pi * u))) < 1e-15
@@ -47,12 +38,25 @@ def test_log_and_cos_within_one_ulp_of_libm():
     assert sin_turn(np.array([0.0, 0.25, 0.5, 0.75])).tolist() == [0.0, 1.0, 0.0, -1.0]
 
 
-def test_compiled_draws_equal_numpy_bit_for_bit_and_are_standard_normal():
+def test_draws_are_the_compiled_definition_and_are_standard_normal():
+    """``normals`` (the NumPy reference's and the set-up's draws) is the compiled scalar
+    definition, ``normal``, bit for bit, and the numbers are standard normal."""
     key = stream_key(7, 1)
     a = normals(key, 1000, 40000)
     b = np.empty(40000)
     normals_nb(np.uint64(key), 1000, b)
     assert np.array_equal(a, b)
+    # Box-Muller of the same uniforms in libm's log, sqrt, cos and sin: within a few ulp
+    from tiltcopter.engine.random import _G, _mix
+    m = np.arange(500, 20500, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        h1 = _mix(np.uint64(key) + (np.uint64(2) * m + np.uint64(1)) * np.uint64(_G))
+        h2 = _mix(np.uint64(key) + (np.uint64(2) * m + np.uint64(2)) * np.uint64(_G))
+    u1 = ((h1 >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53
+    u2 = (h2 >> np.uint64(11)).astype(float) * 2.0 ** -53
+    r = np.sqrt(-2.0 * np.log(u1))
+    for got, want in ((a[0::2], r * np.cos(2 * np.pi * u2)), (a[1::2], r * np.sin(2 * np.pi * u2))):
+        assert np.max(np.abs(got - want) / np.maximum(r, 1.0)) < 4e-15
     # mean, variance and the tails of a standard normal (4-sigma bounds on the estimators)
     n = a.size
     assert abs(a.mean()) < 4 / np.sqrt(n) and abs(a.var() - 1) < 4 * np.sqrt(2 / n)
@@ -116,11 +120,11 @@ def test_packing_kept_across_runs_takes_each_runs_wind_and_flags():
 
 
 @pytest.mark.parametrize("C", [1, 8])
-def test_sensor_draws_in_the_loop_are_numpys_bits(C):
+def test_sensor_draws_in_the_loop_are_the_definitions_bits(C):
     """The 12 normals of an IMU sample and the 3 of a pose sample's position that ``sense`` draws
     (one vehicle: the pairs of 8 samples at once, whatever order the samples come in; a chunk:
-    across vehicles) are the NumPy draws bit for bit: the kernels evaluate the definition's
-    polynomials in IEEE arithmetic, without fused multiply-adds."""
+    across vehicles, in vector lanes) are ``normals``' bit for bit: the polynomials' fused
+    multiply-adds are explicit, never LLVM's contraction by context."""
     from tiltcopter.engine import kernels as k
     from tiltcopter.engine.batch import tag_of
 

@@ -8,12 +8,12 @@ costs one hash pair, one log and one square root for two numbers.  A draw depend
 nothing but (seed, stream, index), so a vehicle's noise does not depend on the batch it is
 in, its position there, or how many numbers other components drew.
 
-``log``, ``cos`` and ``sin`` are this module's own branch-free forms (``log_unit``, ``cos_turn``, ``sin_turn``:
-within 1 ulp of libm), written once as NumPy and once compiled with the same operations in
-the same order, so the two give the same bits (``normals_nb``, ``normals_of_nb``: compiled
-without fast-math) and the compiled draw vectorises across vehicles.  The NumPy functions
-define the draws; ``normal`` is the compiled twin the kernels call, and there the polynomials
-contract into fused multiply-adds like the rest of a kernel (within an ulp or two of the bits).
+``log``, ``cos`` and ``sin`` are this module's own branch-free forms (``log_unit``, ``cos_turn``,
+``sin_turn``: within 1 ulp of libm), their polynomials in explicit fused multiply-adds
+(``_fma``), so that a draw has the same bits in scalar code and in every vector lane, and the
+compiled draw vectorises across vehicles.  The compiled scalar functions define the draws
+(``normal_pair``); NumPy has no fused multiply-add, so ``normals`` and ``normals_of``, which the
+NumPy reference engine and the set-up draw with, call them compiled (``normals_of_nb``).
 
 Draw indices per stream (``plant.sensors`` stream numbers): IMU ``0..5`` turn-on biases, then
 ``6 + 12 j + slot`` for sample ``j`` (slots as ``plant.sensors.imu_measure``); pose
@@ -27,6 +27,7 @@ import math
 import numba as nb
 import numpy as np
 from llvmlite import ir
+from numba.core import cgutils
 from numba.core import types as nbt
 from numba.extending import intrinsic
 
@@ -64,6 +65,31 @@ def sin_tail(z):
 def cos_tail(z):
     """``(cos r - 1) / r^2`` at ``z = r^2``: ``cos r = 1 + z cos_tail(z)``; as ``sin_tail``."""
     return _C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * (_C[5] + z * (_C[6] + z * _C[7]))))))
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``fma``): one instruction on FMA hardware and the same
+    bits in scalar code and in every vector lane, where contraction is LLVM's choice by context."""
+    if not all(isinstance(x, (nbt.Float, nbt.Integer)) for x in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        f8 = nbt.float64
+        v = [context.cast(builder, x, t, f8) for x, t in zip(args, signature.args)]
+        d = context.get_value_type(f8)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64")
+        return builder.call(fn, v)
+    return nbt.float64(a, b, c), codegen
+
+
+@nb.njit(forceinline=True, cache=True, error_model="numpy")
+def _tail(z, a):
+    """``a[0] + z (a[1] + ... + z a[7])`` (the series of ``sin_tail`` and ``cos_tail``) by Horner's
+    rule in fused multiply-adds: half the latency of a multiply then an add, and half the
+    instructions (the draws and ``kernels.mathlib.sincos``)."""
+    return _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, a[7], a[6]), a[5]), a[4]), a[3]), a[2]), a[1]),
+                a[0])
 
 
 sin_tail_nb = nb.njit(forceinline=True, cache=True, error_model="numpy")(sin_tail)
@@ -111,51 +137,6 @@ def _mix(z):
     return z ^ (z >> np.uint64(31))
 
 
-def log_unit(x: np.ndarray) -> np.ndarray:
-    """Natural log of ``x`` in ``[2^-63, 1]``, elementwise, within 1 ulp (the definition ``normal`` compiles)."""
-    x = np.array(x, dtype=float)
-    e = np.zeros_like(x)
-    for sh in (32, 16, 8, 4, 2, 1):      # x -> [1/2, 1) by exact powers of two
-        small = x < 2.0 ** -sh
-        x = np.where(small, x * 2.0 ** sh, x)
-        e = np.where(small, e - sh, e)
-    low = x < _SQRT_HALF
-    x = np.where(low, x + x, x)
-    e = np.where(low, e - 1.0, e)
-    f = x - 1.0
-    s = f / (2.0 + f)
-    z = s * s
-    w = z * z
-    t1 = w * (_LG[1] + w * (_LG[3] + w * _LG[5]))
-    t2 = z * (_LG[0] + w * (_LG[2] + w * (_LG[4] + w * _LG[6])))
-    R = t2 + t1
-    hfsq = 0.5 * f * f
-    return e * _LN2_HI - ((hfsq - (s * (hfsq + R) + e * _LN2_LO)) - f)
-
-
-def cos_turn(u: np.ndarray) -> np.ndarray:
-    """``cos(2 pi u)`` for ``u`` in ``[0, 1]`` with ``u`` a multiple of 2^-53, elementwise, within 1 ulp;
-    reduced exactly in turns (quarter ``n``, ``u - n/4`` exact)."""
-    return _sincos_turn(u)[1]
-
-
-def sin_turn(u: np.ndarray) -> np.ndarray:
-    """``sin(2 pi u)`` as ``cos_turn``."""
-    return _sincos_turn(u)[0]
-
-
-def _sincos_turn(u):
-    u = np.asarray(u, dtype=float)
-    n = np.floor(4.0 * u + 0.5)
-    r = (u - 0.25 * n) * _TWO_PI
-    z = r * r
-    s = r + r * z * sin_tail(z)
-    c = 1.0 + z * cos_tail(z)
-    q = n - 4.0 * np.floor(n * 0.25)
-    return (np.where(q == 0.0, s, np.where(q == 1.0, c, np.where(q == 2.0, -s, -c))),
-            np.where(q == 0.0, c, np.where(q == 1.0, -s, np.where(q == 2.0, -c, s))))
-
-
 def normals(key: int, start: int, count: int) -> np.ndarray:
     """Draws ``start .. start + count - 1`` of the stream ``key``, (count,)."""
     return normals_of(np.array([key], dtype=np.uint64), start, count)[0]
@@ -163,16 +144,36 @@ def normals(key: int, start: int, count: int) -> np.ndarray:
 
 def normals_of(keys, start: int, count: int) -> np.ndarray:
     """Draws ``start .. start + count - 1`` of each stream in ``keys`` ((B,) uint64), (B, count)."""
-    idx = np.arange(start, start + count, dtype=np.uint64)[None, :]
-    m = idx >> np.uint64(1)
-    k = np.asarray(keys, dtype=np.uint64)[:, None]
-    with np.errstate(over="ignore"):
-        h1 = _mix(k + (np.uint64(2) * m + np.uint64(1)) * np.uint64(_G))
-        h2 = _mix(k + (np.uint64(2) * m + np.uint64(2)) * np.uint64(_G))
-    u1 = ((h1 >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53
-    u2 = (h2 >> np.uint64(11)).astype(float) * 2.0 ** -53
-    s, c = _sincos_turn(u2)
-    return np.sqrt(-2.0 * log_unit(u1)) * np.where((idx & np.uint64(1)) == 0, c, s)
+    k = np.ascontiguousarray(keys, dtype=np.uint64).reshape(-1)
+    out = np.empty((k.shape[0], count))
+    normals_of_nb(k, start, out)
+    return out
+
+
+def log_unit(x) -> np.ndarray:
+    """Natural log of ``x`` in ``[2^-63, 1]``, elementwise, within 1 ulp: the draws' ``log_unit_nb``."""
+    x = np.ascontiguousarray(x, dtype=float)
+    out = np.empty_like(x)
+    _log_unit_array(x.reshape(-1), out.reshape(-1))
+    return out
+
+
+def cos_turn(u) -> np.ndarray:
+    """``cos(2 pi u)`` for ``u`` in ``[0, 1]`` with ``u`` a multiple of 2^-53, elementwise, within 1 ulp;
+    reduced exactly in turns (quarter ``n``, ``u - n/4`` exact): the draws' ``sincos_turn_nb``."""
+    return _sincos_turn(u)[1]
+
+
+def sin_turn(u) -> np.ndarray:
+    """``sin(2 pi u)`` as ``cos_turn``."""
+    return _sincos_turn(u)[0]
+
+
+def _sincos_turn(u):
+    u = np.ascontiguousarray(u, dtype=float)
+    s, c = np.empty_like(u), np.empty_like(u)
+    _sincos_turn_array(u.reshape(-1), s.reshape(-1), c.reshape(-1))
+    return s, c
 
 
 @nb.njit(forceinline=True, cache=True)
@@ -200,9 +201,8 @@ def _from_bits(typingctx, i):
 
 @nb.njit(forceinline=True, cache=True, error_model="numpy")
 def log_unit_nb(x):
-    """Compiled twin of ``log_unit`` (scalar, branch-free; the same bits for ``x`` in ``[2^-63, 1]``)."""
-    # x = 2^e m, m in [1/2, 1), from the bits (x is normal): log_unit's six exact scalings give
-    # the same m and e; here in three integer operations that vectorise
+    """Natural log of ``x`` in ``[2^-63, 1]`` within 1 ulp (scalar, branch-free)."""
+    # x = 2^e m, m in [1/2, 1), from the bits (x is normal): three integer operations that vectorise
     bits = _as_bits(x)
     e = float(np.int64(bits >> np.uint64(52))) - 1022.0
     x = _from_bits((bits & np.uint64(0x000FFFFFFFFFFFFF)) | np.uint64(0x3FE0000000000000))
@@ -213,21 +213,21 @@ def log_unit_nb(x):
     s = f / (2.0 + f)
     z = s * s
     w = z * z
-    t1 = w * (_LG[1] + w * (_LG[3] + w * _LG[5]))
-    t2 = z * (_LG[0] + w * (_LG[2] + w * (_LG[4] + w * _LG[6])))
+    t1 = w * _fma(w, _fma(w, _LG[5], _LG[3]), _LG[1])
+    t2 = z * _fma(w, _fma(w, _fma(w, _LG[6], _LG[4]), _LG[2]), _LG[0])
     R = t2 + t1
     hfsq = 0.5 * f * f
-    return e * _LN2_HI - ((hfsq - (s * (hfsq + R) + e * _LN2_LO)) - f)
+    return e * _LN2_HI - ((hfsq - _fma(s, hfsq + R, e * _LN2_LO)) - f)
 
 
 @nb.njit(forceinline=True, cache=True, error_model="numpy")
 def sincos_turn_nb(u):
-    """Compiled twin of ``(sin_turn, cos_turn)`` (scalar, branch-free)."""
+    """``(sin 2 pi u, cos 2 pi u)`` (scalar, branch-free; ``cos_turn``)."""
     n = np.floor(4.0 * u + 0.5)
     r = (u - 0.25 * n) * _TWO_PI
     z = r * r
-    s = r + r * z * sin_tail_nb(z)
-    c = 1.0 + z * cos_tail_nb(z)
+    s = _fma(r * z, _tail(z, _S), r)
+    c = _fma(z, _tail(z, _C), 1.0)
     q = n - 4.0 * np.floor(n * 0.25)
     return ((s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))),
             (c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))))
@@ -235,7 +235,7 @@ def sincos_turn_nb(u):
 
 @nb.njit(forceinline=True, cache=True, error_model="numpy")
 def normal_pair(key, m):
-    """Draws ``2m`` and ``2m + 1`` (``m`` int) of the stream ``key`` (uint64): the twin of ``normals``."""
+    """Draws ``2m`` and ``2m + 1`` (``m`` int) of the stream ``key`` (uint64): the definition."""
     mm = np.uint64(m)
     h1 = _mix_nb(key + (np.uint64(2) * mm + np.uint64(1)) * np.uint64(_G))
     h2 = _mix_nb(key + (np.uint64(2) * mm + np.uint64(2)) * np.uint64(_G))
@@ -248,8 +248,8 @@ def normal_pair(key, m):
 
 @nb.njit(forceinline=True, cache=True, error_model="numpy")
 def normal(key, n):
-    """Draw ``n`` (int) of the stream ``key`` (uint64): the twin of ``normals`` (half of a
-    ``normal_pair``; draw whole pairs where the indices allow)."""
+    """Draw ``n`` (int) of the stream ``key`` (uint64): half of a ``normal_pair`` (draw whole
+    pairs where the indices allow)."""
     even, odd = normal_pair(key, n >> 1)
     return even if n & 1 == 0 else odd
 
@@ -263,8 +263,19 @@ def normals_nb(key, start, out):
 
 @nb.njit(cache=True, error_model="numpy", fastmath=False)
 def normals_of_nb(keys, start, out):
-    """``out[b, j] = normal(keys[b], start + j)``: ``normals_of`` compiled (a batch's set-up
-    draws; the NumPy form costs a third of a millisecond even for one vehicle)."""
+    """``out[b, j] = normal(keys[b], start + j)`` (``normals_of``; a batch's set-up draws)."""
     for b in range(out.shape[0]):
         for j in range(out.shape[1]):
             out[b, j] = normal(keys[b], start + j)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _log_unit_array(x, out):
+    for j in range(x.shape[0]):
+        out[j] = log_unit_nb(x[j])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _sincos_turn_array(u, s, c):
+    for j in range(u.shape[0]):
+        s[j], c[j] = sincos_turn_nb(u[j])

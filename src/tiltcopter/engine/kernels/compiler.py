@@ -15,6 +15,8 @@ from numba.core.typed_passes import NativeLowering
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from ..random import _fma
+
 __all__ = [
     "LEAVES",
     "L_ALLOCATE_CHUNK",
@@ -188,22 +190,6 @@ def _opaque(typingctx, x):
         ty = v.type
         return builder.asm(ir.FunctionType(ty, [ty]), "", "=r,0", [v], False)
     return types.intp(x), codegen
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once (LLVM's ``fma``): one instruction on FMA hardware and the same
-    bits in scalar code and in every vector lane, where contraction is LLVM's choice by context."""
-    if not all(isinstance(x, (types.Float, types.Integer)) for x in (a, b, c)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        f8 = types.float64
-        v = [context.cast(builder, x, t, f8) for x, t in zip(args, signature.args)]
-        d = context.get_value_type(f8)
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64")
-        return builder.call(fn, v)
-    return types.float64(a, b, c), codegen
 
 
 PLUG_ARRAYS = 6

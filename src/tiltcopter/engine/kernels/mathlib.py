@@ -8,7 +8,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..random import _C, _S
+from ..random import _C, _S, _tail
 from .compiler import _OPT, _fma
 
 __all__ = ["SMALL_TURN", "_AP", "_AQ", "_MOREBITS", "_PIO2_1", "_PIO2_2", "_PIO2_3", "_TWO_OVER_PI", "_clip",
@@ -31,18 +31,9 @@ _TWO_OVER_PI = 6.36619772367581382433e-01
 
 
 @nb.njit(forceinline=True, **_OPT)
-def _tail(z, a):
-    """``a[0] + z (a[1] + ... + z a[7])`` (the series of ``random.sin_tail`` and ``cos_tail``) by
-    Horner's rule in fused multiply-adds: half the latency of a multiply then an add."""
-    return _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, _fma(z, a[7], a[6]), a[5]), a[4]), a[3]), a[2]), a[1]),
-                a[0])
-
-
-@nb.njit(forceinline=True, **_OPT)
 def sincos(x):
     """``(sin x, cos x)`` within 2 ulp of libm for ``|x| < 1e6`` rad; branch-free so it vectorises.
-    The series in fused multiply-adds (``_tail``), 1.5x faster than the random draws' plain
-    ones (``random.sin_tail``), which keep NumPy's bits."""
+    The series in fused multiply-adds (``random._tail``, as the draws')."""
     n = np.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
     z = r * r
