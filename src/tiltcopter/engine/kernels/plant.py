@@ -932,7 +932,11 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
     C = len(tag[0])
     N = len(tag[1])
     NA = tag[2]
-    n = (13 + 6 * N) * C
+    # a chunk's stage sums over the body's and the live rotors' fields only (NA of the N slots
+    # in each of a rotor's 6 fields; a multiple of 8, so no scalar remainder): 10 ns of a
+    # vehicle-step at NA = 4; one vehicle's over all (61 fields: one loop beats six of NA)
+    nb = 13 * C if C > 1 else (13 + 6 * N) * C
+    nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
     h = dt / 2
     ok = _fr_kept(N, C)
     os_ = _fr_stage(N, C)
@@ -940,13 +944,18 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
         Kp = K1 if st == 0 else (K2 if st == 1 else K3)
         Kn = K2 if st == 0 else (K3 if st == 1 else K4)
         c = h if st < 2 else dt
-        for j in range(n):
+        for j in range(nb):
             ZS[j] = _fma(c, Kp[j], Z[j])
+        if C > 1:
+            for f in range(6):
+                Zf, Kf, f0 = _at(Z, (13 + f * N) * C), _at(Kp, (13 + f * N) * C), (13 + f * N) * C
+                for j in range(nl):
+                    _st(ZS, f0 + j, _fma(c, Kf[j], Zf[j]))
         far = 0     # a count (a max would not vectorise); NaN counts as near and stays NaN
         if not mode & MODE_NEAR:
-            for j in range(13 * C, (13 + N) * C):
+            for j in range(13 * C, 13 * C + NA * C):
                 far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
-            for j in range((13 + 2 * N) * C, (13 + 3 * N) * C):
+            for j in range((13 + 2 * N) * C, (13 + 2 * N + NA) * C):
                 far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
         if far == 0:
             _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, Z, ok)
@@ -967,6 +976,12 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
                         FR[fs], FR[fs + N * C] = FR[fk], FR[fk + N * C]
         _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, ZB, os_)
     s = dt / 6
-    for j in range(n):
+    for j in range(nb):
         Z[j] = _fma(s, K1[j] + 2.0 * (K2[j] + K3[j]) + K4[j], Z[j])
+    if C > 1:
+        for f in range(6):
+            f0 = (13 + f * N) * C
+            Zf, A1, A2, A3, A4 = _at(Z, f0), _at(K1, f0), _at(K2, f0), _at(K3, f0), _at(K4, f0)
+            for j in range(nl):
+                _st(Z, f0 + j, _fma(s, A1[j] + 2.0 * (A2[j] + A3[j]) + A4[j], Zf[j]))
     project(tag, Z, P, U)
