@@ -26,7 +26,9 @@ from .compiler import (
     L_TRUE_MEASUREMENT,
     L_WIND_ADVANCE,
     L_WIND_SET,
+    _at,
     _by_address,
+    _opaque,
     _plug,
 )
 from .controller import control_update, esc
@@ -75,10 +77,16 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     # first branch-free passes (they vectorise): is any field of the chunk not finite, is any
     # running vehicle outside?  (A loop over a vehicle's fields inside the loop across vehicles
     # kept that one scalar; a vehicle that stopped not finite sends the chunk to the exact pass.)
-    # the whole state in one loop of a constant length: the padding rotors' fields are 0
+    # the body's fields in one loop and the live rotors' in six, a multiple of 8 for a chunk (as
+    # ``rk4_step``'s sums): half the fields at NA = 4
     nf = 0
-    for j in range((13 + 6 * N) * C):
+    for j in range(13 * C):
         nf += 0 if abs(Z[j]) < math.inf else 1
+    nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
+    for f in range(6):
+        Zf = _at(Z, (13 + f * N) * C)
+        for j in range(nl):
+            nf += 0 if abs(Zf[j]) < math.inf else 1
     bad = 0
     alive = 0
     for b in range(C):
