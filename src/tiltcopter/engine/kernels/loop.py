@@ -77,16 +77,18 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     # first branch-free passes (they vectorise): is any field of the chunk not finite, is any
     # running vehicle outside?  (A loop over a vehicle's fields inside the loop across vehicles
     # kept that one scalar; a vehicle that stopped not finite sends the chunk to the exact pass.)
-    # the body's fields in one loop and the live rotors' in six, a multiple of 8 for a chunk (as
-    # ``rk4_step``'s sums): half the fields at NA = 4
+    # a chunk: the body's fields in one loop and the live rotors' in six, a multiple of 8 (as
+    # ``rk4_step``'s sums; half the fields at NA = 4); one vehicle: all 61 in one loop (15 against
+    # 22 ns in six of NA); the padding rotors' fields are 0
     nf = 0
-    for j in range(13 * C):
+    for j in range(13 * C if C > 1 else 13 + 6 * N):
         nf += 0 if abs(Z[j]) < math.inf else 1
-    nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
-    for f in range(6):
-        Zf = _at(Z, (13 + f * N) * C)
-        for j in range(nl):
-            nf += 0 if abs(Zf[j]) < math.inf else 1
+    if C > 1:
+        nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
+        for f in range(6):
+            Zf = _at(Z, (13 + f * N) * C)
+            for j in range(nl):
+                nf += 0 if abs(Zf[j]) < math.inf else 1
     bad = 0
     alive = 0
     for b in range(C):
