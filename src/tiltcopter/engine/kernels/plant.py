@@ -953,10 +953,12 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
                     _st(ZS, f0 + j, _fma(c, Kf[j], Zf[j]))
         far = 0     # a count (a max would not vectorise); NaN counts as near and stays NaN
         if not mode & MODE_NEAR:
-            for j in range(13 * C, 13 * C + NA * C):
-                far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
-            for j in range((13 + 2 * N) * C, (13 + 2 * N + NA) * C):
-                far += 1 if abs(ZS[j] - Z[j]) > SMALL_TURN else 0
+            # the live alpha and beta angles, through views (an index from a run-time start took
+            # Numba's wraparound of negative indices, and the loop gathers)
+            for f0 in (13 * C, (13 + 2 * N) * C):
+                ZSf, Zf = _at(ZS, f0), _at(Z, f0)
+                for j in range(NA * C):
+                    far += 1 if abs(ZSf[j] - Zf[j]) > SMALL_TURN else 0
         if far == 0:
             _derivative(tag, ZS, P, U, Kn, WR, FR, FW, mode, TAB, Z, ok)
             continue
