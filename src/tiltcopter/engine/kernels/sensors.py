@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import normal_pair
-from .compiler import _LEAF, _opaque
+from .compiler import _LEAF, _at, _opaque, _st
 from .layout import (
     BIAS_IMU,
     BIAS_IMU_AT,
@@ -44,12 +44,16 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     ``imu_measure``; the accelerometer and the bias step follow the first RK4 stage)."""
     C = len(tag[0])
     slot = k % (D + 1)
+    # the ring's entries at a run-time slot through an offset known non-negative (``_st``, ``_at``):
+    # indexed, Numba's wraparound of negative indices made the pose sample's loads gathers
+    r0 = slot * 7 * C
     for f in range(7):
         for b in range(C):
-            RING[(slot * 7 + f) * C + b] = Z[f * C + b]
+            _st(RING, r0 + f * C + b, Z[f * C + b])
     if k % pose_every == 0:
         j = k // pose_every
         src = (k - D) % (D + 1) if k >= D else (k + 1) % (D + 1)
+        Rs = _at(RING, src * 7 * C)
         o = 0
         if C == 1:
             # one vehicle draws the pairs of 8 pose samples at once (as the IMU's below)
@@ -73,7 +77,7 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
                 n4, n5 = normal_pair(key, 3 * j + 2)
             sp, sq = P[V_SIGP * C + b], P[V_SIGQ * C + b]
             for f in range(3):
-                pm = RING[(src * 7 + f) * C + b] + sp * (n0 if f == 0 else (n1 if f == 1 else n2))
+                pm = Rs[f * C + b] + sp * (n0 if f == 0 else (n1 if f == 1 else n2))
                 Y[(13 + f) * C + b] = 0.0 if j == 0 else (pm - Y[(16 + f) * C + b]) / pose_dt
                 Y[(16 + f) * C + b] = pm
                 Y[f * C + b] = pm
@@ -82,8 +86,7 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
             sh, ch = sincos(0.5 * th)
             s = 0.5 if th == 0.0 else sh / th
             qx2, qy2, qz2, qw2 = s * r0, s * r1, s * r2, ch
-            px, py, pz, pw = (RING[(src * 7 + 3) * C + b], RING[(src * 7 + 4) * C + b],
-                              RING[(src * 7 + 5) * C + b], RING[(src * 7 + 6) * C + b])
+            px, py, pz, pw = Rs[3 * C + b], Rs[4 * C + b], Rs[5 * C + b], Rs[6 * C + b]
             Y[3 * C + b] = pw * qx2 + px * qw2 + py * qz2 - pz * qy2
             Y[4 * C + b] = pw * qy2 - px * qz2 + py * qw2 + pz * qx2
             Y[5 * C + b] = pw * qz2 + px * qy2 - py * qx2 + pz * qw2
