@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import cos_tail_nb, sin_tail_nb
-from .compiler import _LEAF, _OPT, _opaque
+from .compiler import _LEAF, _OPT, _at, _opaque, _st
 from .layout import (
     V_EST,
     V_G,
@@ -118,13 +118,15 @@ def _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     n = D + 1
     c = max(k - D, 0)
     live = min(k, max(c, k + pose_every - D))
-    rc = Y_ERING + 10 * cs
+    # the ring's entries at run-time slots through offsets known non-negative (``_at`` to read,
+    # ``_st`` to write): indexed, Numba's wraparound of negative indices made them gathers
+    Rc = _at(Y, (Y_ERING + 10 * cs) * C)
     for b in range(b0, b1):
-        ep0 = Y[b] - Y[rc * C + b]
-        ep1 = Y[C + b] - Y[(rc + 1) * C + b]
-        ep2 = Y[2 * C + b] - Y[(rc + 2) * C + b]
-        ex, ey, ez, ew = _qmul(Y[3 * C + b], Y[4 * C + b], Y[5 * C + b], Y[6 * C + b], -Y[(rc + 3) * C + b],
-                               -Y[(rc + 4) * C + b], -Y[(rc + 5) * C + b], Y[(rc + 6) * C + b])
+        ep0 = Y[b] - Rc[b]
+        ep1 = Y[C + b] - Rc[C + b]
+        ep2 = Y[2 * C + b] - Rc[2 * C + b]
+        ex, ey, ez, ew = _qmul(Y[3 * C + b], Y[4 * C + b], Y[5 * C + b], Y[6 * C + b], -Rc[3 * C + b],
+                               -Rc[4 * C + b], -Rc[5 * C + b], Rc[6 * C + b])
         nv = math.sqrt(ex * ex + ey * ey + ez * ez)
         sg = -1.0 if ew < 0 else 1.0
         fac = 2.0 * atan2v(nv, abs(ew)) / (1.0 if nv == 0.0 else nv) * sg     # 0 where nv = 0
@@ -141,15 +143,19 @@ def _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, b0, b1, pose_every):
     rs = live % n
     for s in range(live, k + 1):
         ts = (s - c) * dt
-        r = Y_ERING + 10 * rs
+        r0 = (Y_ERING + 10 * rs) * C
+        Rs = _at(Y, r0)
         for f in range(3):
             for b in range(b0, b1):
-                Y[(r + f) * C + b] = Y[(r + f) * C + b] + ES[(18 + f) * C + b] + ES[(21 + f) * C + b] * ts
-                Y[(r + 7 + f) * C + b] = Y[(r + 7 + f) * C + b] + ES[(21 + f) * C + b]
+                _st(Y, r0 + f * C + b, Rs[f * C + b] + ES[(18 + f) * C + b] + ES[(21 + f) * C + b] * ts)
+                _st(Y, r0 + (7 + f) * C + b, Rs[(7 + f) * C + b] + ES[(21 + f) * C + b])
         for b in range(b0, b1):
-            rx, ry, rz, rw = _qmul(ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b], Y[(r + 3) * C + b],
-                                   Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b])
-            Y[(r + 3) * C + b], Y[(r + 4) * C + b], Y[(r + 5) * C + b], Y[(r + 6) * C + b] = rx, ry, rz, rw
+            rx, ry, rz, rw = _qmul(ES[24 * C + b], ES[25 * C + b], ES[26 * C + b], ES[27 * C + b], Rs[3 * C + b],
+                                   Rs[4 * C + b], Rs[5 * C + b], Rs[6 * C + b])
+            _st(Y, r0 + 3 * C + b, rx)
+            _st(Y, r0 + 4 * C + b, ry)
+            _st(Y, r0 + 5 * C + b, rz)
+            _st(Y, r0 + 6 * C + b, rw)
         rs = rs + 1 if rs + 1 < n else 0
 
 
@@ -205,14 +211,16 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
                 _propagate(Y, P, b, C, dt, ES, True)
+            r0 = (Y_ERING + 10 * slot) * C      # the ring's entry (``_correct_chunk``'s views)
             for f in range(10):
                 for b in range(C):
-                    Y[(Y_ERING + 10 * slot + f) * C + b] = ES[(18 + f) * C + b]
+                    _st(Y, r0 + f * C + b, ES[(18 + f) * C + b])
             if pose:
                 _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, 0, nc, pose_every)
+            Rk = _at(Y, r0)
             for f in range(10):
                 for b in range(C):
-                    Y[(Y_EP + f) * C + b] = Y[(Y_ERING + 10 * slot + f) * C + b]
+                    Y[(Y_EP + f) * C + b] = Rk[f * C + b]
             for f in range(7):
                 for b in range(C):
                     Y[f * C + b] = Y[(Y_EP + f) * C + b]
@@ -254,15 +262,17 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
             continue
         _propagate(Y, P, b, C, dt, ES, False)
+        r0 = (Y_ERING + 10 * slot) * C      # the ring's entry (``_correct_chunk``'s views)
         for f in range(10):
-            Y[ring(slot, f)] = ES[(18 + f) * C + b]
+            _st(Y, r0 + f * C + b, ES[(18 + f) * C + b])
         if pose:
             _correct_chunk(tag, k, P, Y, D, T, dt, cs, ES, b, b + 1, pose_every)
+        Rk = _at(Y, r0)
         for f in range(10):
-            Y[(Y_EP + f) * C + b] = Y[ring(slot, f)]
+            Y[(Y_EP + f) * C + b] = Rk[f * C + b]
         for f in range(7):
-            Y[f * C + b] = Y[ring(slot, f)]
+            Y[f * C + b] = Rk[f * C + b]
         for f in range(3):
-            Y[(13 + f) * C + b] = Y[ring(slot, 7 + f)]
+            Y[(13 + f) * C + b] = Rk[(7 + f) * C + b]
         if pose:
             _correct_biases(tag, P, Y, T, ES, b, b + 1, k * dt)
