@@ -5,6 +5,7 @@ address (``_by_address``)."""
 from __future__ import annotations
 
 import llvmlite.binding as ll
+import numba as nb
 from llvmlite import ir
 from numba.core import cgutils, types
 from numba.core import config as nb_config
@@ -48,6 +49,7 @@ __all__ = [
     "_by_address",
     "_chunk_width",
     "_fma",
+    "_lanes",
     "_opaque",
     "_plug",
     "_st",
@@ -190,6 +192,17 @@ def _opaque(typingctx, x):
         ty = v.type
         return builder.asm(ir.FunctionType(ty, [ty]), "", "=r,0", [v], False)
     return types.intp(x), codegen
+
+
+@nb.njit(forceinline=True, cache=True)
+def _lanes(n, C):
+    """``n`` (a multiple of the chunk width ``C``: a chunk's fields) as the bound of a loop across
+    the chunk, through ``_opaque`` so that LLVM does not unroll it in full; for ``C = 8`` written
+    ``_opaque(n >> 3) << 3``, still hidden but known a multiple of 8, so the 8-wide vector body
+    needs no scalar remainder.  One vehicle's bound stays the plain ``n``."""
+    if C == 1:
+        return n
+    return _opaque(n >> 3) << 3 if C % 8 == 0 else _opaque(n)
 
 
 PLUG_ARRAYS = 6

@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import cos_tail_nb, sin_tail_nb
-from .compiler import _LEAF, _OPT, _at, _opaque, _st
+from .compiler import _LEAF, _OPT, _at, _lanes, _st
 from .layout import (
     V_EST,
     V_G,
@@ -207,7 +207,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
         if plain:
             # across the chunk with a bound LLVM cannot unroll (``_opaque``), so that the loop
             # vectoriser takes these loops across the vehicles
-            nc = _opaque(C >> 3) << 3 if C % 8 == 0 else _opaque(C)    # a multiple of 8: no remainder
+            nc = _lanes(C, C)
             for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
                 _propagate(Y, P, b, C, dt, ES, True)

@@ -28,7 +28,7 @@ from .compiler import (
     L_WIND_SET,
     _at,
     _by_address,
-    _opaque,
+    _lanes,
     _plug,
 )
 from .controller import control_update, esc
@@ -84,7 +84,7 @@ def _check_exit(tag, Z, X0, status, t_exit, t, limits):
     for j in range(13 * C if C > 1 else 13 + 6 * N):
         nf += 0 if abs(Z[j]) < math.inf else 1
     if C > 1:
-        nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
+        nl = _lanes(NA * C, C)
         for f in range(6):
             Zf = _at(Z, (13 + f * N) * C)
             for j in range(nl):

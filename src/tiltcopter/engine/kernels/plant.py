@@ -9,7 +9,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .compiler import _LEAF, _OPT, _at, _fma, _opaque, _plug, _st
+from .compiler import _LEAF, _OPT, _at, _fma, _lanes, _plug, _st
 from .layout import (
     M_CV,
     M_DYN,
@@ -217,7 +217,7 @@ def _trig(tag, NA, Z, FR, o):
     for the loop vectoriser (34 ns unrolled)."""
     C = len(tag[0])
     N = len(tag[1])
-    nc = _opaque(C >> 3) << 3 if C % 8 == 0 else C
+    nc = _lanes(C, C)
     for i in range(NA):
         Zi, f0 = _at(Z, i * C), o + i * C  # the rotor's slot (``_rotor``)
         for b in range(nc):
@@ -936,7 +936,7 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
     # in each of a rotor's 6 fields; a multiple of 8, so no scalar remainder): 10 ns of a
     # vehicle-step at NA = 4; one vehicle's over all (61 fields: one loop beats six of NA)
     nb = 13 * C if C > 1 else (13 + 6 * N) * C
-    nl = _opaque(NA * C >> 3) << 3 if C % 8 == 0 else NA * C
+    nl = _lanes(NA * C, C)
     h = dt / 2
     ok = _fr_kept(N, C)
     os_ = _fr_stage(N, C)

@@ -8,7 +8,7 @@ import math
 import numba as nb
 
 from ..random import normal_pair
-from .compiler import _LEAF, _at, _opaque, _st
+from .compiler import _LEAF, _at, _lanes, _st
 from .layout import (
     BIAS_IMU,
     BIAS_IMU_AT,
@@ -113,7 +113,7 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
             # across the chunk with a bound LLVM cannot unroll (``_opaque``): unrolled, its six draws
             # were vectorised instead (in 8 lanes, their stores scattered); known a multiple of 8, it
             # needs no scalar remainder after the 8-wide body (43-48 -> 38-39 ns per vehicle-step)
-            nc = _opaque(C >> 3) << 3 if C % 8 == 0 else _opaque(C)
+            nc = _lanes(C, C)
             for s in range(6):
                 for b in range(nc):
                     BIAS[(6 + 2 * s) * C + b], BIAS[(7 + 2 * s) * C + b] = normal_pair(KEY[b], 3 + 6 * j + s)
