@@ -194,6 +194,7 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
     slot = k % n
     # ring slot of the step the pose sample was taken at, c = max(k - D, 0)
     cs = 0 if k < D else (slot + 1 if slot + 1 < n else 0)
+    r0 = (Y_ERING + 10 * slot) * C      # this step's ring entry (``_correct_chunk``'s views)
     if C > 1 and k > 0:
         # every vehicle on, not estimated yet and turning less than 2 rad in the step (the
         # rotation's series alone, not both forms blended): the chunk steps in loops across
@@ -205,13 +206,12 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             turn = (w0 * dt) * (w0 * dt) + (w1 * dt) * (w1 * dt) + (w2 * dt) * (w2 * dt)
             plain &= (P[V_EST * C + b] > 0.5) & (Y[Y_EK * C + b] != k + 1) & (turn <= 4.0)
         if plain:
-            # across the chunk with a bound LLVM cannot unroll (``_opaque``), so that the loop
+            # across the chunk with a bound LLVM cannot unroll (``_lanes``), so that the loop
             # vectoriser takes these loops across the vehicles
             nc = _lanes(C, C)
             for b in range(nc):
                 Y[Y_EK * C + b] = k + 1
                 _propagate(Y, P, b, C, dt, ES, True)
-            r0 = (Y_ERING + 10 * slot) * C      # the ring's entry (``_correct_chunk``'s views)
             for f in range(10):
                 for b in range(C):
                     _st(Y, r0 + f * C + b, ES[(18 + f) * C + b])
@@ -262,7 +262,6 @@ def estimate(tag, k, P, Y, D, pose_every, dt, ES):
             Y[Y_EW * C + b], Y[(Y_EW + 1) * C + b], Y[(Y_EW + 2) * C + b] = gx, gy, gz
             continue
         _propagate(Y, P, b, C, dt, ES, False)
-        r0 = (Y_ERING + 10 * slot) * C      # the ring's entry (``_correct_chunk``'s views)
         for f in range(10):
             _st(Y, r0 + f * C + b, ES[(18 + f) * C + b])
         if pose:
