@@ -84,12 +84,13 @@ def compiled_sources() -> list[str]:
 
 
 def source_stamp() -> str:
-    """A digest of the compiled sources' names, sizes and modification times (and Numba's version)."""
+    """A digest of the compiled sources' names, sizes and modification times (and Numba's version,
+    and the test setting ``kernels.compiler.LEAN_POISON``)."""
     import hashlib
 
     import numba
 
-    h = hashlib.sha1(numba.__version__.encode())
+    h = hashlib.sha1(numba.__version__.encode() + os.environ.get("TILTCOPTER_LEAN_POISON", "").encode())
     for path in compiled_sources():
         st = os.stat(path)
         h.update(f"{os.path.relpath(path, PACKAGE)}:{st.st_mtime_ns}:{st.st_size};".encode())

@@ -4,6 +4,8 @@ address (``_by_address``)."""
 
 from __future__ import annotations
 
+import os
+
 import llvmlite.binding as ll
 import numba as nb
 from llvmlite import ir
@@ -290,6 +292,40 @@ L_CHECK_EXIT = OPT_LEAF + 13
 TYPED: dict = {}    # leaf name -> the argument types its callers passed (each a compiled signature)
 
 
+# an array's fields (Numba's data model: meminfo, parent, nitems, itemsize, data, shape, strides)
+# that a leaf reads: it counts no references (meminfo), boxes nothing (parent), and indexes a C
+# array from its shape (itemsize and strides are read only for other layouts)
+_LEAF_READS = frozenset({2, 4, 5})
+_LEAF_READS_A = frozenset({2, 4, 5, 6})
+# for a test: $TILTCOPTER_LEAN_POISON (an integer) fills those fields instead, an address and sizes
+# that would crash or change the numbers were a leaf to read them (tests/test_leaf_calls.py)
+_POISON = os.environ.get("TILTCOPTER_LEAN_POISON")
+LEAN_POISON = int(_POISON, 0) if _POISON else None
+
+
+def _lean(builder, ty, val):
+    """``val`` (of type ``ty``) as passed to a leaf: an array's fields that the leaf does not read
+    undefined, so that the call stores nothing for them (each array is 7 words of arguments,
+    most of them on the stack: about 1 ns an array, of some 65 a chunk's step passes)."""
+    if not isinstance(ty, types.Array):
+        return val
+    keep = _LEAF_READS if ty.layout == "C" else _LEAF_READS_A
+    out = ir.Constant(val.type, ir.Undefined)
+    for j, el in enumerate(val.type.elements):
+        if j in keep:
+            f = builder.extract_value(val, j)
+        elif LEAN_POISON is None:
+            continue
+        elif isinstance(el, ir.PointerType):
+            f = builder.inttoptr(ir.Constant(ir.IntType(64), LEAN_POISON), el)
+        elif isinstance(el, ir.ArrayType):
+            f = ir.Constant(el, [ir.Constant(el.element, LEAN_POISON)] * el.count)
+        else:
+            f = ir.Constant(el, LEAN_POISON)
+        out = builder.insert_value(out, f, j)
+    return out
+
+
 def _by_address(disp):
     """An intrinsic ``call(addr, *args)`` that calls the compiled ``disp`` for the types of
     ``args`` at address ``addr`` (Numba's calling convention, an error status passed on),
@@ -312,7 +348,7 @@ def _by_address(disp):
         def codegen(context, builder, signature, cargs):
             fnty = context.call_conv.get_function_type(sig.return_type, sig.args)
             fn = builder.inttoptr(cargs[0], fnty.as_pointer())
-            vals = [context.cast(builder, v, a, t)
+            vals = [_lean(builder, t, context.cast(builder, v, a, t))
                     for v, a, t in zip(cgutils.unpack_tuple(builder, cargs[1]), args, sig.args)]
             status, out = context.call_conv.call_function(builder, fn, sig.return_type, sig.args, vals)
             with cgutils.if_unlikely(builder, status.is_error):
