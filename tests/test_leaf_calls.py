@@ -1,6 +1,6 @@
-"""The loop's calls of its leaf kernels pass only the array fields a leaf reads (data, length,
+"""The loop's calls of its leaf kernels pass only the array fields a leaf reads (data and
 shape; strides for a non-contiguous layout); the others are left undefined, which saves the
-stores of most of a call's arguments.  Were a leaf to read one (a reference count, a stride),
+stores of most of a call's arguments.  Were a leaf to read one (a reference count, .size, a stride),
 it would read garbage: here the kernels are compiled afresh with those fields set to an
 address and sizes that would crash or change the numbers, and the flights must equal this
 process's bit for bit."""

@@ -293,10 +293,12 @@ TYPED: dict = {}    # leaf name -> the argument types its callers passed (each a
 
 
 # an array's fields (Numba's data model: meminfo, parent, nitems, itemsize, data, shape, strides)
-# that a leaf reads: it counts no references (meminfo), boxes nothing (parent), and indexes a C
-# array from its shape (itemsize and strides are read only for other layouts)
-_LEAF_READS = frozenset({2, 4, 5})
-_LEAF_READS_A = frozenset({2, 4, 5, 6})
+# that a leaf reads: it counts no references (meminfo), boxes nothing (parent), takes lengths
+# from the shape (nitems is read by .size and whole-array functions, which leaves do not use),
+# and indexes a C array from its shape (itemsize and strides only for other layouts); the
+# whole suite passes with the others poisoned (tests/test_leaf_calls.py does it for a few flights)
+_LEAF_READS = frozenset({4, 5})
+_LEAF_READS_A = frozenset({4, 5, 6})
 # for a test: $TILTCOPTER_LEAN_POISON (an integer) fills those fields instead, an address and sizes
 # that would crash or change the numbers were a leaf to read them (tests/test_leaf_calls.py)
 _POISON = os.environ.get("TILTCOPTER_LEAN_POISON")
@@ -305,8 +307,8 @@ LEAN_POISON = int(_POISON, 0) if _POISON else None
 
 def _lean(builder, ty, val):
     """``val`` (of type ``ty``) as passed to a leaf: an array's fields that the leaf does not read
-    undefined, so that the call stores nothing for them (each array is 7 words of arguments,
-    most of them on the stack: about 1 ns an array, of some 65 a chunk's step passes)."""
+    undefined, so that the call stores only 2 of its 7 words of arguments (most of them on the
+    stack: about 1 ns an array, of some 65 a chunk's step passes)."""
     if not isinstance(ty, types.Array):
         return val
     keep = _LEAF_READS if ty.layout == "C" else _LEAF_READS_A
