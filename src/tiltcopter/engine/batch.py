@@ -365,8 +365,7 @@ def body_arrays(vehicles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mass, J[which.ravel()], np.linalg.inv(J)[which.ravel()]
 
 
-def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=None, pids=None, fill=None,
-                    **kw) -> np.ndarray:
+def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=None, pids=None, **kw) -> np.ndarray:
     """The rows of :func:`vehicle_row` in chunks of ``chunk`` vehicles, ``(n_chunks, (NV + NR N)
     chunk)`` as ``to_chunks`` lays them out (``chunk=1``: the rows, ``(B, NV + NR N)``).  A row
     is packed once per group of vehicles equal but for their body (``groups``:
@@ -374,9 +373,7 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
     into the chunks; the body fields (mass, J, J^-1, weight) are then set per vehicle
     (``bodies``: ``body_arrays(vehicles)``, found here if not given), and with ``pids`` (kp, ki,
     kd, i_max, each (B, 6), then the attitude's once a rotor is out, each (B, 3)) the PID gains too
-    (the default gains of vehicles that differ in their body alone, packed from one config per group).
-    ``fill(out, value)`` does ``out[...] = value`` for the one-row case's broadcast (``engine.simulate``
-    splits it across threads)."""
+    (the default gains of vehicles that differ in their body alone, packed from one config per group)."""
     reps, group = group_vehicles(vehicles) if groups is None else groups
     cid: dict = {}
     if one_object(configs):
@@ -393,11 +390,7 @@ def pack_parameters(vehicles, configs, groups=None, *, chunk: int = 1, bodies=No
     nc = -(-B // C)
     if len(pair) == 1:      # one row for all: one chunk copied, no per-vehicle copy to transpose
         out = aligned_empty((nc, F, C))
-        row = np.repeat(table[0], C).reshape(F, C)
-        if fill is None:
-            out[...] = row
-        else:
-            fill(out, row)
+        out[:] = np.repeat(table[0], C).reshape(F, C)
     else:
         out = to_chunks(table[inverse.ravel()], C, align=True).reshape(nc, F, C)
     mass, J, J_inv = body_arrays(vehicles) if bodies is None else bodies

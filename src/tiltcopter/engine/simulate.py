@@ -17,7 +17,7 @@ from ..memory import available_memory, check_memory
 from . import kernels as k
 from . import plugins
 from .compiling import leaf_addresses
-from .batch import (TablePack, aligned, aligned_empty, body_arrays, chunk_width, group_vehicles, identity_cached,
+from .batch import (TablePack, aligned, aligned_zeros, body_arrays, chunk_width, group_vehicles, identity_cached,
                     initial_states, one_object, pack_parameters, rotor_slots, tag_of, to_chunks, widen)
 from .random import normals_of_nb, stream_key_rows
 
@@ -219,21 +219,6 @@ def _pool(threads: int):
 def _pool_of(threads: int, pid: int):
     from concurrent.futures import ThreadPoolExecutor
     return ThreadPoolExecutor(threads, thread_name_prefix="tiltcopter")
-
-
-def _fill(out: np.ndarray, value, threads: int) -> np.ndarray:
-    """``out[...] = value`` (broadcast along ``out``'s leading axis, the chunks) in ``threads``
-    parts on the pool: a batch's parameters and logs are tens of MB, whose first touch and copy
-    two cores do in about half the time (NumPy lets go of the GIL in a copy)."""
-    if threads == 1 or out.shape[0] < 2 * threads:
-        out[...] = value
-        return out
-    edges = np.linspace(0, out.shape[0], threads + 1).astype(int)
-
-    def part(j):
-        out[edges[j]:edges[j + 1]] = value
-    list(_pool(threads).map(part, range(threads)))
-    return out
 
 
 def _positive(x, name: str, unit: str) -> float:
@@ -581,14 +566,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     tables = TablePack()
     bodies = _MEMO["bodies"].get(vs, (), lambda: body_arrays(vs))
 
-    nc = -(-B // C)
-    par = (B >= 128) if parallel is None else bool(parallel)
-    threads = min(nc, _n_threads()) if par else 1
-
     def pack():
         return pack_parameters(vs, cfgs, groups, chunk=C, bodies=bodies, pids=None if pids is None else pids(bodies),
-                               gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt, tables=tables,
-                               fill=lambda out, value: _fill(out, value, threads))
+                               gyroscopic=gyroscopic, sensors=use_sensors, noise=noise, wind_filter=filt, tables=tables)
     if any(r.aero is not None and r.aero.model == "table" for r in reps):
         P = pack()      # its rows hold where this run's TablePack put the tables
     else:
@@ -612,8 +592,9 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     NU = 4 * rotor_slots(N)
     U0 = np.concatenate([widen(held, 0, N), np.array([f.mean_W for f in filts])], axis=1)
     U = to_chunks(U0, C, align=True)
-    S = _fill(aligned_empty((nc, k.NPID * C)), 0.0, threads)
-    Y = _fill(aligned_empty((nc, k.y_fields(D) * C)), 0.0, threads)
+    nc = Z.shape[0]
+    S = aligned_zeros((nc, k.NPID * C))
+    Y = aligned_zeros((nc, k.y_fields(D) * C))
     keys = stream_key_rows(seed_list)
     KEY = to_chunks(keys, C, dtype=np.uint64, align=True)
     bias0 = np.zeros((B, k.bias_fields(C)))    # biases, the IMU sample's normals, scratch (kernels)
@@ -636,8 +617,7 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
     RING = to_chunks(np.tile(X0[:, 0:7], (1, D + 1)), C, align=True)
     REFT = aligned(np.stack([to_chunks(ref[:, j, :], C) for j in range(Kr)], axis=1))
     n_log = n_steps // log_every + 1
-    LZ, LU, LY, LR, LW = (_fill(np.empty((nc, C, n_log, F)), np.nan, threads) for F in (NZ, 4 * N, k.NMEAS, k.NREF,
-                                                                                          k.NWR))
+    LZ, LU, LY, LR, LW = (np.full((nc, C, n_log, F), np.nan) for F in (NZ, 4 * N, k.NMEAS, k.NREF, k.NWR))
     status = np.zeros((nc, C), dtype=np.int64)
     t_exit = np.full((nc, C), np.nan)
     Xinit = to_chunks(X0, C)
@@ -656,6 +636,8 @@ def _simulate(vehicles, t_final: float, *, dt: float = 1e-3, x0=None, reference=
         opt[k.PLUG_FAULTS] = plugins.address("faults", C, rotor_slots(N))
     if can_out and TAB[3] == 0.0 and np.any(dob & (P[:, k.V_FDOBA * C:(k.V_FDOBA + 1) * C] < 1.0)):
         TAB[3] = float(plugins.address("torque", C, rotor_slots(N)))    # the shortfall once out needs them
+    par = (B >= 128) if parallel is None else bool(parallel)
+    threads = min(nc, _n_threads()) if par else 1
     # each chunk's fields from a cache line's start (a memo's copy of P is not: the copy aligns it)
     arrays = [aligned(a) for a in (Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT)]
     Z, P, U, S, Y, BIAS, XW, RING, KEY, REFT = arrays
