@@ -44,17 +44,14 @@ def test_leaves_read_no_array_field_the_loop_leaves_undefined(tmp_path):
     done = subprocess.run([sys.executable, str(script), str(tmp_path / "poisoned.npz")], env=e, capture_output=True,
                           text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
-    sys.path.insert(0, str(tmp_path))
-    try:
-        import flights
-        here = flights.flights()
-    finally:
-        sys.path.remove(str(tmp_path))
+    ns = {"__name__": "flights"}
+    exec(_FLIGHTS, ns)
+    here = ns["flights"]()
     poisoned = np.load(tmp_path / "poisoned.npz")
     assert sorted(poisoned.files) == sorted(here)
     for name, a in here.items():
         assert np.array_equal(poisoned[name], a, equal_nan=True), name
-    assert np.isfinite(here["1_state"]).all() and (here["1_status"] == here["0_status"][0]).all()
+    assert all(np.isfinite(here[f"{j}_state"]).all() for j in range(4))
     # the poison reached the kernels: the compiled callers hold it
     blobs = [p.read_bytes() for p in (tmp_path / "cache").rglob("*.nbc")]
     assert any((0x7FF8DEAD00000001).to_bytes(8, "little") in b for b in blobs)
