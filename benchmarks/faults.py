@@ -43,7 +43,8 @@ def braking_budget(v) -> dict:
     (4 ms) up to the tilt at which they still carry the weight (optimistic: no servo lag, no
     spin-up time); the yaw angle when its rate first returns to 0 bounds the peak from below. The
     rows add what the others must change: the opposite rotor 2's spin momentum, at its own time
-    constant (as fast as rotor 0's holds the pitch), and rotors 1 and 3 spun up to the cap."""
+    constant (as fast as rotor 0's holds the pitch), and rotors 1 and 3 spun up to the cap.  The
+    last row is why rotor 2 must follow: held at hover, the time at which the pitch passes 50 mrad."""
     from tiltcopter.control.allocation import RotorGeometry
     from tiltcopter.plant.motor import motor_params
     from tiltcopter.plant.servo import servo_params
@@ -72,11 +73,26 @@ def braking_budget(v) -> dict:
             "rotors 0 and 2 as fast": bound([(h0, tau_b), (h0, tau_b)]),
             "and rotors 1 and 3 spun up to the cap": bound([(h0, tau_b), (h0, tau_b), (up, tau_b)])}
     rows.update({f"rotor 2's spin-down at {t2 * 1e3:.0f} ms": bound([(h0, tau_b), (h0, t2)]) for t2 in (0.06, 0.1, 0.2)})
+    # why rotor 2 must follow rotor 0 down: held at hover, the pitch from the two's thrust
+    # difference (thrust ~ w^2, w falling at tau_b), against the gyroscopic torque of rotors 1 and
+    # 3 tilted at the servos' rate limit from 4 ms to the tilt bound (the only fast pitch torque
+    # left: they lie on the pitch axis, and rotor 2's own tilt lowers its thrust as cos)
+    J_y = float(A.J[1, 1])
+    tilting = (t >= 0.004) & (t <= 0.004 + tilt / rate)
+    pitch_torque = r * v.weight / v.n_arms * (1.0 - np.exp(-2.0 * t / tau_b)) - 2.0 * h0 * rate * tilting
+    pitch = np.cumsum(np.cumsum(pitch_torque) * 1e-5) * 1e-5 / J_y
+    past = pitch >= 0.05
+    rows["rotor 2 held at hover: pitch past 50 mrad at, ms"] = float(t[np.argmax(past)] * 1e3) if past.any() else None
     print(f"braking budget: I_s {I_s:.3g} kg m^2, hover {w_h:.0f} rad/s, spin momentum {h0:.4f} N m s, braking time "
           f"constant {tau_b * 1e3:.1f} ms; neighbours at {T_max:.2f} N tilted <= {np.degrees(tilt):.0f} deg at "
           f"{rate:.2f} rad/s, lever {r:.3f} m; body J_z {J_z:.4f} kg m^2")
     for name, mrad in rows.items():
-        print(f"  {name}: yaw >= {mrad:.1f} mrad")
+        if name.startswith("rotor 2 held"):
+            print(f"  rotor 2 held at hover instead (the pitch; rotors 1 and 3's gyroscopic torque against it, body J_y "
+                  f"{J_y:.4f} kg m^2): the pitch passes 50 mrad at {mrad:.0f} ms" if mrad is not None else
+                  "  rotor 2 held at hover instead: the pitch stays within 50 mrad")
+        else:
+            print(f"  {name}: yaw >= {mrad:.1f} mrad")
     return rows
 
 
