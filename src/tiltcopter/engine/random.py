@@ -57,8 +57,9 @@ _C = (-0.5, 1.0 / 24, -1.0 / 720, 1.0 / 40320, -1.0 / 3628800, 1.0 / 479001600, 
 
 def sin_tail(z):
     """``(sin r / r - 1) / r^2`` at ``z = r^2`` by the Taylor series above (first omitted term
-    below 1e-17 for ``|r| <= 1``): ``sin r = r + r z sin_tail(z)``.  Plain arithmetic, so the one source serves NumPy arrays
-    and, as ``sin_tail_nb``, the compiled twins (the same operations in the same order)."""
+    below 1e-17 for ``|r| <= 1``): ``sin r = r + r z sin_tail(z)``.  Plain arithmetic (no fused
+    multiply-adds), compiled as ``sin_tail_nb`` for the controller's and estimator's rotation
+    series; the draws and ``kernels.mathlib.sincos`` take the same series in FMAs (``_tail``)."""
     return _S[0] + z * (_S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * (_S[5] + z * (_S[6] + z * _S[7]))))))
 
 

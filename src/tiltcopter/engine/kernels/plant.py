@@ -948,7 +948,8 @@ def rk4_step(tag, Z, P, U, dt, ZS, ZB, K1, K2, K3, K4, WR, FR, FW, mode, TAB):
             ZS[j] = _fma(c, Kp[j], Z[j])
         if C > 1:
             for f in range(6):
-                Zf, Kf, f0 = _at(Z, (13 + f * N) * C), _at(Kp, (13 + f * N) * C), (13 + f * N) * C
+                f0 = (13 + f * N) * C
+                Zf, Kf = _at(Z, f0), _at(Kp, f0)
                 for j in range(nl):
                     _st(ZS, f0 + j, _fma(c, Kf[j], Zf[j]))
         far = 0     # a count (a max would not vectorise); NaN counts as near and stays NaN

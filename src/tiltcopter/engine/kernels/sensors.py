@@ -46,10 +46,10 @@ def sense(tag, k, Z, P, Y, BIAS, RING, KEY, D, pose_every, imu_every, pose_dt):
     slot = k % (D + 1)
     # the ring's entries at a run-time slot through an offset known non-negative (``_st``, ``_at``):
     # indexed, Numba's wraparound of negative indices made the pose sample's loads gathers
-    r0 = slot * 7 * C
+    rk = slot * 7 * C       # this step's entry
     for f in range(7):
         for b in range(C):
-            _st(RING, r0 + f * C + b, Z[f * C + b])
+            _st(RING, rk + f * C + b, Z[f * C + b])
     if k % pose_every == 0:
         j = k // pose_every
         src = (k - D) % (D + 1) if k >= D else (k + 1) % (D + 1)
